@@ -1,0 +1,437 @@
+//! One restricted Voronoi cell, by half-plane clipping, certified by the security radius.
+//!
+//! The cell of site `x_i` starts as a convex region containing it — the domain itself (convex
+//! domains), the domain's bounding box (non-convex domains, intersected with the convex pieces
+//! afterwards), or the box `x_i + [−W/2, W/2] × [−H/2, H/2]` (periodic domains, whose edges are
+//! the bisectors with `x_i`'s own images). It is then cut by the bisector of each nearby site,
+//! visiting grid buckets nearest-first.
+//!
+//! **Certificate (security radius).** Let `r` be the largest distance from `x_i` to a vertex
+//! of the current polygon. A site `x_j` with `|x_j − x_i| ≥ 2r` cannot cut it: its bisector is
+//! at distance `|x_j − x_i|/2 ≥ r` from `x_i`. The search stops once every unvisited bucket is
+//! at least `2r` away, so the cell is exact whatever the configuration — never a fixed
+//! neighbour count.
+//!
+//! All geometry is in coordinates relative to the site, which keeps rounding proportional to
+//! the cell's size rather than to the coordinates' magnitude.
+
+use glam::DVec2;
+
+use crate::clip::{
+    clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, POLYGON_CAPACITY, SNAP_TOLERANCE,
+};
+use crate::density::Density;
+use crate::domain::Domain;
+use crate::error::Error;
+use crate::geometry::{polygon_moments_exact, Aabb, Moments};
+use crate::grid::SiteGrid;
+use crate::quadrature::QuadratureRule;
+
+/// Most convex fragments one cell may have in a non-convex domain.
+pub const MAX_FRAGMENTS: usize = 32;
+
+/// The pieces of one cell: a single convex polygon in convex and periodic domains, several
+/// (one per convex piece of the domain it meets) in non-convex ones.
+#[derive(Clone)]
+pub struct Fragments {
+    vertices: [DVec2; POLYGON_CAPACITY],
+    labels: [u32; POLYGON_CAPACITY],
+    ends: [u16; MAX_FRAGMENTS],
+    count: usize,
+}
+
+impl Default for Fragments {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Fragments {
+    /// No fragments.
+    pub const fn new() -> Self {
+        Fragments {
+            vertices: [DVec2::ZERO; POLYGON_CAPACITY],
+            labels: [0; POLYGON_CAPACITY],
+            ends: [0; MAX_FRAGMENTS],
+            count: 0,
+        }
+    }
+
+    fn clear(&mut self) {
+        self.count = 0;
+    }
+
+    fn vertex_count(&self) -> usize {
+        if self.count == 0 {
+            0
+        } else {
+            self.ends[self.count - 1] as usize
+        }
+    }
+
+    fn push(&mut self, p: &Polygon) -> Result<(), Overflow> {
+        let start = self.vertex_count();
+        let end = start + p.len();
+        if self.count == MAX_FRAGMENTS || end > POLYGON_CAPACITY {
+            return Err(Overflow);
+        }
+        self.vertices[start..end].copy_from_slice(p.vertices());
+        self.labels[start..end].copy_from_slice(p.labels());
+        self.ends[self.count] = end as u16;
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Number of fragments.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// True if there is no fragment.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Fragment `k`: its vertices (relative to the site) and edge labels.
+    pub fn fragment(&self, k: usize) -> (&[DVec2], &[u32]) {
+        let start = if k == 0 { 0 } else { self.ends[k - 1] as usize };
+        let end = self.ends[k] as usize;
+        (&self.vertices[start..end], &self.labels[start..end])
+    }
+}
+
+/// A computed cell, borrowed from the [`CellBuilder`] that made it.
+pub struct Cell<'b> {
+    /// Index of the site.
+    pub site: usize,
+    /// The site's position.
+    pub position: DVec2,
+    /// Moments about the site: mass, `∫ρ(x − x_i)`, and the cell's energy `∫ρ|x − x_i|²`.
+    pub moments: Moments,
+    /// True if an edge of the cell lies on the domain boundary.
+    pub touches_boundary: bool,
+    polygon: &'b Polygon,
+    fragments: Option<&'b Fragments>,
+}
+
+impl Cell<'_> {
+    /// Number of convex fragments (1 except in non-convex domains).
+    pub fn fragment_count(&self) -> usize {
+        match self.fragments {
+            Some(f) => f.len(),
+            None => 1,
+        }
+    }
+
+    /// Fragment `k`: vertices relative to the site, counter-clockwise, and edge labels (a site
+    /// index, [`BOUNDARY`] or [`INTERNAL`]).
+    pub fn fragment(&self, k: usize) -> (&[DVec2], &[u32]) {
+        match self.fragments {
+            Some(f) => f.fragment(k),
+            None => (self.polygon.vertices(), self.polygon.labels()),
+        }
+    }
+
+    /// Calls `f(vertex, label)` for every vertex of every fragment (label of its outgoing edge).
+    pub fn for_each_edge(&self, mut f: impl FnMut(DVec2, DVec2, u32)) {
+        for k in 0..self.fragment_count() {
+            let (v, l) = self.fragment(k);
+            for e in 0..v.len() {
+                f(v[e], v[(e + 1) % v.len()], l[e]);
+            }
+        }
+    }
+}
+
+/// Computes cells one at a time, with its own scratch polygons (about 20 KB).
+pub struct CellBuilder<'g, 'd> {
+    domain: Domain<'d>,
+    grid: &'g SiteGrid<'g>,
+    /// Ping-pong buffers of the convex cell; `cur` is the live one.
+    bufs: [Polygon; 2],
+    cur: usize,
+    /// The convex piece being intersected, and the ping-pong buffers of that intersection.
+    piece: Polygon,
+    piece_bufs: [Polygon; 2],
+    fragments: Fragments,
+}
+
+impl<'g, 'd> CellBuilder<'g, 'd> {
+    /// A builder over `domain` and the grid of its sites.
+    pub fn new(domain: Domain<'d>, grid: &'g SiteGrid<'g>) -> Self {
+        CellBuilder {
+            domain,
+            grid,
+            bufs: [Polygon::new(), Polygon::new()],
+            cur: 0,
+            piece: Polygon::new(),
+            piece_bufs: [Polygon::new(), Polygon::new()],
+            fragments: Fragments::new(),
+        }
+    }
+
+    /// The cell of the site in grid slot `slot`, with its moments under `density`.
+    ///
+    /// # Errors
+    /// [`Error::DuplicateSites`], [`Error::CellTooComplex`], [`Error::BadDensity`].
+    pub fn build<D: Density>(
+        &mut self,
+        slot: usize,
+        density: &D,
+        rule: &QuadratureRule,
+    ) -> Result<Cell<'_>, Error> {
+        let grid = self.grid;
+        let site = grid.site_of_slot(slot);
+        let p = grid.position(slot);
+        let too_complex = |_: Overflow| Error::CellTooComplex { site };
+        self.cur = 0;
+        let start = &mut self.bufs[0];
+        let convex_domain = match &self.domain {
+            Domain::Convex(c) => {
+                c.start_polygon(p, start).map_err(too_complex)?;
+                true
+            }
+            Domain::Periodic(d) => {
+                let h = d.size * 0.5;
+                push_box(start, Aabb::new(-h, h), site as u32).map_err(too_complex)?;
+                true
+            }
+            _ => {
+                let b = self.domain.bounding_box().translated(-p);
+                push_box(start, b, BOUNDARY).map_err(too_complex)?;
+                false
+            }
+        };
+        self.clip_by_neighbours(slot, site, p)?;
+        let cell = &self.bufs[self.cur];
+
+        if convex_domain || self.inside_domain(p) {
+            let moments = polygon_moments(density, rule, p, cell.vertices())
+                .ok_or(Error::BadDensity { site })?;
+            return Ok(Cell {
+                site,
+                position: p,
+                moments,
+                touches_boundary: cell.labels().contains(&BOUNDARY),
+                polygon: cell,
+                fragments: None,
+            });
+        }
+        // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
+        let mut moments = Moments::default();
+        let mut touches_boundary = false;
+        self.fragments.clear();
+        let mut cell_box = Aabb::EMPTY;
+        for v in cell.vertices() {
+            cell_box.include(*v + p);
+        }
+        let (bufs, frags) = (&mut self.piece_bufs, &mut self.fragments);
+        let intersect = |piece: &Polygon| -> Result<(), Error> {
+            bufs[0].copy_from(cell);
+            let mut cur = 0;
+            let verts = piece.vertices();
+            let n = verts.len();
+            for k in 0..n {
+                // Edge k runs v_k → v_{k+1}; the piece lies on its left.
+                let a = verts[k];
+                let e = verts[(k + 1) % n] - a;
+                let normal = DVec2::new(e.y, -e.x);
+                let tol = SNAP_TOLERANCE * e.length() * (a.length() + e.length());
+                let outcome = clip_step(
+                    bufs,
+                    &mut cur,
+                    normal,
+                    normal.dot(a),
+                    tol,
+                    piece.labels()[k],
+                )
+                .map_err(too_complex)?;
+                if outcome == ClipOutcome::Empty {
+                    return Ok(());
+                }
+            }
+            let fragment = &bufs[cur];
+            let m = polygon_moments(density, rule, p, fragment.vertices())
+                .ok_or(Error::BadDensity { site })?;
+            moments.add(&m);
+            touches_boundary |= fragment.labels().contains(&BOUNDARY);
+            frags.push(fragment).map_err(too_complex)
+        };
+        match &self.domain {
+            Domain::HexPattern(h) => h.for_each_piece(
+                &cell_box,
+                p,
+                &mut self.piece,
+                Error::CellTooComplex { site },
+                intersect,
+            )?,
+            _ => unreachable!("convex and periodic domains return above"),
+        }
+        Ok(Cell {
+            site,
+            position: p,
+            moments,
+            touches_boundary,
+            polygon: &self.bufs[self.cur],
+            fragments: Some(&self.fragments),
+        })
+    }
+
+    /// True if the convex cell lies wholly inside a non-convex domain.
+    fn inside_domain(&self, p: DVec2) -> bool {
+        let mut b = Aabb::EMPTY;
+        for v in self.bufs[self.cur].vertices() {
+            b.include(*v + p);
+        }
+        match &self.domain {
+            Domain::HexPattern(h) => h.box_inside(&b),
+            _ => false,
+        }
+    }
+
+    /// Cuts the cell by the bisectors of all sites that can reach it (security radius).
+    fn clip_by_neighbours(&mut self, slot: usize, site: usize, p: DVec2) -> Result<(), Error> {
+        let grid = self.grid;
+        let (bx, by) = grid.bucket_coords(p);
+        let scale = libm::fabs(p.x).max(libm::fabs(p.y));
+        let mut r2 = self.bufs[self.cur].max_norm_squared();
+        for off in grid.offsets.iter() {
+            if off.bound2 >= 4.0 * r2 {
+                return Ok(());
+            }
+            self.clip_bucket(slot, site, p, scale, bx + off.dx, by + off.dy, &mut r2)?;
+        }
+        // Beyond the table: whole rings of buckets, until the ring's distance bound passes 2r.
+        let (gx, gy) = grid.dims;
+        let hmin = grid.cell.x.min(grid.cell.y);
+        let mut k = grid.table_radius() + 1;
+        loop {
+            let bound = (k - 1) as f64 * hmin;
+            if bound * bound >= 4.0 * r2 {
+                return Ok(());
+            }
+            if grid.period.is_none() && bx - k < 0 && by - k < 0 && bx + k >= gx && by + k >= gy {
+                return Ok(());
+            }
+            for d in -k..=k {
+                self.clip_bucket(slot, site, p, scale, bx + d, by - k, &mut r2)?;
+                self.clip_bucket(slot, site, p, scale, bx + d, by + k, &mut r2)?;
+            }
+            for d in (-k + 1)..k {
+                self.clip_bucket(slot, site, p, scale, bx - k, by + d, &mut r2)?;
+                self.clip_bucket(slot, site, p, scale, bx + k, by + d, &mut r2)?;
+            }
+            k += 1;
+        }
+    }
+
+    /// Clips by every site of bucket `(bx, by)` (unwrapped coordinates) that can reach the cell.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn clip_bucket(
+        &mut self,
+        slot: usize,
+        site: usize,
+        p: DVec2,
+        scale: f64,
+        bx: i32,
+        by: i32,
+        r2: &mut f64,
+    ) -> Result<(), Error> {
+        let grid = self.grid;
+        let (gx, gy) = grid.dims;
+        let (wx, wy, shift) = match grid.period {
+            None => {
+                if bx < 0 || by < 0 || bx >= gx || by >= gy {
+                    return Ok(());
+                }
+                (bx, by, DVec2::ZERO)
+            }
+            Some(period) => (
+                bx.rem_euclid(gx),
+                by.rem_euclid(gy),
+                DVec2::new(
+                    bx.div_euclid(gx) as f64 * period.x,
+                    by.div_euclid(gy) as f64 * period.y,
+                ),
+            ),
+        };
+        if grid.distance2_to_bucket(p, bx, by) >= 4.0 * *r2 {
+            return Ok(());
+        }
+        for j in grid.bucket_slots(wx, wy) {
+            if j == slot {
+                // The site itself, or one of its own periodic images: the nearest images'
+                // bisectors are the start box's edges and farther ones cannot reach the box.
+                continue;
+            }
+            let u = grid.position(j) + shift - p;
+            let u2 = u.length_squared();
+            if u2 >= 4.0 * *r2 {
+                continue;
+            }
+            let other = grid.site_of_slot(j);
+            if u2 == 0.0 {
+                return Err(duplicate(site, other));
+            }
+            let tol = SNAP_TOLERANCE * libm::sqrt(u2) * (libm::sqrt(*r2) + scale);
+            let outcome = clip_step(
+                &mut self.bufs,
+                &mut self.cur,
+                u,
+                0.5 * u2,
+                tol,
+                other as u32,
+            )
+            .map_err(|_| Error::CellTooComplex { site })?;
+            match outcome {
+                ClipOutcome::Unchanged => {}
+                ClipOutcome::Cut => *r2 = self.bufs[self.cur].max_norm_squared(),
+                // The site is not strictly inside its own half-plane: numerically coincident.
+                ClipOutcome::Empty => return Err(duplicate(site, other)),
+            }
+        }
+        Ok(())
+    }
+}
+
+fn duplicate(a: usize, b: usize) -> Error {
+    Error::DuplicateSites {
+        a: a.min(b),
+        b: a.max(b),
+    }
+}
+
+/// Writes the box `b` as a counter-clockwise polygon with every edge labelled `label`.
+fn push_box(out: &mut Polygon, b: Aabb, label: u32) -> Result<(), Overflow> {
+    out.clear();
+    for (x, y) in [
+        (b.min.x, b.min.y),
+        (b.max.x, b.min.y),
+        (b.max.x, b.max.y),
+        (b.min.x, b.max.y),
+    ] {
+        out.push(DVec2::new(x, y), label)?;
+    }
+    Ok(())
+}
+
+/// Moments of one convex polygon (relative to the site at `origin`): exact for ρ ≡ 1.
+#[inline]
+fn polygon_moments<D: Density>(
+    density: &D,
+    rule: &QuadratureRule,
+    origin: DVec2,
+    vertices: &[DVec2],
+) -> Option<Moments> {
+    if D::UNIFORM {
+        Some(polygon_moments_exact(vertices.iter().copied()))
+    } else {
+        rule.polygon_moments(density, origin, vertices)
+    }
+}
+
+/// Site labels of the edges of `labels`, skipping boundary and seam labels.
+pub fn is_site_label(label: u32) -> bool {
+    label != BOUNDARY && label != INTERNAL
+}

@@ -1,0 +1,268 @@
+//! Convex polygons with a label on every edge, clipped by half-planes (Sutherland–Hodgman).
+//!
+//! A cell starts as a convex region (the domain, a convex piece of it, or the periodic box around
+//! the site) and is cut by the bisector half-plane of each nearby site. Every edge remembers
+//! what made it: a site index, [`BOUNDARY`] (the domain's boundary) or [`INTERNAL`] (a seam
+//! between two convex pieces of a non-convex domain).
+//!
+//! **Degenerate input is exact.** A vertex whose signed distance to the clipping line is within
+//! a rounding tolerance counts as *on* the line: it is kept, and no sliver edge is made through
+//! it. So four co-circular sites (square lattice) give a single Voronoi vertex, not two vertices
+//! `1e-17` apart with a spurious diagonal neighbour. The tolerance is a few hundred ulps of the
+//! cell's coordinates, far below any real geometric feature (sites `1e-12` apart, relative,
+//! still get their own edge).
+
+use glam::DVec2;
+
+/// Edge label: the edge lies on the domain boundary.
+pub const BOUNDARY: u32 = u32::MAX;
+/// Edge label: the edge is a seam between two convex pieces of the domain (not a real edge).
+pub const INTERNAL: u32 = u32::MAX - 1;
+/// Largest label that names a site.
+pub const MAX_SITE_LABEL: u32 = u32::MAX - 2;
+
+/// Vertex capacity of one polygon (and of all fragments of one cell).
+pub const POLYGON_CAPACITY: usize = 128;
+
+/// Relative rounding tolerance used to snap vertices onto clipping lines.
+pub const SNAP_TOLERANCE: f64 = 256.0 * f64::EPSILON;
+
+/// A convex polygon (counter-clockwise) with one label per edge; edge `k` runs from vertex `k`
+/// to vertex `k + 1`.
+#[derive(Clone)]
+pub struct Polygon {
+    vertices: [DVec2; POLYGON_CAPACITY],
+    labels: [u32; POLYGON_CAPACITY],
+    len: usize,
+    /// Scratch for the signed distances of the polygon being clipped *into* this one.
+    distance: [f64; POLYGON_CAPACITY],
+}
+
+/// What a clip did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClipOutcome {
+    /// No vertex was outside: the polygon is unchanged (and was not copied).
+    Unchanged,
+    /// The polygon was cut; the result is in the output polygon.
+    Cut,
+    /// Nothing (of positive area) is left.
+    Empty,
+}
+
+/// The polygon needed more than [`POLYGON_CAPACITY`] vertices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Overflow;
+
+impl Default for Polygon {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Polygon {
+    /// An empty polygon.
+    pub const fn new() -> Self {
+        Polygon {
+            vertices: [DVec2::ZERO; POLYGON_CAPACITY],
+            labels: [0; POLYGON_CAPACITY],
+            len: 0,
+            distance: [0.0; POLYGON_CAPACITY],
+        }
+    }
+
+    /// Makes `self` a copy of `other` (only the used part is copied).
+    #[inline]
+    pub fn copy_from(&mut self, other: &Polygon) {
+        let n = other.len;
+        self.vertices[..n].copy_from_slice(&other.vertices[..n]);
+        self.labels[..n].copy_from_slice(&other.labels[..n]);
+        self.len = n;
+    }
+
+    /// Number of vertices.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True if there are no vertices.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The vertices.
+    #[inline]
+    pub fn vertices(&self) -> &[DVec2] {
+        &self.vertices[..self.len]
+    }
+
+    /// The edge labels (`labels()[k]` labels the edge from vertex `k` to vertex `k + 1`).
+    #[inline]
+    pub fn labels(&self) -> &[u32] {
+        &self.labels[..self.len]
+    }
+
+    /// Removes all vertices.
+    #[inline]
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends a vertex whose outgoing edge has `label`.
+    #[inline]
+    pub fn push(&mut self, v: DVec2, label: u32) -> Result<(), Overflow> {
+        if self.len == POLYGON_CAPACITY {
+            return Err(Overflow);
+        }
+        self.vertices[self.len] = v;
+        self.labels[self.len] = label;
+        self.len += 1;
+        Ok(())
+    }
+
+    /// Largest squared distance of a vertex from the origin.
+    pub fn max_norm_squared(&self) -> f64 {
+        self.vertices()
+            .iter()
+            .fold(0.0, |m, v| m.max(v.length_squared()))
+    }
+
+    /// Clips to the half-plane `normal·v ≤ offset` into `out`; new edges get `label`.
+    ///
+    /// `tolerance` is the snapping distance times `|normal|`: vertices with
+    /// `|normal·v − offset| ≤ tolerance` count as on the line. On [`ClipOutcome::Unchanged`]
+    /// `out` is not written.
+    pub fn clip(
+        &self,
+        out: &mut Polygon,
+        normal: DVec2,
+        offset: f64,
+        tolerance: f64,
+        label: u32,
+    ) -> Result<ClipOutcome, Overflow> {
+        let n = self.len;
+        let distance = &mut out.distance;
+        let mut any_out = false;
+        let mut any_in = false;
+        for k in 0..n {
+            let d = normal.dot(self.vertices[k]) - offset;
+            distance[k] = d;
+            any_out |= d > tolerance;
+            any_in |= d < -tolerance;
+        }
+        if !any_out {
+            return Ok(ClipOutcome::Unchanged);
+        }
+        out.len = 0;
+        if !any_in {
+            return Ok(ClipOutcome::Empty);
+        }
+        for k in 0..n {
+            let kn = if k + 1 == n { 0 } else { k + 1 };
+            let (a, la) = (self.vertices[k], self.labels[k]);
+            let (da, db) = (out.distance[k], out.distance[kn]);
+            let a_out = da > tolerance;
+            let b_out = db > tolerance;
+            if !a_out {
+                let a_on = da >= -tolerance;
+                out.push(a, if b_out && a_on { label } else { la })?;
+                if b_out && !a_on {
+                    out.push(intersection(a, self.vertices[kn], da, db), label)?;
+                }
+            } else if db < -tolerance {
+                out.push(intersection(a, self.vertices[kn], da, db), la)?;
+            }
+        }
+        if out.len < 3 {
+            out.len = 0;
+            return Ok(ClipOutcome::Empty);
+        }
+        Ok(ClipOutcome::Cut)
+    }
+}
+
+/// The point where the edge `a → b` crosses the line, from the signed distances `da < 0 < db`.
+#[inline(always)]
+fn intersection(a: DVec2, b: DVec2, da: f64, db: f64) -> DVec2 {
+    let t = da / (da - db);
+    a + (b - a) * t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square() -> Polygon {
+        let mut p = Polygon::new();
+        for v in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            p.push(DVec2::new(v.0, v.1), BOUNDARY).unwrap();
+        }
+        p
+    }
+
+    #[test]
+    fn clip_halves_square_and_labels_new_edge() {
+        let sq = square();
+        let mut out = Polygon::new();
+        let r = sq
+            .clip(&mut out, DVec2::new(1.0, 0.0), 0.0, 1e-15, 7)
+            .unwrap();
+        assert_eq!(r, ClipOutcome::Cut);
+        assert_eq!(out.len(), 4);
+        assert_eq!(out.labels().iter().filter(|&&l| l == 7).count(), 1);
+        let m = crate::geometry::polygon_moments_exact(out.vertices().iter().copied());
+        assert!((m.mass - 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn line_through_vertex_makes_no_sliver() {
+        let sq = square();
+        let mut out = Polygon::new();
+        // The line x + y = 2 touches the corner (1, 1) only.
+        let r = sq
+            .clip(&mut out, DVec2::new(1.0, 1.0), 2.0 + 1e-16, 1e-13, 7)
+            .unwrap();
+        assert_eq!(r, ClipOutcome::Unchanged);
+        // The diagonal x + y = 0 passes through two corners: exactly one new edge, a triangle.
+        let r = sq
+            .clip(&mut out, DVec2::new(1.0, 1.0), 0.0, 1e-13, 7)
+            .unwrap();
+        assert_eq!(r, ClipOutcome::Cut);
+        assert_eq!(out.len(), 3);
+        assert_eq!(out.labels().iter().filter(|&&l| l == 7).count(), 1);
+    }
+
+    #[test]
+    fn clip_everything_is_empty() {
+        let sq = square();
+        let mut out = Polygon::new();
+        let r = sq
+            .clip(&mut out, DVec2::new(1.0, 0.0), -5.0, 1e-15, 7)
+            .unwrap();
+        assert_eq!(r, ClipOutcome::Empty);
+    }
+}
+
+/// Clips `bufs[*current]` into the other buffer and makes that the current one if it was cut.
+#[inline]
+pub fn clip_step(
+    bufs: &mut [Polygon; 2],
+    current: &mut usize,
+    normal: DVec2,
+    offset: f64,
+    tolerance: f64,
+    label: u32,
+) -> Result<ClipOutcome, Overflow> {
+    let (first, second) = bufs.split_at_mut(1);
+    let (src, dst) = if *current == 0 {
+        (&first[0], &mut second[0])
+    } else {
+        (&second[0], &mut first[0])
+    };
+    let r = src.clip(dst, normal, offset, tolerance, label)?;
+    if r == ClipOutcome::Cut {
+        *current ^= 1;
+    }
+    Ok(r)
+}

@@ -1,0 +1,60 @@
+//! Densities ρ > 0 over the domain: a trait the caller implements, and SPEC §2's built-ins.
+
+use glam::DVec2;
+
+/// A density ρ(x) ≥ 0.
+///
+/// Implementations must be deterministic and return finite, non-negative values on the domain
+/// (a negative or non-finite value is reported as [`crate::Error::BadDensity`]).
+pub trait Density {
+    /// True only for ρ ≡ 1: cells then use exact polygon moments and no quadrature.
+    const UNIFORM: bool = false;
+
+    /// ρ at `p`.
+    fn value(&self, p: DVec2) -> f64;
+}
+
+/// ρ ≡ 1.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Uniform;
+
+impl Density for Uniform {
+    const UNIFORM: bool = true;
+
+    #[inline(always)]
+    fn value(&self, _p: DVec2) -> f64 {
+        1.0
+    }
+}
+
+/// Lu's ρ1(x, y) = e^{−20(x²+y²)} + 0.05 sin²(πx) sin²(πy).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Rho1;
+
+impl Density for Rho1 {
+    #[inline]
+    fn value(&self, p: DVec2) -> f64 {
+        let s = libm::sin(core::f64::consts::PI * p.x) * libm::sin(core::f64::consts::PI * p.y);
+        libm::exp(-20.0 * (p.x * p.x + p.y * p.y)) + 0.05 * s * s
+    }
+}
+
+/// Lu's ρ2(x, y) = e^{−10(x²+y²)}.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Rho2;
+
+impl Density for Rho2 {
+    #[inline]
+    fn value(&self, p: DVec2) -> f64 {
+        libm::exp(-10.0 * (p.x * p.x + p.y * p.y))
+    }
+}
+
+impl<D: Density> Density for &D {
+    const UNIFORM: bool = D::UNIFORM;
+
+    #[inline(always)]
+    fn value(&self, p: DVec2) -> f64 {
+        (**self).value(p)
+    }
+}

@@ -1,0 +1,489 @@
+//! Domains Ω: convex polygons, periodic rectangles, Lu's hexagon patterns and general polygons
+//! with holes (the latter in [`crate::polygon`]).
+//!
+//! A non-convex domain is handled as a set of disjoint convex *pieces* (SPEC §2): a restricted
+//! cell is the plane Voronoi cell intersected with each piece it overlaps. Seams between pieces
+//! are labelled [`crate::clip::INTERNAL`] and are not edges of the tessellation.
+
+use glam::DVec2;
+
+use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
+use crate::error::DomainError;
+use crate::geometry::{coordinate_ok, cross, Aabb};
+
+/// Vertex capacity of a [`ConvexDomain`].
+pub const CONVEX_CAPACITY: usize = 64;
+
+const SQRT3: f64 = 1.732_050_807_568_877_2;
+
+/// A domain Ω in which sites live.
+#[derive(Clone, Copy, Debug)]
+pub enum Domain<'a> {
+    /// A convex polygon.
+    Convex(ConvexDomain),
+    /// A rectangle `[0, W) × [0, H)` with opposite sides identified (a flat torus).
+    Periodic(PeriodicDomain),
+    /// Lu's union of M×R regular hexagons (non-convex, zig-zag border).
+    HexPattern(HexPattern),
+    /// Ties the lifetime of caller-owned domain storage (general polygons, coming next).
+    #[doc(hidden)]
+    _Borrowed(core::marker::PhantomData<&'a ()>),
+}
+
+impl<'a> Domain<'a> {
+    /// `[0,1]²` (Ye 2019).
+    pub fn unit() -> Domain<'static> {
+        Domain::Convex(ConvexDomain::rectangle(DVec2::ZERO, DVec2::ONE))
+    }
+
+    /// `[−1,1]²` (Lu 2012).
+    pub fn sq1() -> Domain<'static> {
+        Domain::Convex(ConvexDomain::rectangle(DVec2::splat(-1.0), DVec2::ONE))
+    }
+
+    /// `[−2,2]²` (Lu 2012, the 444-site ρ1 example).
+    pub fn sq2() -> Domain<'static> {
+        Domain::Convex(ConvexDomain::rectangle(
+            DVec2::splat(-2.0),
+            DVec2::splat(2.0),
+        ))
+    }
+
+    /// Regular octagon of circumradius 2 centred at 0, with vertices at angles `k·45°`.
+    pub fn oct() -> Domain<'static> {
+        let h = core::f64::consts::FRAC_1_SQRT_2 * 2.0;
+        let v = [
+            (2.0, 0.0),
+            (h, h),
+            (0.0, 2.0),
+            (-h, h),
+            (-2.0, 0.0),
+            (-h, -h),
+            (0.0, -2.0),
+            (h, -h),
+        ];
+        Domain::Convex(ConvexDomain::from_fixed(&v))
+    }
+
+    /// Regular hexagon with vertices `(±2, 0)`, `(±1, ±√3)` (Lu Fig. 5).
+    pub fn hex() -> Domain<'static> {
+        let v = [
+            (2.0, 0.0),
+            (1.0, SQRT3),
+            (-1.0, SQRT3),
+            (-2.0, 0.0),
+            (-1.0, -SQRT3),
+            (1.0, -SQRT3),
+        ];
+        Domain::Convex(ConvexDomain::from_fixed(&v))
+    }
+
+    /// Area |Ω|.
+    pub fn area(&self) -> f64 {
+        match self {
+            Domain::Convex(c) => c.area,
+            Domain::Periodic(p) => p.size.x * p.size.y,
+            Domain::HexPattern(h) => h.area(),
+            Domain::_Borrowed(_) => 0.0,
+        }
+    }
+
+    /// Bounding box (for periodic domains, the fundamental rectangle).
+    pub fn bounding_box(&self) -> Aabb {
+        match self {
+            Domain::Convex(c) => c.bbox,
+            Domain::Periodic(p) => Aabb::new(DVec2::ZERO, p.size),
+            Domain::HexPattern(h) => h.bounding_box(),
+            Domain::_Borrowed(_) => Aabb::new(DVec2::ZERO, DVec2::ZERO),
+        }
+    }
+
+    /// The period, for periodic domains.
+    pub fn period(&self) -> Option<DVec2> {
+        match self {
+            Domain::Periodic(p) => Some(p.size),
+            _ => None,
+        }
+    }
+
+    /// True if `p` lies in the closed domain (for periodic domains: in `[0,W) × [0,H)`).
+    ///
+    /// Points within a rounding tolerance of the boundary count as inside, so sites placed on
+    /// an edge or a vertex by a computation are accepted.
+    pub fn contains(&self, p: DVec2) -> bool {
+        match self {
+            Domain::Convex(c) => c.contains(p),
+            Domain::Periodic(d) => p.x >= 0.0 && p.x < d.size.x && p.y >= 0.0 && p.y < d.size.y,
+            Domain::HexPattern(h) => h.contains(p),
+            Domain::_Borrowed(_) => false,
+        }
+    }
+
+    /// A length scale of the domain (the larger side of its bounding box).
+    pub fn extent(&self) -> f64 {
+        let s = self.bounding_box().size();
+        s.x.max(s.y)
+    }
+}
+
+/// A convex polygon domain, counter-clockwise, at most [`CONVEX_CAPACITY`] vertices.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvexDomain {
+    vertices: [DVec2; CONVEX_CAPACITY],
+    len: usize,
+    area: f64,
+    bbox: Aabb,
+}
+
+impl ConvexDomain {
+    /// The axis-aligned rectangle with corners `min`, `max`.
+    pub fn rectangle(min: DVec2, max: DVec2) -> Self {
+        let v = [
+            (min.x, min.y),
+            (max.x, min.y),
+            (max.x, max.y),
+            (min.x, max.y),
+        ];
+        Self::from_fixed(&v)
+    }
+
+    fn from_fixed(v: &[(f64, f64)]) -> Self {
+        let mut vertices = [DVec2::ZERO; CONVEX_CAPACITY];
+        for (k, &(x, y)) in v.iter().enumerate() {
+            vertices[k] = DVec2::new(x, y);
+        }
+        Self::finish(vertices, v.len())
+    }
+
+    fn finish(vertices: [DVec2; CONVEX_CAPACITY], len: usize) -> Self {
+        let mut bbox = Aabb::EMPTY;
+        for v in &vertices[..len] {
+            bbox.include(*v);
+        }
+        let area = crate::geometry::signed_area(&vertices[..len]);
+        ConvexDomain {
+            vertices,
+            len,
+            area,
+            bbox,
+        }
+    }
+
+    /// A convex polygon from its vertices (either orientation; normalised to counter-clockwise).
+    ///
+    /// # Errors
+    /// Fewer than 3 or more than [`CONVEX_CAPACITY`] vertices, non-finite vertices, repeated
+    /// consecutive vertices, zero area, or a polygon that is not convex
+    /// ([`DomainError::SelfIntersection`] names a reflex corner's edges).
+    pub fn new(points: &[DVec2]) -> Result<Self, DomainError> {
+        let n = points.len();
+        if n < 3 {
+            return Err(DomainError::TooFewVertices { ring: 0 });
+        }
+        if n > CONVEX_CAPACITY {
+            return Err(DomainError::BufferTooSmall {
+                needed: n,
+                got: CONVEX_CAPACITY,
+            });
+        }
+        for (k, p) in points.iter().enumerate() {
+            if !coordinate_ok(p.x) || !coordinate_ok(p.y) {
+                return Err(DomainError::NonFiniteVertex { index: k });
+            }
+            if *p == points[(k + n - 1) % n] {
+                return Err(DomainError::DuplicateVertex { index: k });
+            }
+        }
+        let mut vertices = [DVec2::ZERO; CONVEX_CAPACITY];
+        vertices[..n].copy_from_slice(points);
+        let area = crate::geometry::signed_area(&vertices[..n]);
+        if area == 0.0 || !area.is_finite() {
+            return Err(DomainError::ZeroArea);
+        }
+        if area < 0.0 {
+            vertices[..n].reverse();
+        }
+        // Convexity: every corner turns left, and the boundary winds once.
+        let mut turning = 0.0;
+        for k in 0..n {
+            let a = vertices[k];
+            let b = vertices[(k + 1) % n];
+            let c = vertices[(k + 2) % n];
+            if cross(b - a, c - b) < 0.0 {
+                return Err(DomainError::SelfIntersection {
+                    edge_a: k,
+                    edge_b: (k + 1) % n,
+                });
+            }
+            let (e1, e2) = (b - a, c - b);
+            turning += libm::atan2(cross(e1, e2), e1.dot(e2));
+        }
+        if turning > 1.5 * core::f64::consts::TAU {
+            return Err(DomainError::SelfIntersection {
+                edge_a: 0,
+                edge_b: n - 1,
+            });
+        }
+        Ok(Self::finish(vertices, n))
+    }
+
+    /// The vertices, counter-clockwise.
+    pub fn vertices(&self) -> &[DVec2] {
+        &self.vertices[..self.len]
+    }
+
+    fn contains(&self, p: DVec2) -> bool {
+        let scale = self.bbox.size().max_element();
+        let v = self.vertices();
+        (0..v.len()).all(|k| {
+            let a = v[k];
+            let e = v[(k + 1) % v.len()] - a;
+            cross(e, p - a) >= -1e-13 * scale * e.length()
+        })
+    }
+
+    /// Writes the domain, relative to `origin`, into `out` with every edge labelled boundary.
+    pub(crate) fn start_polygon(&self, origin: DVec2, out: &mut Polygon) -> Result<(), Overflow> {
+        out.clear();
+        for v in self.vertices() {
+            out.push(*v - origin, BOUNDARY)?;
+        }
+        Ok(())
+    }
+}
+
+/// The rectangle `[0, W) × [0, H)` with opposite sides identified.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PeriodicDomain {
+    /// `(W, H)`.
+    pub size: DVec2,
+}
+
+impl PeriodicDomain {
+    /// A periodic rectangle of width `w` and height `h`.
+    ///
+    /// # Errors
+    /// [`DomainError::BadParameters`] unless both sides are positive and finite.
+    pub fn new(w: f64, h: f64) -> Result<Self, DomainError> {
+        if !(coordinate_ok(w) && coordinate_ok(h) && w > 0.0 && h > 0.0) {
+            return Err(DomainError::BadParameters);
+        }
+        Ok(PeriodicDomain {
+            size: DVec2::new(w, h),
+        })
+    }
+}
+
+/// Lu's hexagon pattern: R rows of M pointy-top regular hexagons of side 1, odd rows shifted
+/// right by √3/2, centred at the origin (SPEC §2). Its global CVT minimum puts one site at each
+/// hexagon centre, with F* = n·5√3/8.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HexPattern {
+    cols: u32,
+    rows: u32,
+    offset: DVec2,
+}
+
+impl HexPattern {
+    /// The pattern of `rows` rows of `cols` hexagons.
+    ///
+    /// # Errors
+    /// [`DomainError::BadParameters`] if either count is zero or above 100,000.
+    pub fn new(cols: u32, rows: u32) -> Result<Self, DomainError> {
+        if cols == 0 || rows == 0 || cols > 100_000 || rows > 100_000 {
+            return Err(DomainError::BadParameters);
+        }
+        let half = SQRT3 * 0.5;
+        let min_x = -half;
+        let max_x = (cols as f64 - 1.0) * SQRT3 + half + if rows > 1 { half } else { 0.0 };
+        let min_y = -1.0;
+        let max_y = (rows as f64 - 1.0) * 1.5 + 1.0;
+        Ok(HexPattern {
+            cols,
+            rows,
+            offset: DVec2::new((min_x + max_x) * 0.5, (min_y + max_y) * 0.5),
+        })
+    }
+
+    /// Number of hexagons (the site count of the known optimum).
+    pub fn count(&self) -> usize {
+        self.cols as usize * self.rows as usize
+    }
+
+    /// Centre of the hexagon in column `col`, row `row` (lattice coordinates may lie outside
+    /// the pattern).
+    pub fn centre(&self, col: i64, row: i64) -> DVec2 {
+        let shift = if row & 1 == 1 { SQRT3 * 0.5 } else { 0.0 };
+        DVec2::new(col as f64 * SQRT3 + shift, row as f64 * 1.5) - self.offset
+    }
+
+    fn exists(&self, col: i64, row: i64) -> bool {
+        col >= 0 && row >= 0 && col < self.cols as i64 && row < self.rows as i64
+    }
+
+    fn area(&self) -> f64 {
+        self.count() as f64 * 1.5 * SQRT3
+    }
+
+    fn bounding_box(&self) -> Aabb {
+        let b = Aabb::new(
+            DVec2::new(-SQRT3 * 0.5, -1.0),
+            DVec2::new(
+                (self.cols as f64 - 1.0) * SQRT3
+                    + SQRT3 * 0.5
+                    + if self.rows > 1 { SQRT3 * 0.5 } else { 0.0 },
+                (self.rows as f64 - 1.0) * 1.5 + 1.0,
+            ),
+        );
+        b.translated(-self.offset)
+    }
+
+    /// Calls `f(col, row)` for every lattice hexagon whose bounding box meets `b`, row by row.
+    /// Returns false early if `f` does.
+    fn for_each_lattice_hex(&self, b: &Aabb, mut f: impl FnMut(i64, i64) -> bool) -> bool {
+        let b = b.translated(self.offset);
+        let r0 = libm::ceil((b.min.y - 1.0) / 1.5) as i64;
+        let r1 = libm::floor((b.max.y + 1.0) / 1.5) as i64;
+        for row in r0..=r1 {
+            let shift = if row & 1 == 1 { SQRT3 * 0.5 } else { 0.0 };
+            let c0 = libm::ceil((b.min.x - shift - SQRT3 * 0.5) / SQRT3) as i64;
+            let c1 = libm::floor((b.max.x - shift + SQRT3 * 0.5) / SQRT3) as i64;
+            for col in c0..=c1 {
+                if !f(col, row) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    fn contains(&self, p: DVec2) -> bool {
+        let tiny = Aabb::new(p, p);
+        let tol = 1e-13 * (1.0 + self.offset.length());
+        !self.for_each_lattice_hex(&tiny, |c, r| {
+            if !self.exists(c, r) {
+                return true;
+            }
+            let q = (p - self.centre(c, r)).abs();
+            let inside =
+                q.x <= SQRT3 * 0.5 + tol && 0.5 * q.x + SQRT3 * 0.5 * q.y <= SQRT3 * 0.5 + tol;
+            !inside
+        })
+    }
+
+    /// True if the box lies inside the pattern (conservative: false may still be inside).
+    pub(crate) fn box_inside(&self, b: &Aabb) -> bool {
+        self.for_each_lattice_hex(b, |c, r| self.exists(c, r))
+    }
+
+    /// Calls `f` with each pattern hexagon whose bounding box meets `b`, written relative to
+    /// `origin` into `scratch`, edges labelled boundary or internal.
+    pub(crate) fn for_each_piece<E>(
+        &self,
+        b: &Aabb,
+        origin: DVec2,
+        scratch: &mut Polygon,
+        overflow: E,
+        mut f: impl FnMut(&Polygon) -> Result<(), E>,
+    ) -> Result<(), E>
+    where
+        E: Copy,
+    {
+        let mut result = Ok(());
+        self.for_each_lattice_hex(b, |c, r| {
+            if !self.exists(c, r) {
+                return true;
+            }
+            let centre = self.centre(c, r) - origin;
+            // Vertices counter-clockwise from the lower-right one; edge k's neighbour hexagon.
+            let h = SQRT3 * 0.5;
+            let corners = [
+                (h, -0.5),
+                (h, 0.5),
+                (0.0, 1.0),
+                (-h, 0.5),
+                (-h, -0.5),
+                (0.0, -1.0),
+            ];
+            let odd = (r & 1) as i64;
+            // Neighbour across each edge: E, NE, NW, W, SW, SE in odd-r offset coordinates.
+            let neighbours = [
+                (c + 1, r),
+                (c + odd, r + 1),
+                (c + odd - 1, r + 1),
+                (c - 1, r),
+                (c + odd - 1, r - 1),
+                (c + odd, r - 1),
+            ];
+            scratch.clear();
+            for k in 0..6 {
+                let (nc, nr) = neighbours[k];
+                let label = if self.exists(nc, nr) {
+                    INTERNAL
+                } else {
+                    BOUNDARY
+                };
+                let v = centre + DVec2::new(corners[k].0, corners[k].1);
+                if scratch.push(v, label).is_err() {
+                    result = Err(overflow);
+                    return false;
+                }
+            }
+            match f(scratch) {
+                Ok(()) => true,
+                Err(e) => {
+                    result = Err(e);
+                    false
+                }
+            }
+        });
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn named_areas() {
+        assert_eq!(Domain::unit().area(), 1.0);
+        assert_eq!(Domain::sq2().area(), 16.0);
+        assert!((Domain::oct().area() - 8.0 * core::f64::consts::SQRT_2).abs() < 1e-12);
+        assert!((Domain::hex().area() - 6.0 * SQRT3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn hexpat_box_matches_spec() {
+        let h = HexPattern::new(20, 20).unwrap();
+        let b = h.bounding_box();
+        assert!((b.max.x - 17.754).abs() < 1e-3 && (b.min.x + 17.754).abs() < 1e-3);
+        assert!((b.max.y - 15.25).abs() < 1e-12 && (b.min.y + 15.25).abs() < 1e-12);
+        assert!(h.contains(h.centre(0, 0)));
+        assert!(h.contains(h.centre(19, 19)));
+        assert!(!h.contains(h.centre(20, 0)));
+        assert!(!h.contains(h.centre(-1, 3)));
+    }
+
+    #[test]
+    fn convex_rejects_reflex_and_normalises_orientation() {
+        let cw = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(0.0, 1.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(1.0, 0.0),
+        ];
+        let d = ConvexDomain::new(&cw).unwrap();
+        assert!(d.area > 0.0);
+        let dart = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(2.0, 0.0),
+            DVec2::new(1.0, 0.5),
+            DVec2::new(1.0, 2.0),
+        ];
+        assert!(matches!(
+            ConvexDomain::new(&dart),
+            Err(DomainError::SelfIntersection { .. })
+        ));
+    }
+}

@@ -1,0 +1,278 @@
+//! The CVT energy, its gradient and the residuals, in one pass over the cells.
+//!
+//! `F(X) = Σ_i ∫_{Ω_i} ρ|x − x_i|²`, `∂F/∂x_i = 2 m_i (x_i − c_i)` (SPEC §1). Every per-cell
+//! quantity is stored by site index, and every sum runs in site-index order, so the bits of the
+//! result do not depend on the order in which cells were computed (the std adapter computes
+//! them on several threads).
+
+use glam::DVec2;
+
+use crate::cell::{is_site_label, Cell, CellBuilder};
+use crate::density::Density;
+use crate::domain::Domain;
+use crate::error::Error;
+use crate::geometry::coordinate_ok;
+use crate::grid::SiteGrid;
+use crate::quadrature::QuadratureRule;
+use crate::workspace::Workspace;
+
+/// Figures of one evaluation (SPEC §5).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// Number of sites.
+    pub n: usize,
+    /// The CVT energy F.
+    pub energy: f64,
+    /// Σ m_i (= |Ω| for ρ ≡ 1).
+    pub mass: f64,
+    /// Area |Ω|.
+    pub area: f64,
+    /// Scale-free residual ε = √(Σ m_i|x_i − c_i|² / Σ m_i) / √(|Ω|/n).
+    pub eps: f64,
+    /// ‖∇F‖.
+    pub grad_norm: f64,
+    /// Lu's ‖∇F‖ / ‖X‖.
+    pub grad_rel: f64,
+    /// Sites whose cell touches the domain boundary.
+    pub boundary_sites: usize,
+    /// Interior sites (cell off the boundary) whose valence is not 6.
+    pub interior_irregular: usize,
+}
+
+impl Evaluation {
+    /// R = F / (0.160375·A²/n): the energy relative to the hexagonal limit (for ρ ≡ 1).
+    pub fn ratio(&self) -> f64 {
+        hexagonal_ratio(self.energy, self.area, self.n)
+    }
+}
+
+/// Twice the normalised second moment of the regular hexagon, 2G = 5/(18√3) (SPEC §1).
+pub const TWO_G: f64 = 0.160_375_360_750_476_4;
+
+/// R = F / (2G·A²/n).
+pub fn hexagonal_ratio(energy: f64, area: f64, n: usize) -> f64 {
+    energy / (TWO_G * area * area / n as f64)
+}
+
+/// Checks that `sites` holds finite, in-range x, y pairs inside `domain`.
+///
+/// # Errors
+/// [`Error::OddCoordinateCount`], [`Error::NoSites`], [`Error::NonFiniteSite`],
+/// [`Error::SiteOutsideDomain`].
+pub fn validate_sites(domain: &Domain<'_>, sites: &[f64]) -> Result<usize, Error> {
+    if sites.len() % 2 != 0 {
+        return Err(Error::OddCoordinateCount);
+    }
+    let n = sites.len() / 2;
+    if n == 0 {
+        return Err(Error::NoSites);
+    }
+    for i in 0..n {
+        let (x, y) = (sites[2 * i], sites[2 * i + 1]);
+        if !coordinate_ok(x) || !coordinate_ok(y) {
+            return Err(Error::NonFiniteSite { index: i });
+        }
+        if !domain.contains(DVec2::new(x, y)) {
+            return Err(Error::SiteOutsideDomain { index: i });
+        }
+    }
+    Ok(n)
+}
+
+/// Energy, gradient (into `grad`, `2n` values) and residuals of `sites` (x, y pairs).
+///
+/// Per-cell results (masses, moments, neighbours, boundary flags) stay in `ws` for the layers
+/// above.
+///
+/// # Errors
+/// Invalid sites (see [`validate_sites`]), [`Error::DuplicateSites`], a workspace or `grad`
+/// too small ([`Error::TooManySites`], [`Error::BufferTooSmall`]), [`Error::CellTooComplex`],
+/// [`Error::NeighbourPoolFull`], [`Error::BadDensity`]. On error `sites` is untouched and
+/// `grad` and `ws` hold no meaningful values.
+///
+/// # Examples
+/// ```
+/// use gersho_core::{evaluate, Domain, QuadratureRule, Uniform, Workspace};
+/// let sites = [0.25, 0.25, 0.75, 0.25, 0.25, 0.75, 0.75, 0.75];
+/// let (mut f, mut u) = (vec![0.0; Workspace::f64_len(4)], vec![0; Workspace::u32_len(4)]);
+/// let mut ws = Workspace::new(&mut f, &mut u);
+/// let mut grad = [0.0; 8];
+/// let e = evaluate(&Domain::unit(), &Uniform, &QuadratureRule::default(), &sites, &mut ws, &mut grad)?;
+/// assert!((e.energy - 1.0 / 24.0).abs() < 1e-15); // four squares of side 1/2: 4 · s⁴/6
+/// assert!(e.eps < 1e-15);
+/// # Ok::<(), gersho_core::Error>(())
+/// ```
+pub fn evaluate<D: Density>(
+    domain: &Domain<'_>,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+) -> Result<Evaluation, Error> {
+    evaluate_with(domain, density, rule, sites, ws, grad, |_| {})
+}
+
+/// [`evaluate`], calling `visit` with every cell as it is computed (for pictures and meshes).
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn evaluate_with<D: Density>(
+    domain: &Domain<'_>,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+    mut visit: impl FnMut(&Cell<'_>),
+) -> Result<Evaluation, Error> {
+    let n = validate_sites(domain, sites)?;
+    if n > ws.capacity() || n > crate::clip::MAX_SITE_LABEL as usize {
+        return Err(Error::TooManySites {
+            n,
+            capacity: ws.capacity(),
+        });
+    }
+    if grad.len() < 2 * n {
+        return Err(Error::BufferTooSmall {
+            needed: 2 * n,
+            got: grad.len(),
+        });
+    }
+    ws.n = 0;
+    let layout = ws.layout();
+    let (f, u) = (&mut *ws.f, &mut *ws.u);
+    let (positions, rest) = f[layout.positions().0..].split_at_mut(layout.positions().1);
+    let (mass, rest) = rest.split_at_mut(layout.mass().1 - layout.mass().0);
+    let (first, rest) = rest.split_at_mut(layout.first().1 - layout.first().0);
+    let (cell_energy, spoke) = rest.split_at_mut(layout.energy().1 - layout.energy().0);
+    let (buckets, rest) = u.split_at_mut(layout.buckets().1);
+    let (order, rest) = rest.split_at_mut(layout.order().1 - layout.order().0);
+    let (slot_of_site, rest) = rest.split_at_mut(layout.slot_of_site().1 - layout.slot_of_site().0);
+    let (flags, rest) = rest.split_at_mut(layout.flags().1 - layout.flags().0);
+    let (nbr_start, rest) =
+        rest.split_at_mut(layout.neighbour_start().1 - layout.neighbour_start().0);
+    let pool = &mut rest[..layout.neighbour_pool().1 - layout.neighbour_pool().0];
+
+    let grid = SiteGrid::build(
+        domain.bounding_box(),
+        domain.period(),
+        sites,
+        buckets,
+        order,
+        positions,
+    );
+    let mut builder = CellBuilder::new(*domain, &grid);
+    let mut used = 0usize;
+    for slot in 0..n {
+        let cell = builder.build(slot, density, rule)?;
+        let i = cell.site;
+        let m = cell.moments;
+        mass[i] = m.mass;
+        first[2 * i] = m.first.x;
+        first[2 * i + 1] = m.first.y;
+        cell_energy[i] = m.second;
+        grad[2 * i] = -2.0 * m.first.x;
+        grad[2 * i + 1] = -2.0 * m.first.y;
+        flags[i] = cell.touches_boundary as u32;
+        slot_of_site[i] = slot as u32;
+        nbr_start[slot] = used as u32;
+        let (neighbours_end, mean_spoke) = record_neighbours(&cell, pool, used)?;
+        used = neighbours_end;
+        spoke[i] = mean_spoke;
+        visit(&cell);
+    }
+    nbr_start[n] = used as u32;
+
+    let mut e = Evaluation {
+        n,
+        area: domain.area(),
+        ..Evaluation::default()
+    };
+    let mut residual = 0.0;
+    let mut g2 = 0.0;
+    let mut x2 = 0.0;
+    for i in 0..n {
+        e.energy += cell_energy[i];
+        e.mass += mass[i];
+        let fm = DVec2::new(first[2 * i], first[2 * i + 1]);
+        if mass[i] > 0.0 {
+            residual += fm.length_squared() / mass[i];
+        }
+        g2 += grad[2 * i] * grad[2 * i] + grad[2 * i + 1] * grad[2 * i + 1];
+        x2 += sites[2 * i] * sites[2 * i] + sites[2 * i + 1] * sites[2 * i + 1];
+        if flags[i] != 0 {
+            e.boundary_sites += 1;
+        } else {
+            let slot = slot_of_site[i] as usize;
+            if nbr_start[slot + 1] - nbr_start[slot] != 6 {
+                e.interior_irregular += 1;
+            }
+        }
+    }
+    e.eps = if e.mass > 0.0 {
+        libm::sqrt(residual / e.mass) / libm::sqrt(e.area / n as f64)
+    } else {
+        0.0
+    };
+    e.grad_norm = libm::sqrt(g2);
+    e.grad_rel = if x2 > 0.0 {
+        e.grad_norm / libm::sqrt(x2)
+    } else {
+        e.grad_norm
+    };
+    ws.n = n;
+    Ok(e)
+}
+
+/// Appends the distinct site neighbours of `cell` to `pool` from `start`; returns the new end
+/// and the mean distance from the site to the cell's vertices.
+///
+/// Edges shorter than `1e-10` of the cell's radius are rounding debris of a (near-)degenerate
+/// vertex and do not make a neighbour; seam vertices of non-convex pieces are not cell vertices.
+fn record_neighbours(
+    cell: &Cell<'_>,
+    pool: &mut [u32],
+    start: usize,
+) -> Result<(usize, f64), Error> {
+    let mut end = start;
+    let mut r2 = 0.0f64;
+    cell.for_each_edge(|a, _, _| r2 = r2.max(a.length_squared()));
+    let min_len2 = 1e-20 * r2;
+    let mut spoke_sum = 0.0;
+    let mut spokes = 0usize;
+    let mut overflow = false;
+    for k in 0..cell.fragment_count() {
+        let (v, l) = cell.fragment(k);
+        let len = v.len();
+        for e in 0..len {
+            let prev = l[(e + len - 1) % len];
+            if l[e] != crate::clip::INTERNAL && prev != crate::clip::INTERNAL {
+                spoke_sum += v[e].length();
+                spokes += 1;
+            }
+            let label = l[e];
+            if !is_site_label(label) || (v[(e + 1) % len] - v[e]).length_squared() <= min_len2 {
+                continue;
+            }
+            if pool[start..end].contains(&label) {
+                continue;
+            }
+            if end == pool.len() {
+                overflow = true;
+                break;
+            }
+            pool[end] = label;
+            end += 1;
+        }
+    }
+    if overflow {
+        return Err(Error::NeighbourPoolFull { site: cell.site });
+    }
+    let mean = if spokes > 0 {
+        spoke_sum / spokes as f64
+    } else {
+        0.0
+    };
+    Ok((end, mean))
+}

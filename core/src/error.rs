@@ -1,0 +1,189 @@
+//! Typed errors: one small `Copy` enum per concern, with `From` conversions into [`Error`].
+
+use core::fmt;
+
+/// Why a polygon (or a named domain's parameters) was rejected as a domain.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DomainError {
+    /// A ring has fewer than three vertices.
+    TooFewVertices {
+        /// Index of the ring (0 is the outer ring).
+        ring: usize,
+    },
+    /// A vertex coordinate is NaN or infinite, or outside the accepted coordinate range.
+    NonFiniteVertex {
+        /// Index of the vertex in the caller's vertex list.
+        index: usize,
+    },
+    /// Two consecutive vertices of a ring are equal.
+    DuplicateVertex {
+        /// Index of the second of the two equal vertices.
+        index: usize,
+    },
+    /// A ring (or the whole domain) encloses no area.
+    ZeroArea,
+    /// Two edges cross or touch where they are not neighbours in their ring.
+    SelfIntersection {
+        /// Index of the first vertex of one offending edge.
+        edge_a: usize,
+        /// Index of the first vertex of the other offending edge.
+        edge_b: usize,
+    },
+    /// A hole is not strictly inside the outer ring (or lies inside another hole).
+    HoleOutsideOuter {
+        /// Index of the ring (1 is the first hole).
+        ring: usize,
+    },
+    /// A named domain's parameters are invalid (zero or negative size, unknown name).
+    BadParameters,
+    /// The polygon needs more storage than the caller's buffers hold.
+    BufferTooSmall {
+        /// Elements needed.
+        needed: usize,
+        /// Elements provided.
+        got: usize,
+    },
+}
+
+impl fmt::Display for DomainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::TooFewVertices { ring } => write!(f, "ring {ring} has fewer than 3 vertices"),
+            Self::NonFiniteVertex { index } => {
+                write!(
+                    f,
+                    "vertex {index} is not finite or is out of the accepted range"
+                )
+            }
+            Self::DuplicateVertex { index } => {
+                write!(f, "vertex {index} repeats the vertex before it")
+            }
+            Self::ZeroArea => write!(f, "the domain has zero area"),
+            Self::SelfIntersection { edge_a, edge_b } => {
+                write!(
+                    f,
+                    "edges starting at vertices {edge_a} and {edge_b} intersect"
+                )
+            }
+            Self::HoleOutsideOuter { ring } => {
+                write!(f, "hole {ring} is not strictly inside the outer ring")
+            }
+            Self::BadParameters => write!(f, "invalid domain parameters"),
+            Self::BufferTooSmall { needed, got } => {
+                write!(f, "domain buffer too small: needed {needed}, got {got}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for DomainError {}
+
+/// Errors of the cell, energy and gradient evaluation.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Error {
+    /// A caller buffer is shorter than the problem needs.
+    BufferTooSmall {
+        /// Elements needed.
+        needed: usize,
+        /// Elements provided.
+        got: usize,
+    },
+    /// No sites were given.
+    NoSites,
+    /// The number of sites exceeds what the workspace was sized for, or what u32 indices hold.
+    TooManySites {
+        /// Sites given.
+        n: usize,
+        /// Sites the workspace holds.
+        capacity: usize,
+    },
+    /// The sites slice has odd length (it holds x, y pairs).
+    OddCoordinateCount,
+    /// A site has a NaN or infinite coordinate, or one beyond the accepted range.
+    NonFiniteSite {
+        /// Index of the site.
+        index: usize,
+    },
+    /// A site lies outside the domain.
+    SiteOutsideDomain {
+        /// Index of the site.
+        index: usize,
+    },
+    /// Two sites have identical coordinates.
+    DuplicateSites {
+        /// Index of one site.
+        a: usize,
+        /// Index of the other site.
+        b: usize,
+    },
+    /// A cell needed more polygon vertices than the per-cell scratch holds.
+    CellTooComplex {
+        /// Index of the site whose cell overflowed.
+        site: usize,
+    },
+    /// The neighbour-list pool of the workspace overflowed.
+    NeighbourPoolFull {
+        /// Index of the site being recorded.
+        site: usize,
+    },
+    /// The density returned a negative, NaN or infinite value.
+    BadDensity {
+        /// Index of the site whose cell was being integrated.
+        site: usize,
+    },
+    /// The domain is invalid.
+    InvalidDomain(DomainError),
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::BufferTooSmall { needed, got } => {
+                write!(f, "buffer too small: needed {needed}, got {got}")
+            }
+            Self::NoSites => write!(f, "no sites given"),
+            Self::TooManySites { n, capacity } => {
+                write!(f, "{n} sites exceed the capacity of {capacity}")
+            }
+            Self::OddCoordinateCount => write!(f, "the coordinate slice has odd length"),
+            Self::NonFiniteSite { index } => {
+                write!(
+                    f,
+                    "site {index} is not finite or is out of the accepted range"
+                )
+            }
+            Self::SiteOutsideDomain { index } => write!(f, "site {index} lies outside the domain"),
+            Self::DuplicateSites { a, b } => write!(f, "sites {a} and {b} coincide"),
+            Self::CellTooComplex { site } => {
+                write!(f, "the cell of site {site} has too many vertices")
+            }
+            Self::NeighbourPoolFull { site } => {
+                write!(f, "neighbour pool full while recording site {site}")
+            }
+            Self::BadDensity { site } => {
+                write!(
+                    f,
+                    "the density is negative or not finite in the cell of site {site}"
+                )
+            }
+            Self::InvalidDomain(e) => write!(f, "invalid domain: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for Error {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::InvalidDomain(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<DomainError> for Error {
+    fn from(e: DomainError) -> Self {
+        Self::InvalidDomain(e)
+    }
+}

@@ -1,0 +1,220 @@
+//! Plain geometry: the coordinate contract, boxes, and exact polygon moments.
+
+use glam::DVec2;
+
+/// Largest accepted magnitude of any coordinate (sites and domain vertices).
+///
+/// Why a bound: cells are computed in site-relative coordinates, where a difference of two
+/// coordinates of magnitude `M` carries an absolute rounding error of about `M·2⁻⁵³`. Keeping
+/// `M ≤ 1e12` keeps squared distances (≤ 1e25) far from overflow and keeps the snapping
+/// tolerance of the clipper ([`crate::clip`]) meaningful. Scale your problem into this range.
+pub const MAX_COORDINATE: f64 = 1e12;
+
+/// True if `v` is finite and within [`MAX_COORDINATE`].
+#[inline]
+pub fn coordinate_ok(v: f64) -> bool {
+    v.is_finite() && libm::fabs(v) <= MAX_COORDINATE
+}
+
+/// 2D cross product `a.x·b.y − a.y·b.x`.
+#[inline(always)]
+pub fn cross(a: DVec2, b: DVec2) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+/// An axis-aligned bounding box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower-left corner.
+    pub min: DVec2,
+    /// Upper-right corner.
+    pub max: DVec2,
+}
+
+impl Aabb {
+    /// The empty box (contains nothing; grows with [`Aabb::include`]).
+    pub const EMPTY: Aabb = Aabb {
+        min: DVec2::new(f64::INFINITY, f64::INFINITY),
+        max: DVec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+    };
+
+    /// The box spanned by two corners.
+    pub const fn new(min: DVec2, max: DVec2) -> Self {
+        Aabb { min, max }
+    }
+
+    /// Grows the box to contain `p`.
+    #[inline]
+    pub fn include(&mut self, p: DVec2) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+
+    /// Width and height.
+    #[inline]
+    pub fn size(&self) -> DVec2 {
+        self.max - self.min
+    }
+
+    /// True if the two boxes overlap (closed boxes).
+    #[inline]
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        self.min.x <= o.max.x
+            && o.min.x <= self.max.x
+            && self.min.y <= o.max.y
+            && o.min.y <= self.max.y
+    }
+
+    /// The box moved by `d`.
+    #[inline]
+    pub fn translated(&self, d: DVec2) -> Aabb {
+        Aabb::new(self.min + d, self.max + d)
+    }
+}
+
+/// Mass, first and second moment of a region under a density, about a reference point.
+///
+/// `first` is `∫ρ(x)(x − p)dx` and `second` is `∫ρ(x)|x − p|²dx`, where `p` is the reference
+/// point (the site, for cells): so the cell's CVT energy is `second` and its centroid is
+/// `p + first / mass`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moments {
+    /// `∫ρ`.
+    pub mass: f64,
+    /// `∫ρ(x)(x − p)`.
+    pub first: DVec2,
+    /// `∫ρ(x)|x − p|²`.
+    pub second: f64,
+}
+
+impl Moments {
+    /// Adds another region's moments (same reference point).
+    #[inline]
+    pub fn add(&mut self, o: &Moments) {
+        self.mass += o.mass;
+        self.first += o.first;
+        self.second += o.second;
+    }
+}
+
+/// Exact moments of a simple polygon under unit density, about the origin of its coordinates.
+///
+/// Green's theorem edge by edge: for an edge `p → q` with `c = p × q`,
+/// `area += c/2`, `first += c(p + q)/6`, `second += c(|p|² + p·q + |q|²)/12`.
+/// Counter-clockwise polygons give positive values.
+#[inline]
+pub fn polygon_moments_exact(vertices: impl Iterator<Item = DVec2> + Clone) -> Moments {
+    let mut it = vertices.clone();
+    let first_vertex = match it.next() {
+        Some(v) => v,
+        None => return Moments::default(),
+    };
+    let mut a2 = 0.0;
+    let mut f6 = DVec2::ZERO;
+    let mut s12 = 0.0;
+    let mut p = first_vertex;
+    for q in it.chain(core::iter::once(first_vertex)) {
+        let c = cross(p, q);
+        a2 += c;
+        f6 += (p + q) * c;
+        s12 += c * (p.dot(p) + p.dot(q) + q.dot(q));
+        p = q;
+    }
+    Moments {
+        mass: a2 * 0.5,
+        first: f6 / 6.0,
+        second: s12 / 12.0,
+    }
+}
+
+/// Signed area of a polygon (positive when counter-clockwise).
+pub fn signed_area(vertices: &[DVec2]) -> f64 {
+    let n = vertices.len();
+    let mut a2 = 0.0;
+    for k in 0..n {
+        a2 += cross(vertices[k], vertices[(k + 1) % n]);
+    }
+    a2 * 0.5
+}
+
+/// True if the closed segments `a–b` and `c–d` intersect (touching counts).
+pub fn segments_intersect(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
+    let d1 = orient(c, d, a);
+    let d2 = orient(c, d, b);
+    let d3 = orient(a, b, c);
+    let d4 = orient(a, b, d);
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    (d1 == 0.0 && on_segment(c, d, a))
+        || (d2 == 0.0 && on_segment(c, d, b))
+        || (d3 == 0.0 && on_segment(a, b, c))
+        || (d4 == 0.0 && on_segment(a, b, d))
+}
+
+/// Orientation of `c` relative to the directed line `a → b` (positive: left).
+#[inline]
+pub fn orient(a: DVec2, b: DVec2, c: DVec2) -> f64 {
+    cross(b - a, c - a)
+}
+
+fn on_segment(a: DVec2, b: DVec2, p: DVec2) -> bool {
+    p.x >= a.x.min(b.x) && p.x <= a.x.max(b.x) && p.y >= a.y.min(b.y) && p.y <= a.y.max(b.y)
+}
+
+/// Winding-number point-in-ring test; points exactly on an edge count as inside.
+pub fn point_in_ring(ring: &[DVec2], p: DVec2) -> bool {
+    let n = ring.len();
+    let mut winding = 0i32;
+    for k in 0..n {
+        let a = ring[k];
+        let b = ring[(k + 1) % n];
+        let o = orient(a, b, p);
+        if o == 0.0 && on_segment(a, b, p) {
+            return true;
+        }
+        if a.y <= p.y {
+            if b.y > p.y && o > 0.0 {
+                winding += 1;
+            }
+        } else if b.y <= p.y && o < 0.0 {
+            winding -= 1;
+        }
+    }
+    winding != 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_square_moments() {
+        let sq = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(0.0, 1.0),
+        ];
+        let m = polygon_moments_exact(sq.iter().copied());
+        assert_eq!(m.mass, 1.0);
+        assert_eq!(m.first, DVec2::new(0.5, 0.5));
+        assert!((m.second - 2.0 / 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn point_in_ring_edges_and_outside() {
+        let sq = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(0.0, 1.0),
+        ];
+        assert!(point_in_ring(&sq, DVec2::new(0.5, 0.5)));
+        assert!(point_in_ring(&sq, DVec2::new(1.0, 0.5)));
+        assert!(point_in_ring(&sq, DVec2::new(0.0, 0.0)));
+        assert!(!point_in_ring(&sq, DVec2::new(1.5, 0.5)));
+    }
+}

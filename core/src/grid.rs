@@ -1,0 +1,190 @@
+//! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers.
+//!
+//! Sites are counting-sorted into buckets (about two per bucket, SPEC §6); the sorted order is
+//! the order cells are computed in, so consecutive cells touch the same memory. Candidate
+//! buckets around a site are visited nearest-first through a small table of offsets sorted by
+//! a lower bound of their distance, so the cell shrinks quickly and the security-radius test
+//! ([`crate::cell`]) stops the search after a few buckets.
+
+use glam::DVec2;
+
+use crate::geometry::Aabb;
+
+/// Half-width of the precomputed offset table (offsets with `|dx|, |dy| ≤ TABLE_RADIUS`).
+const TABLE_RADIUS: i32 = 3;
+const TABLE_LEN: usize = ((2 * TABLE_RADIUS + 1) * (2 * TABLE_RADIUS + 1)) as usize;
+
+/// Buckets the grid uses for `n` sites (at most; a `const fn` so buffers can be sized statically).
+pub const fn bucket_capacity(n: usize) -> usize {
+    n / 2 + 1
+}
+
+/// One entry of the nearest-first bucket offset table.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Offset {
+    pub dx: i32,
+    pub dy: i32,
+    /// A lower bound of the squared distance from any point of the centre bucket to this bucket.
+    pub bound2: f64,
+}
+
+/// Sites sorted into a uniform grid of buckets.
+#[derive(Debug)]
+pub struct SiteGrid<'a> {
+    pub(crate) origin: DVec2,
+    pub(crate) cell: DVec2,
+    inv_cell: DVec2,
+    pub(crate) dims: (i32, i32),
+    pub(crate) period: Option<DVec2>,
+    bucket_start: &'a [u32],
+    order: &'a [u32],
+    positions: &'a [f64],
+    pub(crate) offsets: [Offset; TABLE_LEN],
+}
+
+impl<'a> SiteGrid<'a> {
+    /// Sorts `sites` (x, y pairs, already validated) into buckets over `bbox`.
+    ///
+    /// `bucket_start` needs `bucket_capacity(n) + 1` entries, `order` `n`, `positions` `2n`
+    /// (the caller checks the lengths).
+    pub(crate) fn build(
+        bbox: Aabb,
+        period: Option<DVec2>,
+        sites: &[f64],
+        bucket_start: &'a mut [u32],
+        order: &'a mut [u32],
+        positions: &'a mut [f64],
+    ) -> SiteGrid<'a> {
+        let n = sites.len() / 2;
+        let size = bbox.size();
+        let target = (n / 2).max(1);
+        let aspect = if size.y > 0.0 { size.x / size.y } else { 1.0 };
+        let mut gx = libm::round(libm::sqrt(target as f64 * aspect)) as i64;
+        gx = gx.clamp(1, target as i64);
+        let gy = (target as i64 / gx).max(1);
+        let (gx, gy) = (gx as i32, gy as i32);
+        let cell = DVec2::new(size.x / gx as f64, size.y / gy as f64);
+        let inv_cell = DVec2::new(1.0 / cell.x, 1.0 / cell.y);
+        let nb = (gx * gy) as usize;
+        let bucket_start = &mut bucket_start[..nb + 1];
+        bucket_start.fill(0);
+        let bucket_of = |x: f64, y: f64| -> usize {
+            let bx = (((x - bbox.min.x) * inv_cell.x) as i32).clamp(0, gx - 1);
+            let by = (((y - bbox.min.y) * inv_cell.y) as i32).clamp(0, gy - 1);
+            (by * gx + bx) as usize
+        };
+        for i in 0..n {
+            bucket_start[bucket_of(sites[2 * i], sites[2 * i + 1]) + 1] += 1;
+        }
+        for b in 0..nb {
+            bucket_start[b + 1] += bucket_start[b];
+        }
+        let order = &mut order[..n];
+        let positions = &mut positions[..2 * n];
+        for i in 0..n {
+            let b = bucket_of(sites[2 * i], sites[2 * i + 1]);
+            let slot = bucket_start[b] as usize;
+            bucket_start[b] += 1;
+            order[slot] = i as u32;
+            positions[2 * slot] = sites[2 * i];
+            positions[2 * slot + 1] = sites[2 * i + 1];
+        }
+        for b in (1..=nb).rev() {
+            bucket_start[b] = bucket_start[b - 1];
+        }
+        bucket_start[0] = 0;
+
+        let mut offsets = [Offset {
+            dx: 0,
+            dy: 0,
+            bound2: 0.0,
+        }; TABLE_LEN];
+        let mut k = 0;
+        for dy in -TABLE_RADIUS..=TABLE_RADIUS {
+            for dx in -TABLE_RADIUS..=TABLE_RADIUS {
+                let ex = (dx.abs() - 1).max(0) as f64 * cell.x;
+                let ey = (dy.abs() - 1).max(0) as f64 * cell.y;
+                offsets[k] = Offset {
+                    dx,
+                    dy,
+                    bound2: ex * ex + ey * ey,
+                };
+                k += 1;
+            }
+        }
+        // Insertion sort: stable, so ties keep row-major order and the table is deterministic.
+        for i in 1..TABLE_LEN {
+            let mut j = i;
+            while j > 0 && offsets[j - 1].bound2 > offsets[j].bound2 {
+                offsets.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        SiteGrid {
+            origin: bbox.min,
+            cell,
+            inv_cell,
+            dims: (gx, gy),
+            period,
+            bucket_start,
+            order,
+            positions,
+            offsets,
+        }
+    }
+
+    /// Half-width of the nearest-first offset table.
+    pub(crate) fn table_radius(&self) -> i32 {
+        TABLE_RADIUS
+    }
+
+    /// Number of sites.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    /// True if there are no sites.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.order.is_empty()
+    }
+
+    /// Site index stored in `slot` (slots are the sites in bucket order).
+    #[inline]
+    pub fn site_of_slot(&self, slot: usize) -> usize {
+        self.order[slot] as usize
+    }
+
+    /// Position of the site in `slot`.
+    #[inline]
+    pub fn position(&self, slot: usize) -> DVec2 {
+        DVec2::new(self.positions[2 * slot], self.positions[2 * slot + 1])
+    }
+
+    /// Bucket coordinates of a point (clamped into the grid).
+    #[inline]
+    pub(crate) fn bucket_coords(&self, p: DVec2) -> (i32, i32) {
+        let bx = (((p.x - self.origin.x) * self.inv_cell.x) as i32).clamp(0, self.dims.0 - 1);
+        let by = (((p.y - self.origin.y) * self.inv_cell.y) as i32).clamp(0, self.dims.1 - 1);
+        (bx, by)
+    }
+
+    /// The slots of bucket `(bx, by)` (which must be inside the grid).
+    #[inline]
+    pub(crate) fn bucket_slots(&self, bx: i32, by: i32) -> core::ops::Range<usize> {
+        let b = (by * self.dims.0 + bx) as usize;
+        self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize
+    }
+
+    /// Squared distance from `p` to the (unwrapped) bucket `(bx, by)`, which may lie outside
+    /// the grid.
+    #[inline]
+    pub(crate) fn distance2_to_bucket(&self, p: DVec2, bx: i32, by: i32) -> f64 {
+        let lo = self.origin + DVec2::new(bx as f64 * self.cell.x, by as f64 * self.cell.y);
+        let hi = lo + self.cell;
+        let dx = (lo.x - p.x).max(p.x - hi.x).max(0.0);
+        let dy = (lo.y - p.y).max(p.y - hi.y).max(0.0);
+        dx * dx + dy * dy
+    }
+}

@@ -1,0 +1,57 @@
+//! # gersho-core
+//!
+//! Centroidal Voronoi tessellations without `std` and without allocation: restricted Voronoi
+//! cells by certified half-plane clipping, exact moments for ρ ≡ 1 and fixed-step quadrature
+//! for any density, and the CVT energy `F(X) = Σ_i ∫_{Ω_i} ρ|x − x_i|²` with its gradient
+//! `2 m_i (x_i − c_i)`.
+//!
+//! The data flows one way through the modules:
+//! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
+//! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
+//! [`energy`] (energy, gradient, residuals), all in caller storage ([`workspace`]).
+//!
+//! Every buffer comes from the caller, every random number from the caller's RNG
+//! ([`sampling`]); the same input gives the same bits on every machine (f64, `libm`, sums in
+//! site-index order).
+//!
+//! ```
+//! use gersho_core::{evaluate, Domain, QuadratureRule, Rho1, Workspace};
+//! let sites = [0.1, 0.2, -0.5, 0.4, 0.3, -0.6];
+//! let mut f = [0.0; Workspace::f64_len(3)];
+//! let mut u = [0u32; Workspace::u32_len(3)];
+//! let mut ws = Workspace::new(&mut f, &mut u);
+//! let mut grad = [0.0; 6];
+//! let e = evaluate(&Domain::sq1(), &Rho1, &QuadratureRule::default(), &sites, &mut ws, &mut grad)?;
+//! assert!(e.energy > 0.0 && ws.neighbours(0).len() == 2);
+//! # Ok::<(), gersho_core::Error>(())
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod cell;
+pub mod clip;
+pub mod density;
+pub mod domain;
+pub mod energy;
+pub mod error;
+pub mod geometry;
+pub mod grid;
+pub mod quadrature;
+pub mod sampling;
+pub mod workspace;
+
+pub use cell::{Cell, CellBuilder};
+pub use density::{Density, Rho1, Rho2, Uniform};
+pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
+pub use energy::{evaluate, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G};
+pub use error::{DomainError, Error};
+pub use geometry::{Aabb, Moments};
+pub use quadrature::QuadratureRule;
+pub use workspace::Workspace;
+
+/// Re-exported so callers use the same vector type.
+pub use glam::DVec2;

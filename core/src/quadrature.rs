@@ -1,0 +1,285 @@
+//! Fixed-step quadrature of a density's moments over a cell.
+//!
+//! A cell (convex polygon) is split into a triangle fan from its first vertex; each triangle is
+//! integrated with a *collapsed Gauss–Legendre* rule: the square `[0,1]²` is mapped onto the
+//! triangle by `(u, v) ↦ (u, (1 − u)v)` (Duffy), with `q` Gauss–Legendre points in each
+//! direction and the Jacobian `(1 − u)` folded into the weights. It is exact for polynomials
+//! of total degree `2q − 2` in x, y; optionally every triangle is first split into `4^s`
+//! congruent sub-triangles. Nodes and weights are computed once, deterministically (Newton
+//! iteration on the Legendre recurrence with `libm`), when the rule is made.
+//!
+//! Error: for a smooth ρ the error on a triangle of diameter `h` is `O(h^{2q})` times the
+//! `2q − 1`-st derivatives of `ρ·|x − x_i|²`. The default rule (`q = 6`, no subdivision) meets
+//! the foundation target: energy and mass of 444 random sites in `sq2` under ρ1 within 1e-8
+//! relative of a high-order reference (tested in `tests/`).
+
+use glam::DVec2;
+
+use crate::density::Density;
+use crate::geometry::{cross, Moments};
+
+/// Most points a rule may have on the reference triangle.
+pub const MAX_RULE_POINTS: usize = 1024;
+
+/// Largest Gauss–Legendre order per direction.
+pub const MAX_ORDER: usize = 16;
+
+/// A point of a rule: barycentric-like coordinates `(l1, l2)` on the reference triangle and a
+/// weight (the weights sum to 1, i.e. they are fractions of the triangle's area).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RulePoint {
+    /// Coordinate along the first edge.
+    pub l1: f64,
+    /// Coordinate along the second edge.
+    pub l2: f64,
+    /// Weight (fraction of the area).
+    pub w: f64,
+}
+
+/// A fixed triangle quadrature rule.
+#[derive(Clone, Debug)]
+pub struct QuadratureRule {
+    points: heapless::Vec<RulePoint, MAX_RULE_POINTS>,
+    order: usize,
+    subdivision: u32,
+}
+
+/// The requested rule has more than [`MAX_RULE_POINTS`] points or an order outside `1..=16`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RuleTooLarge;
+
+impl core::fmt::Display for RuleTooLarge {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "quadrature rule too large (order 1..=16, at most {MAX_RULE_POINTS} points)"
+        )
+    }
+}
+
+impl core::error::Error for RuleTooLarge {}
+
+impl Default for QuadratureRule {
+    fn default() -> Self {
+        Self::new(6, 0).unwrap_or_else(|_| unreachable!("the default rule fits"))
+    }
+}
+
+impl QuadratureRule {
+    /// Collapsed Gauss–Legendre of `order` points per direction on each of `4^subdivision`
+    /// sub-triangles.
+    ///
+    /// # Errors
+    /// [`RuleTooLarge`] if `order` is 0 or above [`MAX_ORDER`] or the rule would exceed
+    /// [`MAX_RULE_POINTS`] points.
+    pub fn new(order: usize, subdivision: u32) -> Result<Self, RuleTooLarge> {
+        if order == 0 || order > MAX_ORDER || subdivision > 4 {
+            return Err(RuleTooLarge);
+        }
+        let pieces = 1usize << (2 * subdivision);
+        if order * order * pieces > MAX_RULE_POINTS {
+            return Err(RuleTooLarge);
+        }
+        let mut nodes = [0.0; MAX_ORDER];
+        let mut weights = [0.0; MAX_ORDER];
+        gauss_legendre_unit(order, &mut nodes, &mut weights);
+        let mut base: heapless::Vec<RulePoint, { MAX_ORDER * MAX_ORDER }> = heapless::Vec::new();
+        for i in 0..order {
+            for j in 0..order {
+                let u = nodes[i];
+                let v = nodes[j];
+                let w = 2.0 * weights[i] * weights[j] * (1.0 - u);
+                base.push(RulePoint {
+                    l1: u,
+                    l2: (1.0 - u) * v,
+                    w,
+                })
+                .map_err(|_| RuleTooLarge)?;
+            }
+        }
+        let mut points = heapless::Vec::new();
+        // Sub-triangles of the reference triangle (0,0), (1,0), (0,1): a regular split into
+        // k² pieces with k = 2^s, upright and inverted.
+        let k = 1usize << subdivision;
+        let step = 1.0 / k as f64;
+        let scale = 1.0 / (k * k) as f64;
+        for a in 0..k {
+            for b in 0..(k - a) {
+                let o = DVec2::new(a as f64 * step, b as f64 * step);
+                let tris: [(DVec2, DVec2, DVec2); 2] = [
+                    (o, o + DVec2::new(step, 0.0), o + DVec2::new(0.0, step)),
+                    (
+                        o + DVec2::new(step, step),
+                        o + DVec2::new(0.0, step),
+                        o + DVec2::new(step, 0.0),
+                    ),
+                ];
+                let count = if a + b + 1 < k { 2 } else { 1 };
+                for &(p0, p1, p2) in &tris[..count] {
+                    for q in &base {
+                        let p = p0 + (p1 - p0) * q.l1 + (p2 - p0) * q.l2;
+                        points
+                            .push(RulePoint {
+                                l1: p.x,
+                                l2: p.y,
+                                w: q.w * scale,
+                            })
+                            .map_err(|_| RuleTooLarge)?;
+                    }
+                }
+            }
+        }
+        Ok(QuadratureRule {
+            points,
+            order,
+            subdivision,
+        })
+    }
+
+    /// The rule's points.
+    pub fn points(&self) -> &[RulePoint] {
+        &self.points
+    }
+
+    /// Gauss–Legendre order per direction.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// Subdivision level.
+    pub fn subdivision(&self) -> u32 {
+        self.subdivision
+    }
+
+    /// Polynomial degree integrated exactly.
+    pub fn degree(&self) -> usize {
+        2 * self.order - 2
+    }
+
+    /// Moments of ρ over a convex polygon given relative to `origin` (the site), about `origin`.
+    ///
+    /// Returns `None` if ρ is negative or not finite at a quadrature point.
+    pub fn polygon_moments<D: Density>(
+        &self,
+        density: &D,
+        origin: DVec2,
+        vertices: &[DVec2],
+    ) -> Option<Moments> {
+        let mut m = Moments::default();
+        if vertices.len() < 3 {
+            return Some(m);
+        }
+        let v0 = vertices[0];
+        for k in 1..vertices.len() - 1 {
+            let e1 = vertices[k] - v0;
+            let e2 = vertices[k + 1] - v0;
+            let area = 0.5 * cross(e1, e2);
+            let mut mass = 0.0;
+            let mut first = DVec2::ZERO;
+            let mut second = 0.0;
+            for q in self.points.iter() {
+                let p = v0 + e1 * q.l1 + e2 * q.l2;
+                let rho = density.value(origin + p);
+                if !(rho >= 0.0 && rho.is_finite()) {
+                    return None;
+                }
+                let w = q.w * rho;
+                mass += w;
+                first += p * w;
+                second += w * p.length_squared();
+            }
+            m.mass += area * mass;
+            m.first += first * area;
+            m.second += area * second;
+        }
+        Some(m)
+    }
+}
+
+/// Gauss–Legendre nodes and weights on `[0, 1]`.
+fn gauss_legendre_unit(n: usize, nodes: &mut [f64; MAX_ORDER], weights: &mut [f64; MAX_ORDER]) {
+    for i in 0..n {
+        // Initial guess (Tricomi), then Newton on P_n.
+        let mut x = libm::cos(core::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5));
+        let mut dp = 1.0;
+        for _ in 0..100 {
+            let (p, d) = legendre(n, x);
+            dp = d;
+            let dx = p / d;
+            x -= dx;
+            if libm::fabs(dx) < 1e-16 {
+                break;
+            }
+        }
+        let (_, d) = legendre(n, x);
+        dp = if d != 0.0 { d } else { dp };
+        let w = 2.0 / ((1.0 - x * x) * dp * dp);
+        nodes[i] = 0.5 * (1.0 - x);
+        weights[i] = 0.5 * w;
+    }
+}
+
+/// `(P_n(x), P_n'(x))` by the three-term recurrence.
+fn legendre(n: usize, x: f64) -> (f64, f64) {
+    let mut p0 = 1.0;
+    let mut p1 = x;
+    if n == 0 {
+        return (1.0, 0.0);
+    }
+    for k in 2..=n {
+        let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+        p0 = p1;
+        p1 = p2;
+    }
+    let d = n as f64 * (x * p1 - p0) / (x * x - 1.0);
+    (p1, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Poly;
+    impl Density for Poly {
+        fn value(&self, p: DVec2) -> f64 {
+            1.0 + p.x * p.x * p.y + 0.5 * p.y * p.y * p.y * p.y
+        }
+    }
+
+    #[test]
+    fn weights_sum_to_one() {
+        for (q, s) in [(1, 0), (3, 0), (6, 0), (4, 2)] {
+            let r = QuadratureRule::new(q, s).unwrap();
+            let total: f64 = r.points().iter().map(|p| p.w).sum();
+            assert!((total - 1.0).abs() < 1e-14, "order {q} sub {s}: {total}");
+        }
+    }
+
+    #[test]
+    fn exact_for_polynomials_of_its_degree() {
+        // ρ of degree 4, times |x|² → degree 6: order 4 (degree 6) must be exact.
+        let tri = [
+            DVec2::new(0.1, 0.2),
+            DVec2::new(1.3, -0.1),
+            DVec2::new(0.4, 0.9),
+        ];
+        let a = QuadratureRule::new(4, 0)
+            .unwrap()
+            .polygon_moments(&Poly, DVec2::ZERO, &tri)
+            .unwrap();
+        let b = QuadratureRule::new(8, 2)
+            .unwrap()
+            .polygon_moments(&Poly, DVec2::ZERO, &tri)
+            .unwrap();
+        assert!((a.mass - b.mass).abs() < 1e-14 * b.mass.abs());
+        assert!((a.second - b.second).abs() < 1e-14 * b.second.abs());
+        assert!((a.first - b.first).length() < 1e-14 * b.first.length());
+    }
+
+    #[test]
+    fn rejects_oversized_rules() {
+        assert_eq!(QuadratureRule::new(0, 0).unwrap_err(), RuleTooLarge);
+        assert_eq!(QuadratureRule::new(17, 0).unwrap_err(), RuleTooLarge);
+        assert_eq!(QuadratureRule::new(16, 2).unwrap_err(), RuleTooLarge);
+    }
+}

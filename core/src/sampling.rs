@@ -1,0 +1,34 @@
+//! Random sites from the caller's RNG.
+
+use glam::DVec2;
+use rand_core::Rng;
+
+use crate::domain::Domain;
+
+/// A uniform random number in `[0, 1)` from the top 53 bits of one `u64` draw.
+#[inline]
+pub fn unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Fills `out` (x, y pairs) with points uniform in `domain`, by rejection from its bounding box.
+///
+/// Each candidate takes two draws (x then y); the stream is therefore fully determined by the
+/// RNG's state. Returns the number of candidates drawn.
+pub fn uniform_sites<R: Rng + ?Sized>(domain: &Domain<'_>, rng: &mut R, out: &mut [f64]) -> usize {
+    let b = domain.bounding_box();
+    let size = b.size();
+    let mut drawn = 0;
+    for pair in out.chunks_exact_mut(2) {
+        loop {
+            drawn += 1;
+            let p = b.min + DVec2::new(unit_f64(rng) * size.x, unit_f64(rng) * size.y);
+            if domain.contains(p) {
+                pair[0] = p.x;
+                pair[1] = p.y;
+                break;
+            }
+        }
+    }
+    drawn
+}

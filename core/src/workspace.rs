@@ -1,0 +1,177 @@
+//! Problem-sized storage, carved from caller slices (the smoltcp way).
+//!
+//! A [`Workspace`] is built from one `&mut [f64]` and one `&mut [u32]`; [`Workspace::f64_len`]
+//! and [`Workspace::u32_len`] are `const fn`s, so an embedded caller can size `static` arrays
+//! at compile time, and the std adapter passes `Vec`s:
+//!
+//! ```
+//! use gersho_core::Workspace;
+//! const N: usize = 100;
+//! let mut f = [0.0f64; Workspace::f64_len(N)];
+//! let mut u = [0u32; Workspace::u32_len(N)];
+//! let ws = Workspace::new(&mut f, &mut u);
+//! assert_eq!(ws.capacity(), N);
+//! ```
+//!
+//! About 110 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
+//! order and flags (≈ 3.5 u32), neighbour lists (CSR, 1 + [`NEIGHBOURS_PER_SITE`] u32).
+
+use crate::grid::bucket_capacity;
+
+/// Neighbour-pool entries reserved per site. The Delaunay graph of `n` points has at most
+/// `3n − 6` edges, so its mean degree is below 6; 8 per site leaves room for boundary effects
+/// and periodic images. Overflow is a typed error, never a panic.
+pub const NEIGHBOURS_PER_SITE: usize = 8;
+
+/// Caller-owned storage for the evaluation of up to `capacity()` sites.
+#[derive(Debug)]
+pub struct Workspace<'a> {
+    pub(crate) f: &'a mut [f64],
+    pub(crate) u: &'a mut [u32],
+    capacity: usize,
+    /// Number of sites of the last successful evaluation (0 before any).
+    pub(crate) n: usize,
+}
+
+/// Where each array lives in the two buffers, for `cap` sites.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Layout {
+    cap: usize,
+}
+
+impl Layout {
+    // f64 arrays.
+    pub const fn positions(&self) -> (usize, usize) {
+        (0, 2 * self.cap)
+    }
+    pub const fn mass(&self) -> (usize, usize) {
+        (2 * self.cap, 3 * self.cap)
+    }
+    pub const fn first(&self) -> (usize, usize) {
+        (3 * self.cap, 5 * self.cap)
+    }
+    pub const fn energy(&self) -> (usize, usize) {
+        (5 * self.cap, 6 * self.cap)
+    }
+    pub const fn spoke(&self) -> (usize, usize) {
+        (6 * self.cap, 7 * self.cap)
+    }
+    // u32 arrays.
+    pub const fn buckets(&self) -> (usize, usize) {
+        (0, bucket_capacity(self.cap) + 1)
+    }
+    pub const fn order(&self) -> (usize, usize) {
+        let s = self.buckets().1;
+        (s, s + self.cap)
+    }
+    pub const fn slot_of_site(&self) -> (usize, usize) {
+        let s = self.order().1;
+        (s, s + self.cap)
+    }
+    pub const fn flags(&self) -> (usize, usize) {
+        let s = self.slot_of_site().1;
+        (s, s + self.cap)
+    }
+    pub const fn neighbour_start(&self) -> (usize, usize) {
+        let s = self.flags().1;
+        (s, s + self.cap + 1)
+    }
+    pub const fn neighbour_pool(&self) -> (usize, usize) {
+        let s = self.neighbour_start().1;
+        (s, s + NEIGHBOURS_PER_SITE * self.cap + 64)
+    }
+}
+
+impl<'a> Workspace<'a> {
+    /// f64 elements needed for `n` sites.
+    pub const fn f64_len(n: usize) -> usize {
+        Layout { cap: n }.spoke().1
+    }
+
+    /// u32 elements needed for `n` sites.
+    pub const fn u32_len(n: usize) -> usize {
+        Layout { cap: n }.neighbour_pool().1
+    }
+
+    /// Bytes needed for `n` sites.
+    pub const fn bytes(n: usize) -> usize {
+        8 * Self::f64_len(n) + 4 * Self::u32_len(n)
+    }
+
+    /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
+    pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
+        let mut cap = f.len() / 7;
+        while cap > 0 && Self::u32_len(cap) > u.len() {
+            // u32_len grows by about 11.5 per site: jump close, then step.
+            let over = Self::u32_len(cap) - u.len();
+            cap = cap.saturating_sub(over.div_ceil(12).max(1));
+        }
+        Workspace {
+            f,
+            u,
+            capacity: cap,
+            n: 0,
+        }
+    }
+
+    /// Most sites this workspace holds.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    pub(crate) fn layout(&self) -> Layout {
+        Layout { cap: self.capacity }
+    }
+
+    /// Number of sites of the last evaluation.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True before the first evaluation.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    fn f_range(&self, r: (usize, usize)) -> &[f64] {
+        &self.f[r.0..r.1]
+    }
+
+    fn u_range(&self, r: (usize, usize)) -> &[u32] {
+        &self.u[r.0..r.1]
+    }
+
+    /// Mass `m_i = ∫_{Ω_i} ρ` of each cell of the last evaluation.
+    pub fn masses(&self) -> &[f64] {
+        &self.f_range(self.layout().mass())[..self.n]
+    }
+
+    /// Energy `∫_{Ω_i} ρ|x − x_i|²` of each cell.
+    pub fn cell_energies(&self) -> &[f64] {
+        &self.f_range(self.layout().energy())[..self.n]
+    }
+
+    /// `∫_{Ω_i} ρ(x − x_i)` of cell `i` (so `c_i = x_i + first/m_i`).
+    pub fn first_moment(&self, i: usize) -> (f64, f64) {
+        let f = self.f_range(self.layout().first());
+        (f[2 * i], f[2 * i + 1])
+    }
+
+    /// Mean distance from site `i` to the vertices of its cell (Lu 2012 §4's `w_i`).
+    pub fn mean_spoke(&self, i: usize) -> f64 {
+        self.f_range(self.layout().spoke())[i]
+    }
+
+    /// The neighbours of site `i` (sites sharing an edge with its cell), in edge order.
+    pub fn neighbours(&self, i: usize) -> &[u32] {
+        let slot = self.u_range(self.layout().slot_of_site())[i] as usize;
+        let start = self.u_range(self.layout().neighbour_start());
+        let pool = self.u_range(self.layout().neighbour_pool());
+        &pool[start[slot] as usize..start[slot + 1] as usize]
+    }
+
+    /// True if the cell of site `i` has an edge on the domain boundary.
+    pub fn touches_boundary(&self, i: usize) -> bool {
+        self.u_range(self.layout().flags())[i] & 1 != 0
+    }
+}
