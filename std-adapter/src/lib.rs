@@ -1,1 +1,24 @@
-//! gersho
+//! # gersho
+//!
+//! The std adapter of [`gersho_core`]: owned buffers, named domains and densities, file I/O,
+//! benchmarks and the `gersho` command line. The core stays `no_std`; everything here wraps
+//! the same calls.
+//!
+//! ```
+//! use gersho::{DensityKind, DomainSpec, Evaluator};
+//! let domain = DomainSpec::parse("unit")?;
+//! let sites = gersho::random_sites(&domain.domain(), 100, 7);
+//! let mut eval = Evaluator::new(100);
+//! let e = eval.evaluate(&domain.domain(), DensityKind::Uniform, &sites)?;
+//! assert!((e.mass - 1.0).abs() < 1e-12);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod bench;
+pub mod problem;
+pub mod sites_io;
+
+pub use gersho_core as core;
+pub use problem::{random_sites, DensityKind, DomainSpec, Evaluator, SpecError};

@@ -1,0 +1,219 @@
+//! Named domains and densities, and an evaluator that owns its buffers.
+
+use std::fmt;
+
+use gersho_core::{
+    evaluate_with, Cell, Density, Domain, Error, Evaluation, HexPattern, PeriodicDomain,
+    QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// A domain or density name that could not be understood.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpecError(pub String);
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+/// A domain named on the command line: `unit`, `sq1`, `sq2`, `oct`, `hex`, `hexpat:MxR`,
+/// `periodic:WxH` (SPEC §2).
+#[derive(Debug, Clone)]
+pub struct DomainSpec {
+    name: String,
+    domain: Domain<'static>,
+}
+
+impl DomainSpec {
+    /// Parses a domain name.
+    ///
+    /// # Errors
+    /// [`SpecError`] naming what is wrong.
+    pub fn parse(s: &str) -> Result<Self, SpecError> {
+        let domain = match s {
+            "unit" => Domain::unit(),
+            "sq1" => Domain::sq1(),
+            "sq2" => Domain::sq2(),
+            "oct" => Domain::oct(),
+            "hex" => Domain::hex(),
+            _ => {
+                if let Some(size) = s.strip_prefix("hexpat:") {
+                    let (m, r) = parse_pair::<u32>(size).ok_or_else(|| {
+                        SpecError(format!(
+                            "bad hexpat size '{size}': expected MxR, e.g. hexpat:20x20"
+                        ))
+                    })?;
+                    Domain::HexPattern(
+                        HexPattern::new(m, r)
+                            .map_err(|e| SpecError(format!("hexpat:{size}: {e}")))?,
+                    )
+                } else if let Some(size) = s.strip_prefix("periodic:") {
+                    let (w, h) = parse_pair::<f64>(size).ok_or_else(|| {
+                        SpecError(format!(
+                            "bad periodic size '{size}': expected WxH, e.g. periodic:1x1"
+                        ))
+                    })?;
+                    Domain::Periodic(
+                        PeriodicDomain::new(w, h)
+                            .map_err(|e| SpecError(format!("periodic:{size}: {e}")))?,
+                    )
+                } else {
+                    return Err(SpecError(format!(
+                        "unknown domain '{s}' (expected unit, sq1, sq2, oct, hex, hexpat:MxR or periodic:WxH)"
+                    )));
+                }
+            }
+        };
+        Ok(DomainSpec {
+            name: s.to_string(),
+            domain,
+        })
+    }
+
+    /// The name it was parsed from.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The core domain.
+    pub fn domain(&self) -> Domain<'_> {
+        self.domain
+    }
+}
+
+fn parse_pair<T: std::str::FromStr>(s: &str) -> Option<(T, T)> {
+    let (a, b) = s.split_once('x')?;
+    Some((a.trim().parse().ok()?, b.trim().parse().ok()?))
+}
+
+/// The densities of SPEC §2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DensityKind {
+    /// ρ ≡ 1 (exact moments).
+    Uniform,
+    /// ρ1 = e^{−20(x²+y²)} + 0.05 sin²(πx) sin²(πy).
+    Rho1,
+    /// ρ2 = e^{−10(x²+y²)}.
+    Rho2,
+}
+
+impl DensityKind {
+    /// Parses `uniform`, `rho1` or `rho2`.
+    ///
+    /// # Errors
+    /// [`SpecError`] for any other name.
+    pub fn parse(s: &str) -> Result<Self, SpecError> {
+        match s {
+            "uniform" | "1" => Ok(Self::Uniform),
+            "rho1" => Ok(Self::Rho1),
+            "rho2" => Ok(Self::Rho2),
+            _ => Err(SpecError(format!(
+                "unknown density '{s}' (expected uniform, rho1 or rho2)"
+            ))),
+        }
+    }
+
+    /// The name used in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Uniform => "uniform",
+            Self::Rho1 => "rho1",
+            Self::Rho2 => "rho2",
+        }
+    }
+}
+
+/// Uniform random sites in `domain` from `Xoshiro256PlusPlus::seed_from_u64(seed)`.
+pub fn random_sites(domain: &Domain<'_>, n: usize, seed: u64) -> Vec<f64> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut out = vec![0.0; 2 * n];
+    gersho_core::sampling::uniform_sites(domain, &mut rng, &mut out);
+    out
+}
+
+/// Owns a workspace, a gradient buffer and a quadrature rule; evaluates site sets.
+pub struct Evaluator {
+    f: Vec<f64>,
+    u: Vec<u32>,
+    grad: Vec<f64>,
+    rule: QuadratureRule,
+}
+
+impl Evaluator {
+    /// Buffers for up to `n` sites (grown automatically for larger inputs).
+    pub fn new(n: usize) -> Self {
+        Evaluator {
+            f: vec![0.0; Workspace::f64_len(n)],
+            u: vec![0; Workspace::u32_len(n)],
+            grad: vec![0.0; 2 * n],
+            rule: QuadratureRule::default(),
+        }
+    }
+
+    fn reserve(&mut self, n: usize) {
+        if self.f.len() < Workspace::f64_len(n) {
+            self.f.resize(Workspace::f64_len(n), 0.0);
+        }
+        if self.u.len() < Workspace::u32_len(n) {
+            self.u.resize(Workspace::u32_len(n), 0);
+        }
+        if self.grad.len() < 2 * n {
+            self.grad.resize(2 * n, 0.0);
+        }
+    }
+
+    /// Energy, gradient and figures of `sites` (x, y pairs).
+    ///
+    /// # Errors
+    /// The core's [`Error`].
+    pub fn evaluate(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+    ) -> Result<Evaluation, Error> {
+        self.evaluate_with(domain, density, sites, |_, _| {})
+    }
+
+    /// [`Evaluator::evaluate`], visiting every cell; the visitor also sees the workspace
+    /// afterwards through [`Evaluator::workspace`].
+    ///
+    /// # Errors
+    /// The core's [`Error`].
+    pub fn evaluate_with(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+    ) -> Result<Evaluation, Error> {
+        let n = sites.len() / 2;
+        self.reserve(n);
+        fn run<D: Density>(
+            s: &mut Evaluator,
+            domain: &Domain<'_>,
+            d: &D,
+            sites: &[f64],
+            visit: &mut dyn FnMut(&Cell<'_>),
+        ) -> Result<Evaluation, Error> {
+            let mut ws = Workspace::new(&mut s.f, &mut s.u);
+            evaluate_with(domain, d, &s.rule, sites, &mut ws, &mut s.grad, visit)
+        }
+        let mut v = |c: &Cell<'_>| visit(c, density);
+        match density {
+            DensityKind::Uniform => run(self, domain, &Uniform, sites, &mut v),
+            DensityKind::Rho1 => run(self, domain, &Rho1, sites, &mut v),
+            DensityKind::Rho2 => run(self, domain, &Rho2, sites, &mut v),
+        }
+    }
+
+    /// The gradient of the last evaluation (`2n` values).
+    pub fn gradient(&self, n: usize) -> &[f64] {
+        &self.grad[..2 * n]
+    }
+}
