@@ -17,9 +17,7 @@
 
 use glam::DVec2;
 
-use crate::clip::{
-    clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, POLYGON_CAPACITY, SNAP_TOLERANCE,
-};
+use crate::clip::{clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, SNAP_TOLERANCE};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
@@ -28,14 +26,17 @@ use crate::grid::SiteGrid;
 use crate::quadrature::QuadratureRule;
 
 /// Most convex fragments one cell may have in a non-convex domain.
-pub const MAX_FRAGMENTS: usize = 32;
+pub const MAX_FRAGMENTS: usize = 128;
+
+/// Most vertices of all fragments of one cell together.
+pub const FRAGMENT_CAPACITY: usize = 512;
 
 /// The pieces of one cell: a single convex polygon in convex and periodic domains, several
 /// (one per convex piece of the domain it meets) in non-convex ones.
 #[derive(Clone)]
 pub struct Fragments {
-    vertices: [DVec2; POLYGON_CAPACITY],
-    labels: [u32; POLYGON_CAPACITY],
+    vertices: [DVec2; FRAGMENT_CAPACITY],
+    labels: [u32; FRAGMENT_CAPACITY],
     ends: [u16; MAX_FRAGMENTS],
     count: usize,
 }
@@ -50,8 +51,8 @@ impl Fragments {
     /// No fragments.
     pub const fn new() -> Self {
         Fragments {
-            vertices: [DVec2::ZERO; POLYGON_CAPACITY],
-            labels: [0; POLYGON_CAPACITY],
+            vertices: [DVec2::ZERO; FRAGMENT_CAPACITY],
+            labels: [0; FRAGMENT_CAPACITY],
             ends: [0; MAX_FRAGMENTS],
             count: 0,
         }
@@ -72,7 +73,7 @@ impl Fragments {
     fn push(&mut self, p: &Polygon) -> Result<(), Overflow> {
         let start = self.vertex_count();
         let end = start + p.len();
-        if self.count == MAX_FRAGMENTS || end > POLYGON_CAPACITY {
+        if self.count == MAX_FRAGMENTS || end > FRAGMENT_CAPACITY {
             return Err(Overflow);
         }
         self.vertices[start..end].copy_from_slice(p.vertices());
@@ -265,6 +266,13 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 Error::CellTooComplex { site },
                 intersect,
             )?,
+            Domain::Polygon(poly) => poly.for_each_piece(
+                &cell_box,
+                p,
+                &mut self.piece,
+                Error::CellTooComplex { site },
+                intersect,
+            )?,
             _ => unreachable!("convex and periodic domains return above"),
         }
         Ok(Cell {
@@ -285,17 +293,74 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
         match &self.domain {
             Domain::HexPattern(h) => h.box_inside(&b),
+            Domain::Polygon(poly) => poly.box_inside(&b),
             _ => false,
         }
     }
 
     /// Cuts the cell by the bisectors of all sites that can reach it (security radius).
+    ///
+    /// The 3×3 block of buckets around the site is gathered first and clipped nearest-first:
+    /// the nearest sites are almost always the true neighbours, so the cell is small after a
+    /// handful of clips and the security radius rejects the remaining candidates with one
+    /// comparison each. Farther buckets follow in the grid's nearest-first order.
     fn clip_by_neighbours(&mut self, slot: usize, site: usize, p: DVec2) -> Result<(), Error> {
         let grid = self.grid;
         let (bx, by) = grid.bucket_coords(p);
         let scale = libm::fabs(p.x).max(libm::fabs(p.y));
         let mut r2 = self.bufs[self.cur].max_norm_squared();
-        for off in grid.offsets.iter() {
+
+        let mut near = [Candidate::default(); NEAR_CAPACITY];
+        let mut count = 0;
+        let block = grid.offsets.iter().take_while(|o| o.bound2 == 0.0).count();
+        for off in &grid.offsets[..block] {
+            let Some((wx, wy, shift)) = grid.wrap(bx + off.dx, by + off.dy) else {
+                continue;
+            };
+            for j in grid.bucket_slots(wx, wy) {
+                if j == slot {
+                    continue;
+                }
+                let u = grid.position(j) + shift - p;
+                let c = Candidate {
+                    u,
+                    u2: u.length_squared(),
+                    label: grid.site_of_slot(j) as u32,
+                };
+                if count < NEAR_CAPACITY {
+                    near[count] = c;
+                    count += 1;
+                } else {
+                    self.clip_candidate(site, scale, c, &mut r2)?;
+                }
+            }
+        }
+        // Sort by distance through packed keys: the squared distance's bits (order-preserving
+        // for non-negative floats) with the candidate's index in the low 6 bits. Ties and
+        // near-ties (equal in all but those bits) fall back to bucket order: deterministic.
+        let mut keys = [0u64; NEAR_CAPACITY];
+        for (k, c) in near[..count].iter().enumerate() {
+            keys[k] = (c.u2.to_bits() & !63) | k as u64;
+        }
+        let keys = &mut keys[..count];
+        for i in 1..keys.len() {
+            let key = keys[i];
+            let mut j = i;
+            while j > 0 && keys[j - 1] > key {
+                keys[j] = keys[j - 1];
+                j -= 1;
+            }
+            keys[j] = key;
+        }
+        for &key in keys.iter() {
+            let c = near[(key & 63) as usize];
+            if c.u2 >= 4.0 * r2 {
+                break;
+            }
+            self.clip_candidate(site, scale, c, &mut r2)?;
+        }
+
+        for off in &grid.offsets[block..] {
             if off.bound2 >= 4.0 * r2 {
                 return Ok(());
             }
@@ -325,6 +390,36 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
     }
 
+    /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
+    #[inline]
+    fn clip_candidate(
+        &mut self,
+        site: usize,
+        scale: f64,
+        c: Candidate,
+        r2: &mut f64,
+    ) -> Result<(), Error> {
+        if c.u2 >= 4.0 * *r2 {
+            return Ok(());
+        }
+        if c.u2 == 0.0 {
+            return Err(duplicate(site, c.label as usize));
+        }
+        // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
+        // saves a square root and only loosens the bound by at most √2.
+        let r = libm::sqrt(*r2);
+        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (r + scale);
+        let outcome = clip_step(&mut self.bufs, &mut self.cur, c.u, 0.5 * c.u2, tol, c.label)
+            .map_err(|_| Error::CellTooComplex { site })?;
+        match outcome {
+            ClipOutcome::Unchanged => {}
+            ClipOutcome::Cut => *r2 = self.bufs[self.cur].max_norm_squared(),
+            // The site is not strictly inside its own half-plane: numerically coincident.
+            ClipOutcome::Empty => return Err(duplicate(site, c.label as usize)),
+        }
+        Ok(())
+    }
+
     /// Clips by every site of bucket `(bx, by)` (unwrapped coordinates) that can reach the cell.
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -339,22 +434,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         r2: &mut f64,
     ) -> Result<(), Error> {
         let grid = self.grid;
-        let (gx, gy) = grid.dims;
-        let (wx, wy, shift) = match grid.period {
-            None => {
-                if bx < 0 || by < 0 || bx >= gx || by >= gy {
-                    return Ok(());
-                }
-                (bx, by, DVec2::ZERO)
-            }
-            Some(period) => (
-                bx.rem_euclid(gx),
-                by.rem_euclid(gy),
-                DVec2::new(
-                    bx.div_euclid(gx) as f64 * period.x,
-                    by.div_euclid(gy) as f64 * period.y,
-                ),
-            ),
+        let Some((wx, wy, shift)) = grid.wrap(bx, by) else {
+            return Ok(());
         };
         if grid.distance2_to_bucket(p, bx, by) >= 4.0 * *r2 {
             return Ok(());
@@ -366,33 +447,26 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 continue;
             }
             let u = grid.position(j) + shift - p;
-            let u2 = u.length_squared();
-            if u2 >= 4.0 * *r2 {
-                continue;
-            }
-            let other = grid.site_of_slot(j);
-            if u2 == 0.0 {
-                return Err(duplicate(site, other));
-            }
-            let tol = SNAP_TOLERANCE * libm::sqrt(u2) * (libm::sqrt(*r2) + scale);
-            let outcome = clip_step(
-                &mut self.bufs,
-                &mut self.cur,
+            let c = Candidate {
                 u,
-                0.5 * u2,
-                tol,
-                other as u32,
-            )
-            .map_err(|_| Error::CellTooComplex { site })?;
-            match outcome {
-                ClipOutcome::Unchanged => {}
-                ClipOutcome::Cut => *r2 = self.bufs[self.cur].max_norm_squared(),
-                // The site is not strictly inside its own half-plane: numerically coincident.
-                ClipOutcome::Empty => return Err(duplicate(site, other)),
-            }
+                u2: u.length_squared(),
+                label: grid.site_of_slot(j) as u32,
+            };
+            self.clip_candidate(site, scale, c, r2)?;
         }
         Ok(())
     }
+}
+
+/// Most near candidates sorted before clipping (more are clipped unsorted, still exactly).
+const NEAR_CAPACITY: usize = 48;
+
+/// A site that may cut the cell: its offset from the cell's site, squared distance and index.
+#[derive(Clone, Copy, Default)]
+struct Candidate {
+    u: DVec2,
+    u2: f64,
+    label: u32,
 }
 
 fn duplicate(a: usize, b: usize) -> Error {

@@ -34,6 +34,8 @@ pub struct Polygon {
     vertices: [DVec2; POLYGON_CAPACITY],
     labels: [u32; POLYGON_CAPACITY],
     len: usize,
+    /// Largest squared vertex norm, kept up to date by `push`.
+    max_norm2: f64,
     /// Scratch for the signed distances of the polygon being clipped *into* this one.
     distance: [f64; POLYGON_CAPACITY],
 }
@@ -66,6 +68,7 @@ impl Polygon {
             vertices: [DVec2::ZERO; POLYGON_CAPACITY],
             labels: [0; POLYGON_CAPACITY],
             len: 0,
+            max_norm2: 0.0,
             distance: [0.0; POLYGON_CAPACITY],
         }
     }
@@ -77,6 +80,7 @@ impl Polygon {
         self.vertices[..n].copy_from_slice(&other.vertices[..n]);
         self.labels[..n].copy_from_slice(&other.labels[..n]);
         self.len = n;
+        self.max_norm2 = other.max_norm2;
     }
 
     /// Number of vertices.
@@ -107,6 +111,7 @@ impl Polygon {
     #[inline]
     pub fn clear(&mut self) {
         self.len = 0;
+        self.max_norm2 = 0.0;
     }
 
     /// Appends a vertex whose outgoing edge has `label`.
@@ -118,6 +123,7 @@ impl Polygon {
         self.vertices[self.len] = v;
         self.labels[self.len] = label;
         self.len += 1;
+        self.max_norm2 = self.max_norm2.max(v.length_squared());
         Ok(())
     }
 
@@ -154,7 +160,7 @@ impl Polygon {
         if !any_out {
             return Ok(ClipOutcome::Unchanged);
         }
-        out.len = 0;
+        out.clear();
         if !any_in {
             return Ok(ClipOutcome::Empty);
         }
@@ -187,6 +193,29 @@ impl Polygon {
 fn intersection(a: DVec2, b: DVec2, da: f64, db: f64) -> DVec2 {
     let t = da / (da - db);
     a + (b - a) * t
+}
+
+/// Clips `bufs[*current]` into the other buffer and makes that the current one if it was cut.
+#[inline]
+pub fn clip_step(
+    bufs: &mut [Polygon; 2],
+    current: &mut usize,
+    normal: DVec2,
+    offset: f64,
+    tolerance: f64,
+    label: u32,
+) -> Result<ClipOutcome, Overflow> {
+    let (first, second) = bufs.split_at_mut(1);
+    let (src, dst) = if *current == 0 {
+        (&first[0], &mut second[0])
+    } else {
+        (&second[0], &mut first[0])
+    };
+    let r = src.clip(dst, normal, offset, tolerance, label)?;
+    if r == ClipOutcome::Cut {
+        *current ^= 1;
+    }
+    Ok(r)
 }
 
 #[cfg(test)]
@@ -242,27 +271,4 @@ mod tests {
             .unwrap();
         assert_eq!(r, ClipOutcome::Empty);
     }
-}
-
-/// Clips `bufs[*current]` into the other buffer and makes that the current one if it was cut.
-#[inline]
-pub fn clip_step(
-    bufs: &mut [Polygon; 2],
-    current: &mut usize,
-    normal: DVec2,
-    offset: f64,
-    tolerance: f64,
-    label: u32,
-) -> Result<ClipOutcome, Overflow> {
-    let (first, second) = bufs.split_at_mut(1);
-    let (src, dst) = if *current == 0 {
-        (&first[0], &mut second[0])
-    } else {
-        (&second[0], &mut first[0])
-    };
-    let r = src.clip(dst, normal, offset, tolerance, label)?;
-    if r == ClipOutcome::Cut {
-        *current ^= 1;
-    }
-    Ok(r)
 }

@@ -10,13 +10,18 @@ use glam::DVec2;
 use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
 use crate::error::DomainError;
 use crate::geometry::{coordinate_ok, cross, Aabb};
+use crate::polygon::PolygonDomain;
 
 /// Vertex capacity of a [`ConvexDomain`].
-pub const CONVEX_CAPACITY: usize = 64;
+pub const CONVEX_CAPACITY: usize = 32;
 
 const SQRT3: f64 = 1.732_050_807_568_877_2;
 
 /// A domain Ω in which sites live.
+///
+/// The convex variant holds its vertices inline (no allocation), so it is the largest; pass
+/// domains by reference where size matters.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 pub enum Domain<'a> {
     /// A convex polygon.
@@ -25,9 +30,8 @@ pub enum Domain<'a> {
     Periodic(PeriodicDomain),
     /// Lu's union of M×R regular hexagons (non-convex, zig-zag border).
     HexPattern(HexPattern),
-    /// Ties the lifetime of caller-owned domain storage (general polygons, coming next).
-    #[doc(hidden)]
-    _Borrowed(core::marker::PhantomData<&'a ()>),
+    /// A general simple polygon, convex or not, with holes, triangulated in caller storage.
+    Polygon(PolygonDomain<'a>),
 }
 
 impl<'a> Domain<'a> {
@@ -84,7 +88,7 @@ impl<'a> Domain<'a> {
             Domain::Convex(c) => c.area,
             Domain::Periodic(p) => p.size.x * p.size.y,
             Domain::HexPattern(h) => h.area(),
-            Domain::_Borrowed(_) => 0.0,
+            Domain::Polygon(p) => p.area(),
         }
     }
 
@@ -94,7 +98,7 @@ impl<'a> Domain<'a> {
             Domain::Convex(c) => c.bbox,
             Domain::Periodic(p) => Aabb::new(DVec2::ZERO, p.size),
             Domain::HexPattern(h) => h.bounding_box(),
-            Domain::_Borrowed(_) => Aabb::new(DVec2::ZERO, DVec2::ZERO),
+            Domain::Polygon(p) => p.bounding_box(),
         }
     }
 
@@ -115,7 +119,7 @@ impl<'a> Domain<'a> {
             Domain::Convex(c) => c.contains(p),
             Domain::Periodic(d) => p.x >= 0.0 && p.x < d.size.x && p.y >= 0.0 && p.y < d.size.y,
             Domain::HexPattern(h) => h.contains(p),
-            Domain::_Borrowed(_) => false,
+            Domain::Polygon(poly) => poly.contains(p),
         }
     }
 
@@ -405,7 +409,7 @@ impl HexPattern {
                 (-h, -0.5),
                 (0.0, -1.0),
             ];
-            let odd = (r & 1) as i64;
+            let odd = r & 1;
             // Neighbour across each edge: E, NE, NW, W, SW, SE in odd-r offset coordinates.
             let neighbours = [
                 (c + 1, r),

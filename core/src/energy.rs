@@ -237,37 +237,38 @@ fn record_neighbours(
 ) -> Result<(usize, f64), Error> {
     let mut end = start;
     let mut r2 = 0.0f64;
-    cell.for_each_edge(|a, _, _| r2 = r2.max(a.length_squared()));
+    for k in 0..cell.fragment_count() {
+        for v in cell.fragment(k).0 {
+            r2 = r2.max(v.length_squared());
+        }
+    }
     let min_len2 = 1e-20 * r2;
     let mut spoke_sum = 0.0;
     let mut spokes = 0usize;
-    let mut overflow = false;
     for k in 0..cell.fragment_count() {
         let (v, l) = cell.fragment(k);
-        let len = v.len();
-        for e in 0..len {
-            let prev = l[(e + len - 1) % len];
-            if l[e] != crate::clip::INTERNAL && prev != crate::clip::INTERNAL {
+        let Some(&last) = l.last() else { continue };
+        let mut prev_label = last;
+        for e in 0..v.len() {
+            let label = l[e];
+            let next = if e + 1 == v.len() { v[0] } else { v[e + 1] };
+            if label != crate::clip::INTERNAL && prev_label != crate::clip::INTERNAL {
                 spoke_sum += v[e].length();
                 spokes += 1;
             }
-            let label = l[e];
-            if !is_site_label(label) || (v[(e + 1) % len] - v[e]).length_squared() <= min_len2 {
+            prev_label = label;
+            if !is_site_label(label) || (next - v[e]).length_squared() <= min_len2 {
                 continue;
             }
             if pool[start..end].contains(&label) {
                 continue;
             }
             if end == pool.len() {
-                overflow = true;
-                break;
+                return Err(Error::NeighbourPoolFull { site: cell.site });
             }
             pool[end] = label;
             end += 1;
         }
-    }
-    if overflow {
-        return Err(Error::NeighbourPoolFull { site: cell.site });
     }
     let mean = if spokes > 0 {
         spoke_sum / spokes as f64

@@ -171,15 +171,39 @@ impl<'a> SiteGrid<'a> {
     }
 
     /// The slots of bucket `(bx, by)` (which must be inside the grid).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn bucket_slots(&self, bx: i32, by: i32) -> core::ops::Range<usize> {
         let b = (by * self.dims.0 + bx) as usize;
         self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize
     }
 
+    /// The bucket inside the grid that unwrapped bucket `(bx, by)` stands for, and the shift of
+    /// its sites' positions (periodic images); `None` outside a non-periodic grid.
+    #[inline(always)]
+    pub(crate) fn wrap(&self, bx: i32, by: i32) -> Option<(i32, i32, DVec2)> {
+        let (gx, gy) = self.dims;
+        match self.period {
+            None => {
+                if bx < 0 || by < 0 || bx >= gx || by >= gy {
+                    None
+                } else {
+                    Some((bx, by, DVec2::ZERO))
+                }
+            }
+            Some(period) => Some((
+                bx.rem_euclid(gx),
+                by.rem_euclid(gy),
+                DVec2::new(
+                    bx.div_euclid(gx) as f64 * period.x,
+                    by.div_euclid(gy) as f64 * period.y,
+                ),
+            )),
+        }
+    }
+
     /// Squared distance from `p` to the (unwrapped) bucket `(bx, by)`, which may lie outside
     /// the grid.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn distance2_to_bucket(&self, p: DVec2, bx: i32, by: i32) -> f64 {
         let lo = self.origin + DVec2::new(bx as f64 * self.cell.x, by as f64 * self.cell.y);
         let hi = lo + self.cell;

@@ -28,6 +28,9 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
+// Geometry loops index several parallel arrays by the same vertex or site number; iterator
+// zips would hide that the indices are the same.
+#![allow(clippy::needless_range_loop)]
 
 #[cfg(test)]
 extern crate std;
@@ -40,6 +43,7 @@ pub mod energy;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod polygon;
 pub mod quadrature;
 pub mod sampling;
 pub mod workspace;
@@ -50,6 +54,7 @@ pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
 pub use energy::{evaluate, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G};
 pub use error::{DomainError, Error};
 pub use geometry::{Aabb, Moments};
+pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;
 pub use workspace::Workspace;
 

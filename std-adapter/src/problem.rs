@@ -3,8 +3,8 @@
 use std::fmt;
 
 use gersho_core::{
-    evaluate_with, Cell, Density, Domain, Error, Evaluation, HexPattern, PeriodicDomain,
-    QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+    evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern, PeriodicDomain,
+    PolygonDomain, PolygonParts, QuadratureRule, Rho1, Rho2, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -22,11 +22,22 @@ impl fmt::Display for SpecError {
 impl std::error::Error for SpecError {}
 
 /// A domain named on the command line: `unit`, `sq1`, `sq2`, `oct`, `hex`, `hexpat:MxR`,
-/// `periodic:WxH` (SPEC §2).
+/// `periodic:WxH` (SPEC §2), or the path of a polygon file.
 #[derive(Debug, Clone)]
 pub struct DomainSpec {
     name: String,
-    domain: Domain<'static>,
+    kind: SpecKind,
+}
+
+#[derive(Debug, Clone)]
+enum SpecKind {
+    Named(Box<Domain<'static>>),
+    /// A validated polygon in buffers this spec owns.
+    Polygon {
+        vertices: Vec<DVec2>,
+        storage: Vec<u32>,
+        parts: PolygonParts,
+    },
 }
 
 impl DomainSpec {
@@ -35,6 +46,10 @@ impl DomainSpec {
     /// # Errors
     /// [`SpecError`] naming what is wrong.
     pub fn parse(s: &str) -> Result<Self, SpecError> {
+        let path = std::path::Path::new(s);
+        if !s.contains(':') && path.is_file() {
+            return Self::from_polygon_file(path);
+        }
         let domain = match s {
             "unit" => Domain::unit(),
             "sq1" => Domain::sq1(),
@@ -64,14 +79,49 @@ impl DomainSpec {
                     )
                 } else {
                     return Err(SpecError(format!(
-                        "unknown domain '{s}' (expected unit, sq1, sq2, oct, hex, hexpat:MxR or periodic:WxH)"
+                        "unknown domain '{s}' (expected unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file)"
                     )));
                 }
             }
         };
         Ok(DomainSpec {
             name: s.to_string(),
-            domain,
+            kind: SpecKind::Named(Box::new(domain)),
+        })
+    }
+
+    /// Reads a polygon file: one `x y` (or `x,y`) vertex a line, rings separated by a blank
+    /// line, the first ring outer, the others holes; `#` lines are comments.
+    ///
+    /// # Errors
+    /// [`SpecError`] naming the file and the malformed line or the domain error.
+    pub fn from_polygon_file(path: &std::path::Path) -> Result<Self, SpecError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SpecError(format!("{}: {e}", path.display())))?;
+        let rings =
+            parse_polygon(&text).map_err(|e| SpecError(format!("{}: {e}", path.display())))?;
+        Self::from_rings(&path.display().to_string(), &rings)
+    }
+
+    /// A polygon domain from rings (the first outer, the others holes).
+    ///
+    /// # Errors
+    /// [`SpecError`] with the domain error.
+    pub fn from_rings(name: &str, rings: &[Vec<DVec2>]) -> Result<Self, SpecError> {
+        let total: usize = rings.iter().map(|r| r.len()).sum();
+        let mut vertices = vec![DVec2::ZERO; PolygonDomain::vertex_len(total)];
+        let mut storage = vec![0u32; PolygonDomain::u32_len(total, rings.len().saturating_sub(1))];
+        let refs: Vec<&[DVec2]> = rings.iter().map(|r| r.as_slice()).collect();
+        let parts = PolygonDomain::new(&refs, &mut vertices, &mut storage)
+            .map_err(|e| SpecError(format!("{name}: invalid polygon: {e}")))?
+            .parts();
+        Ok(DomainSpec {
+            name: name.to_string(),
+            kind: SpecKind::Polygon {
+                vertices,
+                storage,
+                parts,
+            },
         })
     }
 
@@ -82,8 +132,65 @@ impl DomainSpec {
 
     /// The core domain.
     pub fn domain(&self) -> Domain<'_> {
-        self.domain
+        match &self.kind {
+            SpecKind::Named(d) => **d,
+            SpecKind::Polygon {
+                vertices,
+                storage,
+                parts,
+            } => Domain::Polygon(
+                PolygonDomain::from_parts(*parts, vertices, storage)
+                    .expect("a spec's own buffers hold the polygon validated into them"),
+            ),
+        }
     }
+}
+
+/// Parses polygon text into rings (see [`DomainSpec::from_polygon_file`]).
+///
+/// # Errors
+/// A message naming the first malformed line.
+pub fn parse_polygon(text: &str) -> Result<Vec<Vec<DVec2>>, String> {
+    let mut rings = vec![Vec::new()];
+    for (k, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.starts_with('#') {
+            continue;
+        }
+        if line.is_empty() {
+            if !rings.last().is_some_and(|r| r.is_empty()) {
+                rings.push(Vec::new());
+            }
+            continue;
+        }
+        let nums: Vec<&str> = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty())
+            .collect();
+        let parsed = match nums.as_slice() {
+            [a, b] => a.parse::<f64>().ok().zip(b.parse::<f64>().ok()),
+            _ => None,
+        };
+        match parsed {
+            Some((x, y)) if x.is_finite() && y.is_finite() => rings
+                .last_mut()
+                .unwrap_or_else(|| unreachable!())
+                .push(DVec2::new(x, y)),
+            _ => {
+                return Err(format!(
+                    "line {}: expected 'x y' with two finite numbers, got '{raw}'",
+                    k + 1
+                ))
+            }
+        }
+    }
+    if rings.last().is_some_and(|r| r.is_empty()) {
+        rings.pop();
+    }
+    if rings.is_empty() {
+        return Err("no vertices".to_string());
+    }
+    Ok(rings)
 }
 
 fn parse_pair<T: std::str::FromStr>(s: &str) -> Option<(T, T)> {
