@@ -300,49 +300,203 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
     /// Cuts the cell by the bisectors of all sites that can reach it (security radius).
     ///
-    /// The 3×3 block of buckets around the site is gathered first and clipped nearest-first:
-    /// the nearest sites are almost always the true neighbours, so the cell is small after a
-    /// handful of clips and the security radius rejects the remaining candidates with one
-    /// comparison each. Farther buckets follow in the grid's nearest-first order.
+    /// Buckets are visited in square rings around the site's bucket. Ring 0 and ring 1 (the
+    /// 3×3 block) are gathered and clipped nearest-first: the nearest sites are almost always
+    /// the true neighbours, so the cell is small after a handful of clips and the security
+    /// radius then rejects the remaining candidates with one comparison each. Ring `k ≥ 2` is
+    /// visited only while its distance from the site — the distance to the outside of the
+    /// `(2k − 1)²` block, measured from the site's actual position — is below `2r`.
     fn clip_by_neighbours(&mut self, slot: usize, site: usize, p: DVec2) -> Result<(), Error> {
         let grid = self.grid;
         let (bx, by) = grid.bucket_coords(p);
-        let scale = libm::fabs(p.x).max(libm::fabs(p.y));
-        let mut r2 = self.bufs[self.cur].max_norm_squared();
+        let mut clipper = Clipper {
+            bufs: &mut self.bufs,
+            cur: &mut self.cur,
+            site,
+            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
+            r2: 0.0,
+        };
+        clipper.r2 = clipper.bufs[*clipper.cur].max_norm_squared();
 
-        let mut near = [Candidate::default(); NEAR_CAPACITY];
-        let mut count = 0;
-        let block = grid.offsets.iter().take_while(|o| o.bound2 == 0.0).count();
-        for off in &grid.offsets[..block] {
-            let Some((wx, wy, shift)) = grid.wrap(bx + off.dx, by + off.dy) else {
-                continue;
-            };
-            for j in grid.bucket_slots(wx, wy) {
-                if j == slot {
-                    continue;
+        let mut near = Near::new();
+        for dy in -1..=1 {
+            visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| match near.push(c) {
+                Ok(()) => Ok(()),
+                // More near sites than the sorter holds (clustered input): clip directly.
+                Err(c) => clipper.clip(c),
+            })?;
+        }
+        near.sort();
+        for c in near.sorted() {
+            if c.u2 >= 4.0 * clipper.r2 {
+                break;
+            }
+            clipper.clip(c)?;
+        }
+
+        let (gx, gy) = grid.dims;
+        let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
+        // Distances from the site to the four sides of its own bucket.
+        let (left, right) = (p.x - lo.x, lo.x + grid.cell.x - p.x);
+        let (below, above) = (p.y - lo.y, lo.y + grid.cell.y - p.y);
+        let mut k = 2;
+        loop {
+            let (reach_x, reach_y) = ((k - 1) as f64 * grid.cell.x, (k - 1) as f64 * grid.cell.y);
+            let ring_distance = (left + reach_x)
+                .min(right + reach_x)
+                .min(below + reach_y)
+                .min(above + reach_y);
+            if ring_distance * ring_distance >= 4.0 * clipper.r2 {
+                return Ok(());
+            }
+            if grid.period.is_none() && bx - k < 0 && by - k < 0 && bx + k >= gx && by + k >= gy {
+                return Ok(());
+            }
+            // Bottom and top rows, then the left and right columns between them.
+            for (row, gap) in [(by - k, below + reach_y), (by + k, above + reach_y)] {
+                if gap * gap < 4.0 * clipper.r2 {
+                    visit_row(grid, slot, p, row, bx - k, bx + k, |c| clipper.clip(c))?;
                 }
-                let u = grid.position(j) + shift - p;
-                let c = Candidate {
-                    u,
-                    u2: u.length_squared(),
-                    label: grid.site_of_slot(j) as u32,
-                };
-                if count < NEAR_CAPACITY {
-                    near[count] = c;
-                    count += 1;
-                } else {
-                    self.clip_candidate(site, scale, c, &mut r2)?;
+            }
+            for d in (-k + 1)..k {
+                for col in [bx - k, bx + k] {
+                    if grid.distance2_to_bucket(p, col, by + d) < 4.0 * clipper.r2 {
+                        visit_row(grid, slot, p, by + d, col, col, |c| clipper.clip(c))?;
+                    }
+                }
+            }
+            k += 1;
+        }
+    }
+}
+
+/// Calls `f` with every site (other than `slot` itself) in the buckets `bx0..=bx1` of row `by`,
+/// in unwrapped bucket coordinates (periodic images carry their shift).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn visit_row(
+    grid: &SiteGrid<'_>,
+    slot: usize,
+    p: DVec2,
+    by: i32,
+    bx0: i32,
+    bx1: i32,
+    mut f: impl FnMut(Candidate) -> Result<(), Error>,
+) -> Result<(), Error> {
+    let (gx, gy) = grid.dims;
+    let mut emit = |j: usize, shift: DVec2| {
+        if j == slot {
+            // The site itself, or one of its own periodic images: the nearest images'
+            // bisectors are the start box's edges and farther ones cannot reach the box.
+            return Ok(());
+        }
+        let u = grid.position(j) + shift - p;
+        f(Candidate {
+            u,
+            u2: u.length_squared(),
+            label: grid.site_of_slot(j) as u32,
+        })
+    };
+    match grid.period {
+        None => {
+            if by < 0 || by >= gy {
+                return Ok(());
+            }
+            // The buckets of one row are consecutive in slot order: one contiguous range.
+            let (x0, x1) = (bx0.max(0), bx1.min(gx - 1));
+            if x0 > x1 {
+                return Ok(());
+            }
+            for j in grid.row_slots(by, x0, x1) {
+                emit(j, DVec2::ZERO)?;
+            }
+        }
+        Some(_) => {
+            for bx in bx0..=bx1 {
+                if let Some((wx, wy, shift)) = grid.wrap(bx, by) {
+                    for j in grid.bucket_slots(wx, wy) {
+                        emit(j, shift)?;
+                    }
                 }
             }
         }
-        // Sort by distance through packed keys: the squared distance's bits (order-preserving
-        // for non-negative floats) with the candidate's index in the low 6 bits. Ties and
-        // near-ties (equal in all but those bits) fall back to bucket order: deterministic.
-        let mut keys = [0u64; NEAR_CAPACITY];
-        for (k, c) in near[..count].iter().enumerate() {
-            keys[k] = (c.u2.to_bits() & !63) | k as u64;
+    }
+    Ok(())
+}
+
+/// The clipping state of one cell: the ping-pong polygons and the current squared radius.
+struct Clipper<'a> {
+    bufs: &'a mut [Polygon; 2],
+    cur: &'a mut usize,
+    site: usize,
+    /// Magnitude of the site's coordinates, for the rounding tolerance.
+    scale: f64,
+    /// Largest squared distance from the site to a vertex of the current polygon.
+    r2: f64,
+}
+
+impl Clipper<'_> {
+    /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
+    #[inline]
+    fn clip(&mut self, c: Candidate) -> Result<(), Error> {
+        if c.u2 >= 4.0 * self.r2 {
+            return Ok(());
         }
-        let keys = &mut keys[..count];
+        if c.u2 == 0.0 {
+            return Err(duplicate(self.site, c.label as usize));
+        }
+        // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
+        // saves a square root and only loosens the bound by at most √2.
+        let r = libm::sqrt(self.r2);
+        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (r + self.scale);
+        let outcome = clip_step(self.bufs, self.cur, c.u, 0.5 * c.u2, tol, c.label)
+            .map_err(|_| Error::CellTooComplex { site: self.site })?;
+        match outcome {
+            ClipOutcome::Unchanged => {}
+            ClipOutcome::Cut => self.r2 = self.bufs[*self.cur].max_norm_squared(),
+            // The site is not strictly inside its own half-plane: numerically coincident.
+            ClipOutcome::Empty => return Err(duplicate(self.site, c.label as usize)),
+        }
+        Ok(())
+    }
+}
+
+/// Most near candidates sorted before clipping (more are clipped unsorted, still exactly).
+const NEAR_CAPACITY: usize = 64;
+
+/// The candidates of the 3×3 block, sorted by distance.
+struct Near {
+    items: [Candidate; NEAR_CAPACITY],
+    keys: [u64; NEAR_CAPACITY],
+    len: usize,
+}
+
+impl Near {
+    fn new() -> Self {
+        Near {
+            items: [Candidate::default(); NEAR_CAPACITY],
+            keys: [0; NEAR_CAPACITY],
+            len: 0,
+        }
+    }
+
+    /// Stores `c`, or hands it back when full.
+    #[inline(always)]
+    fn push(&mut self, c: Candidate) -> Result<(), Candidate> {
+        if self.len == NEAR_CAPACITY {
+            return Err(c);
+        }
+        // The squared distance's bits order like the distance (non-negative floats), with the
+        // index in the low 6 bits: near-ties fall back to gathering order, deterministically.
+        self.keys[self.len] = (c.u2.to_bits() & !63) | self.len as u64;
+        self.items[self.len] = c;
+        self.len += 1;
+        Ok(())
+    }
+
+    /// Insertion sort of the keys (a dozen or two of them).
+    fn sort(&mut self) {
+        let keys = &mut self.keys[..self.len];
         for i in 1..keys.len() {
             let key = keys[i];
             let mut j = i;
@@ -352,114 +506,12 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             keys[j] = key;
         }
-        for &key in keys.iter() {
-            let c = near[(key & 63) as usize];
-            if c.u2 >= 4.0 * r2 {
-                break;
-            }
-            self.clip_candidate(site, scale, c, &mut r2)?;
-        }
-
-        for off in &grid.offsets[block..] {
-            if off.bound2 >= 4.0 * r2 {
-                return Ok(());
-            }
-            self.clip_bucket(slot, site, p, scale, bx + off.dx, by + off.dy, &mut r2)?;
-        }
-        // Beyond the table: whole rings of buckets, until the ring's distance bound passes 2r.
-        let (gx, gy) = grid.dims;
-        let hmin = grid.cell.x.min(grid.cell.y);
-        let mut k = grid.table_radius() + 1;
-        loop {
-            let bound = (k - 1) as f64 * hmin;
-            if bound * bound >= 4.0 * r2 {
-                return Ok(());
-            }
-            if grid.period.is_none() && bx - k < 0 && by - k < 0 && bx + k >= gx && by + k >= gy {
-                return Ok(());
-            }
-            for d in -k..=k {
-                self.clip_bucket(slot, site, p, scale, bx + d, by - k, &mut r2)?;
-                self.clip_bucket(slot, site, p, scale, bx + d, by + k, &mut r2)?;
-            }
-            for d in (-k + 1)..k {
-                self.clip_bucket(slot, site, p, scale, bx - k, by + d, &mut r2)?;
-                self.clip_bucket(slot, site, p, scale, bx + k, by + d, &mut r2)?;
-            }
-            k += 1;
-        }
     }
 
-    /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
-    #[inline]
-    fn clip_candidate(
-        &mut self,
-        site: usize,
-        scale: f64,
-        c: Candidate,
-        r2: &mut f64,
-    ) -> Result<(), Error> {
-        if c.u2 >= 4.0 * *r2 {
-            return Ok(());
-        }
-        if c.u2 == 0.0 {
-            return Err(duplicate(site, c.label as usize));
-        }
-        // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
-        // saves a square root and only loosens the bound by at most √2.
-        let r = libm::sqrt(*r2);
-        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (r + scale);
-        let outcome = clip_step(&mut self.bufs, &mut self.cur, c.u, 0.5 * c.u2, tol, c.label)
-            .map_err(|_| Error::CellTooComplex { site })?;
-        match outcome {
-            ClipOutcome::Unchanged => {}
-            ClipOutcome::Cut => *r2 = self.bufs[self.cur].max_norm_squared(),
-            // The site is not strictly inside its own half-plane: numerically coincident.
-            ClipOutcome::Empty => return Err(duplicate(site, c.label as usize)),
-        }
-        Ok(())
-    }
-
-    /// Clips by every site of bucket `(bx, by)` (unwrapped coordinates) that can reach the cell.
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    fn clip_bucket(
-        &mut self,
-        slot: usize,
-        site: usize,
-        p: DVec2,
-        scale: f64,
-        bx: i32,
-        by: i32,
-        r2: &mut f64,
-    ) -> Result<(), Error> {
-        let grid = self.grid;
-        let Some((wx, wy, shift)) = grid.wrap(bx, by) else {
-            return Ok(());
-        };
-        if grid.distance2_to_bucket(p, bx, by) >= 4.0 * *r2 {
-            return Ok(());
-        }
-        for j in grid.bucket_slots(wx, wy) {
-            if j == slot {
-                // The site itself, or one of its own periodic images: the nearest images'
-                // bisectors are the start box's edges and farther ones cannot reach the box.
-                continue;
-            }
-            let u = grid.position(j) + shift - p;
-            let c = Candidate {
-                u,
-                u2: u.length_squared(),
-                label: grid.site_of_slot(j) as u32,
-            };
-            self.clip_candidate(site, scale, c, r2)?;
-        }
-        Ok(())
+    fn sorted(&self) -> impl Iterator<Item = Candidate> + '_ {
+        self.keys[..self.len].iter().map(|&k| self.items[(k & 63) as usize])
     }
 }
-
-/// Most near candidates sorted before clipping (more are clipped unsorted, still exactly).
-const NEAR_CAPACITY: usize = 48;
 
 /// A site that may cut the cell: its offset from the cell's site, squared distance and index.
 #[derive(Clone, Copy, Default)]

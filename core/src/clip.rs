@@ -22,7 +22,9 @@ pub const INTERNAL: u32 = u32::MAX - 1;
 pub const MAX_SITE_LABEL: u32 = u32::MAX - 2;
 
 /// Vertex capacity of one polygon (and of all fragments of one cell).
+/// (A power of two: the clipper masks indices with `POLYGON_CAPACITY − 1`.)
 pub const POLYGON_CAPACITY: usize = 128;
+const _: () = assert!(POLYGON_CAPACITY.is_power_of_two());
 
 /// Relative rounding tolerance used to snap vertices onto clipping lines.
 pub const SNAP_TOLERANCE: f64 = 256.0 * f64::EPSILON;
@@ -148,12 +150,11 @@ impl Polygon {
         label: u32,
     ) -> Result<ClipOutcome, Overflow> {
         let n = self.len;
-        let distance = &mut out.distance;
         let mut any_out = false;
         let mut any_in = false;
         for k in 0..n {
             let d = normal.dot(self.vertices[k]) - offset;
-            distance[k] = d;
+            out.distance[k] = d;
             any_out |= d > tolerance;
             any_in |= d < -tolerance;
         }
@@ -164,24 +165,42 @@ impl Polygon {
         if !any_in {
             return Ok(ClipOutcome::Empty);
         }
+        // A convex polygon cut by a line gains at most one vertex; checking once lets the loop
+        // below store without per-vertex capacity checks (indices are masked into range).
+        if n + 1 > POLYGON_CAPACITY {
+            return Err(Overflow);
+        }
+        const MASK: usize = POLYGON_CAPACITY - 1;
+        let mut m = 0;
+        let mut r2 = 0.0f64;
+        let mut emit = |out: &mut Polygon, v: DVec2, l: u32| {
+            out.vertices[m & MASK] = v;
+            out.labels[m & MASK] = l;
+            r2 = r2.max(v.length_squared());
+            m += 1;
+        };
+        let mut da = out.distance[0];
         for k in 0..n {
             let kn = if k + 1 == n { 0 } else { k + 1 };
-            let (a, la) = (self.vertices[k], self.labels[k]);
-            let (da, db) = (out.distance[k], out.distance[kn]);
+            let db = out.distance[kn];
+            let a = self.vertices[k];
             let a_out = da > tolerance;
             let b_out = db > tolerance;
             if !a_out {
                 let a_on = da >= -tolerance;
-                out.push(a, if b_out && a_on { label } else { la })?;
+                emit(out, a, if b_out && a_on { label } else { self.labels[k] });
                 if b_out && !a_on {
-                    out.push(intersection(a, self.vertices[kn], da, db), label)?;
+                    emit(out, intersection(a, self.vertices[kn], da, db), label);
                 }
             } else if db < -tolerance {
-                out.push(intersection(a, self.vertices[kn], da, db), la)?;
+                emit(out, intersection(a, self.vertices[kn], da, db), self.labels[k]);
             }
+            da = db;
         }
-        if out.len < 3 {
-            out.len = 0;
+        out.len = m;
+        out.max_norm2 = r2;
+        if m < 3 {
+            out.clear();
             return Ok(ClipOutcome::Empty);
         }
         Ok(ClipOutcome::Cut)

@@ -1,31 +1,17 @@
 //! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers.
 //!
 //! Sites are counting-sorted into buckets (about two per bucket, SPEC §6); the sorted order is
-//! the order cells are computed in, so consecutive cells touch the same memory. Candidate
-//! buckets around a site are visited nearest-first through a small table of offsets sorted by
-//! a lower bound of their distance, so the cell shrinks quickly and the security-radius test
-//! ([`crate::cell`]) stops the search after a few buckets.
+//! the order cells are computed in, so consecutive cells touch the same memory, and the
+//! buckets of one grid row are consecutive slots, so a row of buckets is one contiguous range
+//! ([`crate::cell`] visits rings of buckets row by row).
 
 use glam::DVec2;
 
 use crate::geometry::Aabb;
 
-/// Half-width of the precomputed offset table (offsets with `|dx|, |dy| ≤ TABLE_RADIUS`).
-const TABLE_RADIUS: i32 = 3;
-const TABLE_LEN: usize = ((2 * TABLE_RADIUS + 1) * (2 * TABLE_RADIUS + 1)) as usize;
-
 /// Buckets the grid uses for `n` sites (at most; a `const fn` so buffers can be sized statically).
 pub const fn bucket_capacity(n: usize) -> usize {
     n / 2 + 1
-}
-
-/// One entry of the nearest-first bucket offset table.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Offset {
-    pub dx: i32,
-    pub dy: i32,
-    /// A lower bound of the squared distance from any point of the centre bucket to this bucket.
-    pub bound2: f64,
 }
 
 /// Sites sorted into a uniform grid of buckets.
@@ -39,7 +25,6 @@ pub struct SiteGrid<'a> {
     bucket_start: &'a [u32],
     order: &'a [u32],
     positions: &'a [f64],
-    pub(crate) offsets: [Offset; TABLE_LEN],
 }
 
 impl<'a> SiteGrid<'a> {
@@ -94,32 +79,6 @@ impl<'a> SiteGrid<'a> {
         }
         bucket_start[0] = 0;
 
-        let mut offsets = [Offset {
-            dx: 0,
-            dy: 0,
-            bound2: 0.0,
-        }; TABLE_LEN];
-        let mut k = 0;
-        for dy in -TABLE_RADIUS..=TABLE_RADIUS {
-            for dx in -TABLE_RADIUS..=TABLE_RADIUS {
-                let ex = (dx.abs() - 1).max(0) as f64 * cell.x;
-                let ey = (dy.abs() - 1).max(0) as f64 * cell.y;
-                offsets[k] = Offset {
-                    dx,
-                    dy,
-                    bound2: ex * ex + ey * ey,
-                };
-                k += 1;
-            }
-        }
-        // Insertion sort: stable, so ties keep row-major order and the table is deterministic.
-        for i in 1..TABLE_LEN {
-            let mut j = i;
-            while j > 0 && offsets[j - 1].bound2 > offsets[j].bound2 {
-                offsets.swap(j - 1, j);
-                j -= 1;
-            }
-        }
         SiteGrid {
             origin: bbox.min,
             cell,
@@ -129,13 +88,7 @@ impl<'a> SiteGrid<'a> {
             bucket_start,
             order,
             positions,
-            offsets,
         }
-    }
-
-    /// Half-width of the nearest-first offset table.
-    pub(crate) fn table_radius(&self) -> i32 {
-        TABLE_RADIUS
     }
 
     /// Number of sites.
@@ -175,6 +128,15 @@ impl<'a> SiteGrid<'a> {
     pub(crate) fn bucket_slots(&self, bx: i32, by: i32) -> core::ops::Range<usize> {
         let b = (by * self.dims.0 + bx) as usize;
         self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize
+    }
+
+    /// The slots of buckets `bx0..=bx1` of row `by` (all inside the grid): one range, since
+    /// the buckets of a row are consecutive.
+    #[inline(always)]
+    pub(crate) fn row_slots(&self, by: i32, bx0: i32, bx1: i32) -> core::ops::Range<usize> {
+        let b0 = (by * self.dims.0 + bx0) as usize;
+        let b1 = (by * self.dims.0 + bx1) as usize;
+        self.bucket_start[b0] as usize..self.bucket_start[b1 + 1] as usize
     }
 
     /// The bucket inside the grid that unwrapped bucket `(bx, by)` stands for, and the shift of
