@@ -111,11 +111,25 @@ pub struct Cell<'b> {
     pub moments: Moments,
     /// True if an edge of the cell lies on the domain boundary.
     pub touches_boundary: bool,
+    /// Mean distance from the site to the cell's vertices (Lu 2012 §4's `w_i`); vertices that
+    /// only split an edge at a seam between convex pieces are not counted.
+    pub mean_spoke: f64,
+    /// False if the cell had more fragments than [`FRAGMENT_CAPACITY`] holds (a cell spanning
+    /// hundreds of pieces of a non-convex domain): moments, neighbours and flags are still
+    /// exact, only [`Cell::fragment`] shows part of the geometry.
+    pub fragments_complete: bool,
     polygon: &'b Polygon,
     fragments: Option<&'b Fragments>,
+    neighbours: &'b [u32],
 }
 
 impl Cell<'_> {
+    /// The distinct sites sharing an edge with this cell, in edge order. Edges shorter than
+    /// `1e-10` of the cell's radius are rounding debris of a degenerate vertex, not neighbours.
+    pub fn neighbours(&self) -> &[u32] {
+        self.neighbours
+    }
+
     /// Number of convex fragments (1 except in non-convex domains).
     pub fn fragment_count(&self) -> usize {
         match self.fragments {
@@ -155,6 +169,7 @@ pub struct CellBuilder<'g, 'd> {
     piece: Polygon,
     piece_bufs: [Polygon; 2],
     fragments: Fragments,
+    outline: Outline,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -168,6 +183,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             piece: Polygon::new(),
             piece_bufs: [Polygon::new(), Polygon::new()],
             fragments: Fragments::new(),
+            outline: Outline::new(),
         }
     }
 
@@ -206,16 +222,27 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         self.clip_by_neighbours(slot, site, p)?;
         let cell = &self.bufs[self.cur];
 
+        let period = self.domain.period();
+        self.outline.reset(cell.max_norm_squared());
         if convex_domain || self.inside_domain(p) {
-            let moments = polygon_moments(density, rule, p, cell.vertices())
-                .ok_or(Error::BadDensity { site })?;
+            let moments = match period {
+                Some(period) => {
+                    polygon_moments(&Periodized { density, period }, rule, p, cell.vertices())
+                }
+                None => polygon_moments(density, rule, p, cell.vertices()),
+            }
+            .ok_or(Error::BadDensity { site })?;
+            self.outline.absorb(cell).map_err(too_complex)?;
             return Ok(Cell {
                 site,
                 position: p,
                 moments,
                 touches_boundary: cell.labels().contains(&BOUNDARY),
+                mean_spoke: self.outline.mean_spoke(),
+                fragments_complete: true,
                 polygon: cell,
                 fragments: None,
+                neighbours: self.outline.neighbours(),
             });
         }
         // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
@@ -226,7 +253,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         for v in cell.vertices() {
             cell_box.include(*v + p);
         }
-        let (bufs, frags) = (&mut self.piece_bufs, &mut self.fragments);
+        let (bufs, frags, outline) = (&mut self.piece_bufs, &mut self.fragments, &mut self.outline);
+        let mut complete = true;
         let intersect = |piece: &Polygon| -> Result<(), Error> {
             bufs[0].copy_from(cell);
             let mut cur = 0;
@@ -256,7 +284,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 .ok_or(Error::BadDensity { site })?;
             moments.add(&m);
             touches_boundary |= fragment.labels().contains(&BOUNDARY);
-            frags.push(fragment).map_err(too_complex)
+            outline.absorb(fragment).map_err(too_complex)?;
+            if complete && frags.push(fragment).is_err() {
+                complete = false;
+            }
+            Ok(())
         };
         match &self.domain {
             Domain::HexPattern(h) => h.for_each_piece(
@@ -280,8 +312,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             position: p,
             moments,
             touches_boundary,
+            mean_spoke: self.outline.mean_spoke(),
+            fragments_complete: complete,
             polygon: &self.bufs[self.cur],
             fragments: Some(&self.fragments),
+            neighbours: self.outline.neighbours(),
         })
     }
 
@@ -320,10 +355,12 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
         let mut near = Near::new();
         for dy in -1..=1 {
-            visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| match near.push(c) {
-                Ok(()) => Ok(()),
-                // More near sites than the sorter holds (clustered input): clip directly.
-                Err(c) => clipper.clip(c),
+            visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
+                match near.push(c) {
+                    Ok(()) => Ok(()),
+                    // More near sites than the sorter holds (clustered input): clip directly.
+                    Err(c) => clipper.clip(c),
+                }
             })?;
         }
         near.sort();
@@ -509,7 +546,9 @@ impl Near {
     }
 
     fn sorted(&self) -> impl Iterator<Item = Candidate> + '_ {
-        self.keys[..self.len].iter().map(|&k| self.items[(k & 63) as usize])
+        self.keys[..self.len]
+            .iter()
+            .map(|&k| self.items[(k & 63) as usize])
     }
 }
 
@@ -540,6 +579,109 @@ fn push_box(out: &mut Polygon, b: Aabb, label: u32) -> Result<(), Overflow> {
         out.push(DVec2::new(x, y), label)?;
     }
     Ok(())
+}
+
+/// Neighbours and spokes of a cell, gathered fragment by fragment.
+struct Outline {
+    neighbours: [u32; MAX_NEIGHBOURS],
+    count: usize,
+    min_edge2: f64,
+    spoke_sum: f64,
+    spokes: usize,
+}
+
+/// Most distinct neighbours one cell may have (a polygon has at most that many edges).
+pub const MAX_NEIGHBOURS: usize = crate::clip::POLYGON_CAPACITY;
+
+impl Outline {
+    const fn new() -> Self {
+        Outline {
+            neighbours: [0; MAX_NEIGHBOURS],
+            count: 0,
+            min_edge2: 0.0,
+            spoke_sum: 0.0,
+            spokes: 0,
+        }
+    }
+
+    fn reset(&mut self, cell_radius2: f64) {
+        self.count = 0;
+        self.min_edge2 = 1e-20 * cell_radius2;
+        self.spoke_sum = 0.0;
+        self.spokes = 0;
+    }
+
+    fn absorb(&mut self, p: &Polygon) -> Result<(), Overflow> {
+        let (v, l) = (p.vertices(), p.labels());
+        let Some(&last) = l.last() else { return Ok(()) };
+        let mut prev_label = last;
+        for e in 0..v.len() {
+            let label = l[e];
+            if label != INTERNAL && prev_label != INTERNAL {
+                self.spoke_sum += v[e].length();
+                self.spokes += 1;
+            }
+            prev_label = label;
+            let next = if e + 1 == v.len() { v[0] } else { v[e + 1] };
+            if !is_site_label(label)
+                || (next - v[e]).length_squared() <= self.min_edge2
+                || self.neighbours[..self.count].contains(&label)
+            {
+                continue;
+            }
+            if self.count == MAX_NEIGHBOURS {
+                return Err(Overflow);
+            }
+            self.neighbours[self.count] = label;
+            self.count += 1;
+        }
+        Ok(())
+    }
+
+    fn neighbours(&self) -> &[u32] {
+        &self.neighbours[..self.count]
+    }
+
+    fn mean_spoke(&self) -> f64 {
+        if self.spokes == 0 {
+            0.0
+        } else {
+            self.spoke_sum / self.spokes as f64
+        }
+    }
+}
+
+/// A density seen through the periodic identification: cells of a periodic domain are built
+/// in unwrapped coordinates around their site, so points are wrapped into `[0,W) × [0,H)`
+/// before the caller's density sees them.
+struct Periodized<'a, D> {
+    density: &'a D,
+    period: DVec2,
+}
+
+impl<D: Density> Density for Periodized<'_, D> {
+    const UNIFORM: bool = D::UNIFORM;
+
+    #[inline]
+    fn value(&self, p: DVec2) -> f64 {
+        let w = DVec2::new(wrap(p.x, self.period.x), wrap(p.y, self.period.y));
+        self.density.value(w)
+    }
+
+    fn length_scale(&self) -> f64 {
+        self.density.length_scale()
+    }
+}
+
+/// `x` wrapped into `[0, w)` (`libm`, so the same bits everywhere).
+#[inline]
+fn wrap(x: f64, w: f64) -> f64 {
+    let r = x - libm::floor(x / w) * w;
+    if r >= w || r < 0.0 {
+        0.0
+    } else {
+        r
+    }
 }
 
 /// Moments of one convex polygon (relative to the site at `origin`): exact for ρ ≡ 1.

@@ -193,7 +193,11 @@ impl Polygon {
                     emit(out, intersection(a, self.vertices[kn], da, db), label);
                 }
             } else if db < -tolerance {
-                emit(out, intersection(a, self.vertices[kn], da, db), self.labels[k]);
+                emit(
+                    out,
+                    intersection(a, self.vertices[kn], da, db),
+                    self.labels[k],
+                );
             }
             da = db;
         }

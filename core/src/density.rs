@@ -12,6 +12,14 @@ pub trait Density {
 
     /// ρ at `p`.
     fn value(&self, p: DVec2) -> f64;
+
+    /// A length over which ρ changes by a factor of order one (infinite if ρ is a low-degree
+    /// polynomial). The quadrature splits every triangle until it is no larger than this, so
+    /// large cells (few sites, or low-density regions) are integrated as accurately as small
+    /// ones. The split depends only on the triangle's geometry: still a fixed-step rule.
+    fn length_scale(&self) -> f64 {
+        f64::INFINITY
+    }
 }
 
 /// ρ ≡ 1.
@@ -32,6 +40,11 @@ impl Density for Uniform {
 pub struct Rho1;
 
 impl Density for Rho1 {
+    /// The Gaussian's width 1/√40.
+    fn length_scale(&self) -> f64 {
+        0.158_113_883_008_418_97
+    }
+
     #[inline]
     fn value(&self, p: DVec2) -> f64 {
         let s = libm::sin(core::f64::consts::PI * p.x) * libm::sin(core::f64::consts::PI * p.y);
@@ -44,6 +57,11 @@ impl Density for Rho1 {
 pub struct Rho2;
 
 impl Density for Rho2 {
+    /// The Gaussian's width 1/√20.
+    fn length_scale(&self) -> f64 {
+        0.223_606_797_749_979
+    }
+
     #[inline]
     fn value(&self, p: DVec2) -> f64 {
         libm::exp(-10.0 * (p.x * p.x + p.y * p.y))
@@ -56,5 +74,9 @@ impl<D: Density> Density for &D {
     #[inline(always)]
     fn value(&self, p: DVec2) -> f64 {
         (**self).value(p)
+    }
+
+    fn length_scale(&self) -> f64 {
+        (**self).length_scale()
     }
 }

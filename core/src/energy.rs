@@ -7,7 +7,7 @@
 
 use glam::DVec2;
 
-use crate::cell::{is_site_label, Cell, CellBuilder};
+use crate::cell::{Cell, CellBuilder};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
@@ -177,9 +177,8 @@ pub fn evaluate_with<D: Density>(
         flags[i] = cell.touches_boundary as u32;
         slot_of_site[i] = slot as u32;
         nbr_start[slot] = used as u32;
-        let (neighbours_end, mean_spoke) = record_neighbours(&cell, pool, used)?;
-        used = neighbours_end;
-        spoke[i] = mean_spoke;
+        used = record_neighbours(&cell, pool, used)?;
+        spoke[i] = cell.mean_spoke;
         visit(&cell);
     }
     nbr_start[n] = used as u32;
@@ -225,55 +224,13 @@ pub fn evaluate_with<D: Density>(
     Ok(e)
 }
 
-/// Appends the distinct site neighbours of `cell` to `pool` from `start`; returns the new end
-/// and the mean distance from the site to the cell's vertices.
-///
-/// Edges shorter than `1e-10` of the cell's radius are rounding debris of a (near-)degenerate
-/// vertex and do not make a neighbour; seam vertices of non-convex pieces are not cell vertices.
-fn record_neighbours(
-    cell: &Cell<'_>,
-    pool: &mut [u32],
-    start: usize,
-) -> Result<(usize, f64), Error> {
-    let mut end = start;
-    let mut r2 = 0.0f64;
-    for k in 0..cell.fragment_count() {
-        for v in cell.fragment(k).0 {
-            r2 = r2.max(v.length_squared());
-        }
+/// Appends the cell's neighbours to `pool` from `start`; returns the new end.
+fn record_neighbours(cell: &Cell<'_>, pool: &mut [u32], start: usize) -> Result<usize, Error> {
+    let nb = cell.neighbours();
+    let end = start + nb.len();
+    if end > pool.len() {
+        return Err(Error::NeighbourPoolFull { site: cell.site });
     }
-    let min_len2 = 1e-20 * r2;
-    let mut spoke_sum = 0.0;
-    let mut spokes = 0usize;
-    for k in 0..cell.fragment_count() {
-        let (v, l) = cell.fragment(k);
-        let Some(&last) = l.last() else { continue };
-        let mut prev_label = last;
-        for e in 0..v.len() {
-            let label = l[e];
-            let next = if e + 1 == v.len() { v[0] } else { v[e + 1] };
-            if label != crate::clip::INTERNAL && prev_label != crate::clip::INTERNAL {
-                spoke_sum += v[e].length();
-                spokes += 1;
-            }
-            prev_label = label;
-            if !is_site_label(label) || (next - v[e]).length_squared() <= min_len2 {
-                continue;
-            }
-            if pool[start..end].contains(&label) {
-                continue;
-            }
-            if end == pool.len() {
-                return Err(Error::NeighbourPoolFull { site: cell.site });
-            }
-            pool[end] = label;
-            end += 1;
-        }
-    }
-    let mean = if spokes > 0 {
-        spoke_sum / spokes as f64
-    } else {
-        0.0
-    };
-    Ok((end, mean))
+    pool[start..end].copy_from_slice(nb);
+    Ok(end)
 }

@@ -9,9 +9,11 @@
 //! iteration on the Legendre recurrence with `libm`), when the rule is made.
 //!
 //! Error: for a smooth ρ the error on a triangle of diameter `h` is `O(h^{2q})` times the
-//! `2q − 1`-st derivatives of `ρ·|x − x_i|²`. The default rule (`q = 6`, no subdivision) meets
-//! the foundation target: energy and mass of 444 random sites in `sq2` under ρ1 within 1e-8
-//! relative of a high-order reference (tested in `tests/`).
+//! `2q − 1`-st derivatives of `ρ·|x − x_i|²`. To keep `h` small against ρ's own length scale
+//! whatever the cell size, every fan triangle is split into `4^L` congruent pieces no longer
+//! than [`Density::length_scale`] (see [`QuadratureRule::polygon_moments`]). The default rule
+//! (`q = 6`, exact to degree 10) meets the foundation target: energy and mass of 444 random
+//! sites in `sq2` under ρ1 within 1e-8 relative of a high-order reference (tested in `tests/`).
 
 use glam::DVec2;
 
@@ -158,6 +160,10 @@ impl QuadratureRule {
 
     /// Moments of ρ over a convex polygon given relative to `origin` (the site), about `origin`.
     ///
+    /// Each fan triangle is split regularly into `4^L` congruent pieces, with the smallest `L`
+    /// (at most [`MAX_SPLIT_LEVEL`]) that makes their longest edge no longer than the
+    /// density's [`Density::length_scale`].
+    ///
     /// Returns `None` if ρ is negative or not finite at a quadrature point.
     pub fn polygon_moments<D: Density>(
         &self,
@@ -169,32 +175,71 @@ impl QuadratureRule {
         if vertices.len() < 3 {
             return Some(m);
         }
+        let scale = density.length_scale();
         let v0 = vertices[0];
         for k in 1..vertices.len() - 1 {
-            let e1 = vertices[k] - v0;
-            let e2 = vertices[k + 1] - v0;
-            let area = 0.5 * cross(e1, e2);
-            let mut mass = 0.0;
-            let mut first = DVec2::ZERO;
-            let mut second = 0.0;
-            for q in self.points.iter() {
-                let p = v0 + e1 * q.l1 + e2 * q.l2;
-                let rho = density.value(origin + p);
-                if !(rho >= 0.0 && rho.is_finite()) {
-                    return None;
-                }
-                let w = q.w * rho;
-                mass += w;
-                first += p * w;
-                second += w * p.length_squared();
+            let (a, b, c) = (v0, vertices[k], vertices[k + 1]);
+            let longest = (b - a)
+                .length_squared()
+                .max((c - b).length_squared())
+                .max((a - c).length_squared());
+            let mut level = 0u32;
+            while level < MAX_SPLIT_LEVEL && longest > scale * scale * (1u64 << (2 * level)) as f64
+            {
+                level += 1;
             }
-            m.mass += area * mass;
-            m.first += first * area;
-            m.second += area * second;
+            let split = 1usize << level;
+            let step = 1.0 / split as f64;
+            let (e1, e2) = ((b - a) * step, (c - a) * step);
+            for i in 0..split {
+                for j in 0..(split - i) {
+                    let o = a + e1 * i as f64 + e2 * j as f64;
+                    m.add(&self.triangle_moments(density, origin, o, e1, e2)?);
+                    if i + j + 1 < split {
+                        // The inverted piece between three upright ones.
+                        m.add(&self.triangle_moments(density, origin, o + e1 + e2, -e1, -e2)?);
+                    }
+                }
+            }
         }
         Some(m)
     }
+
+    /// Moments of the triangle `(o, o + e1, o + e2)` (coordinates relative to `origin`).
+    #[inline]
+    fn triangle_moments<D: Density>(
+        &self,
+        density: &D,
+        origin: DVec2,
+        o: DVec2,
+        e1: DVec2,
+        e2: DVec2,
+    ) -> Option<Moments> {
+        let area = 0.5 * cross(e1, e2);
+        let mut mass = 0.0;
+        let mut first = DVec2::ZERO;
+        let mut second = 0.0;
+        for q in self.points.iter() {
+            let p = o + e1 * q.l1 + e2 * q.l2;
+            let rho = density.value(origin + p);
+            if !(rho >= 0.0 && rho.is_finite()) {
+                return None;
+            }
+            let w = q.w * rho;
+            mass += w;
+            first += p * w;
+            second += w * p.length_squared();
+        }
+        Some(Moments {
+            mass: area * mass,
+            first: first * area,
+            second: area * second,
+        })
+    }
 }
+
+/// Deepest regular split of a fan triangle (`4^4 = 256` pieces).
+pub const MAX_SPLIT_LEVEL: u32 = 4;
 
 /// Gauss–Legendre nodes and weights on `[0, 1]`.
 fn gauss_legendre_unit(n: usize, nodes: &mut [f64; MAX_ORDER], weights: &mut [f64; MAX_ORDER]) {
