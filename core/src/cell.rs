@@ -109,7 +109,7 @@ pub struct Cell<'b> {
     pub position: DVec2,
     /// Moments about the site: mass, `∫ρ(x − x_i)`, and the cell's energy `∫ρ|x − x_i|²`.
     pub moments: Moments,
-    /// True if an edge of the cell lies on the domain boundary.
+    /// True if an edge of the cell (longer than rounding debris) lies on the domain boundary.
     pub touches_boundary: bool,
     /// Mean distance from the site to the cell's vertices (Lu 2012 §4's `w_i`); vertices that
     /// only split an edge at a seam between convex pieces are not counted.
@@ -170,6 +170,7 @@ pub struct CellBuilder<'g, 'd> {
     piece_bufs: [Polygon; 2],
     fragments: Fragments,
     outline: Outline,
+    near: Near,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -184,6 +185,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             piece_bufs: [Polygon::new(), Polygon::new()],
             fragments: Fragments::new(),
             outline: Outline::new(),
+            near: Near::new(),
         }
     }
 
@@ -226,10 +228,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         self.outline.reset(cell.max_norm_squared());
         if convex_domain || self.inside_domain(p) {
             let moments = match period {
-                Some(period) => {
-                    polygon_moments(&Periodized { density, period }, rule, p, cell.vertices())
+                Some(period) if !D::UNIFORM => {
+                    let seamed = Periodized { density, period };
+                    seamed_moments(&seamed, rule, p, cell, &mut self.piece_bufs)
                 }
-                None => polygon_moments(density, rule, p, cell.vertices()),
+                _ => polygon_moments(density, rule, p, cell.vertices()),
             }
             .ok_or(Error::BadDensity { site })?;
             self.outline.absorb(cell).map_err(too_complex)?;
@@ -237,7 +240,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 site,
                 position: p,
                 moments,
-                touches_boundary: cell.labels().contains(&BOUNDARY),
+                touches_boundary: self.outline.touches_boundary,
                 mean_spoke: self.outline.mean_spoke(),
                 fragments_complete: true,
                 polygon: cell,
@@ -247,7 +250,6 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
         // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
         let mut moments = Moments::default();
-        let mut touches_boundary = false;
         self.fragments.clear();
         let mut cell_box = Aabb::EMPTY;
         for v in cell.vertices() {
@@ -283,7 +285,6 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             let m = polygon_moments(density, rule, p, fragment.vertices())
                 .ok_or(Error::BadDensity { site })?;
             moments.add(&m);
-            touches_boundary |= fragment.labels().contains(&BOUNDARY);
             outline.absorb(fragment).map_err(too_complex)?;
             if complete && frags.push(fragment).is_err() {
                 complete = false;
@@ -311,7 +312,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             site,
             position: p,
             moments,
-            touches_boundary,
+            touches_boundary: self.outline.touches_boundary,
             mean_spoke: self.outline.mean_spoke(),
             fragments_complete: complete,
             polygon: &self.bufs[self.cur],
@@ -353,7 +354,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         };
         clipper.r2 = clipper.bufs[*clipper.cur].max_norm_squared();
 
-        let mut near = Near::new();
+        let near = &mut self.near;
+        near.len = 0;
         for dy in -1..=1 {
             visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
                 match near.push(c) {
@@ -509,9 +511,13 @@ struct Near {
 }
 
 impl Near {
-    fn new() -> Self {
+    const fn new() -> Self {
         Near {
-            items: [Candidate::default(); NEAR_CAPACITY],
+            items: [Candidate {
+                u: DVec2::ZERO,
+                u2: 0.0,
+                label: 0,
+            }; NEAR_CAPACITY],
             keys: [0; NEAR_CAPACITY],
             len: 0,
         }
@@ -553,7 +559,7 @@ impl Near {
 }
 
 /// A site that may cut the cell: its offset from the cell's site, squared distance and index.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Candidate {
     u: DVec2,
     u2: f64,
@@ -588,6 +594,8 @@ struct Outline {
     min_edge2: f64,
     spoke_sum: f64,
     spokes: usize,
+    /// An edge longer than the debris threshold lies on the domain boundary.
+    touches_boundary: bool,
 }
 
 /// Most distinct neighbours one cell may have (a polygon has at most that many edges).
@@ -601,6 +609,7 @@ impl Outline {
             min_edge2: 0.0,
             spoke_sum: 0.0,
             spokes: 0,
+            touches_boundary: false,
         }
     }
 
@@ -609,6 +618,7 @@ impl Outline {
         self.min_edge2 = 1e-20 * cell_radius2;
         self.spoke_sum = 0.0;
         self.spokes = 0;
+        self.touches_boundary = false;
     }
 
     fn absorb(&mut self, p: &Polygon) -> Result<(), Overflow> {
@@ -623,10 +633,13 @@ impl Outline {
             }
             prev_label = label;
             let next = if e + 1 == v.len() { v[0] } else { v[e + 1] };
-            if !is_site_label(label)
-                || (next - v[e]).length_squared() <= self.min_edge2
-                || self.neighbours[..self.count].contains(&label)
-            {
+            if (next - v[e]).length_squared() <= self.min_edge2 {
+                continue;
+            }
+            if label == BOUNDARY {
+                self.touches_boundary = true;
+            }
+            if !is_site_label(label) || self.neighbours[..self.count].contains(&label) {
                 continue;
             }
             if self.count == MAX_NEIGHBOURS {
@@ -671,6 +684,72 @@ impl<D: Density> Density for Periodized<'_, D> {
     fn length_scale(&self) -> f64 {
         self.density.length_scale()
     }
+}
+
+/// Moments of a periodic cell under a (wrapped) density, split at the seams `x ≡ 0` and
+/// `y ≡ 0` of the torus: the caller's density need not be periodic, and a jump of it at a seam
+/// must not fall inside a quadrature triangle. A cell is at most one period wide, so at most
+/// one vertical and one horizontal seam cross it: at most four pieces.
+fn seamed_moments<D: Density>(
+    density: &Periodized<'_, D>,
+    rule: &QuadratureRule,
+    origin: DVec2,
+    cell: &Polygon,
+    halves: &mut [Polygon; 2],
+) -> Option<Moments> {
+    let period = density.period;
+    // Seam positions relative to the site (the one of −x, W − x inside the cell, if any).
+    let seam =
+        |o: f64, w: f64, lo: f64, hi: f64| [-o, w - o].into_iter().find(|&s| s > lo && s < hi);
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for v in cell.vertices() {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    let sx = seam(origin.x, period.x, lo.x, hi.x);
+    let sy = seam(origin.y, period.y, lo.y, hi.y);
+    let mut total = Moments::default();
+    let mut integrate = |piece: &Polygon| -> Option<()> {
+        total.add(&rule.polygon_moments(density, origin, piece.vertices())?);
+        Some(())
+    };
+    let (first, second) = halves.split_at_mut(1);
+    let (left, right) = (&mut first[0], &mut second[0]);
+    let mut quarter = Polygon::new();
+    let mut split_y =
+        |piece: &Polygon, integrate: &mut dyn FnMut(&Polygon) -> Option<()>| -> Option<()> {
+            match sy {
+                None => integrate(piece),
+                Some(s) => {
+                    for (normal, offset) in [(DVec2::Y, s), (DVec2::NEG_Y, -s)] {
+                        match piece
+                            .clip(&mut quarter, normal, offset, 0.0, INTERNAL)
+                            .ok()?
+                        {
+                            ClipOutcome::Unchanged => integrate(piece)?,
+                            ClipOutcome::Cut => integrate(&quarter)?,
+                            ClipOutcome::Empty => {}
+                        }
+                    }
+                    Some(())
+                }
+            }
+        };
+    match sx {
+        None => split_y(cell, &mut integrate)?,
+        Some(s) => {
+            for (normal, offset, out) in
+                [(DVec2::X, s, &mut *left), (DVec2::NEG_X, -s, &mut *right)]
+            {
+                match cell.clip(out, normal, offset, 0.0, INTERNAL).ok()? {
+                    ClipOutcome::Unchanged => split_y(cell, &mut integrate)?,
+                    ClipOutcome::Cut => split_y(out, &mut integrate)?,
+                    ClipOutcome::Empty => {}
+                }
+            }
+        }
+    }
+    Some(total)
 }
 
 /// `x` wrapped into `[0, w)` (`libm`, so the same bits everywhere).

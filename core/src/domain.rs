@@ -362,8 +362,9 @@ impl HexPattern {
     }
 
     fn contains(&self, p: DVec2) -> bool {
-        let tiny = Aabb::new(p, p);
         let tol = 1e-13 * (1.0 + self.offset.length());
+        // Widened by the tolerance, so that hexagons a rounding error away are candidates too.
+        let tiny = Aabb::new(p - DVec2::splat(tol), p + DVec2::splat(tol));
         !self.for_each_lattice_hex(&tiny, |c, r| {
             if !self.exists(c, r) {
                 return true;

@@ -105,62 +105,69 @@ impl<'a> PolygonDomain<'a> {
                     return Err(DomainError::DuplicateVertex { index: base + k });
                 }
             }
-            let dst = &mut vertex_buf[base..base + ring.len()];
-            dst.copy_from_slice(ring);
-            let a = signed_area(dst);
-            if a == 0.0 || !a.is_finite() {
-                return Err(DomainError::ZeroArea);
-            }
-            if (r == 0) != (a > 0.0) {
-                dst.reverse();
-            }
+            vertex_buf[base..base + ring.len()].copy_from_slice(ring);
             base += ring.len();
             ring_ends[r] = base as u32;
         }
-        let vertices = &vertex_buf[..total];
         let ring_range = |r: usize| {
             let s = if r == 0 { 0 } else { ring_ends[r - 1] as usize };
             s..ring_ends[r] as usize
         };
         // Simplicity: no two non-adjacent edges of any rings touch.
-        let next = |i: usize| -> usize {
-            let r = (0..rings.len())
-                .find(|&r| ring_range(r).contains(&i))
-                .unwrap_or(0);
-            let rr = ring_range(r);
-            if i + 1 == rr.end {
-                rr.start
-            } else {
-                i + 1
-            }
-        };
-        for i in 0..total {
-            let (a, b) = (vertices[i], vertices[next(i)]);
-            for j in (i + 1)..total {
-                let (c, d) = (vertices[j], vertices[next(j)]);
-                let adjacent = next(i) == j || next(j) == i;
-                if adjacent {
-                    // Adjacent edges may only share their common vertex: reject folding back.
-                    let (shared, other_i, other_j) =
-                        if next(i) == j { (b, a, d) } else { (a, b, c) };
-                    if orient(shared, other_i, other_j) == 0.0
-                        && (other_i - shared).dot(other_j - shared) > 0.0
-                    {
+        {
+            let vertices = &vertex_buf[..total];
+            let next = |i: usize| -> usize {
+                let r = (0..rings.len())
+                    .find(|&r| ring_range(r).contains(&i))
+                    .unwrap_or(0);
+                let rr = ring_range(r);
+                if i + 1 == rr.end {
+                    rr.start
+                } else {
+                    i + 1
+                }
+            };
+            for i in 0..total {
+                let (a, b) = (vertices[i], vertices[next(i)]);
+                for j in (i + 1)..total {
+                    let (c, d) = (vertices[j], vertices[next(j)]);
+                    let adjacent = next(i) == j || next(j) == i;
+                    if adjacent {
+                        // Adjacent edges may only share their common vertex: reject folding back.
+                        let (shared, other_i, other_j) =
+                            if next(i) == j { (b, a, d) } else { (a, b, c) };
+                        if orient(shared, other_i, other_j) == 0.0
+                            && (other_i - shared).dot(other_j - shared) > 0.0
+                        {
+                            return Err(DomainError::SelfIntersection {
+                                edge_a: i,
+                                edge_b: j,
+                            });
+                        }
+                        continue;
+                    }
+                    if segments_intersect(a, b, c, d) {
                         return Err(DomainError::SelfIntersection {
                             edge_a: i,
                             edge_b: j,
                         });
                     }
-                    continue;
-                }
-                if segments_intersect(a, b, c, d) {
-                    return Err(DomainError::SelfIntersection {
-                        edge_a: i,
-                        edge_b: j,
-                    });
                 }
             }
         }
+        // Orientation (outer counter-clockwise, holes clockwise), once the rings are known to
+        // be simple: a self-intersecting ring is reported as such, not as a zero area.
+        for r in 0..rings.len() {
+            let ring = &mut vertex_buf[ring_range(r)];
+            let a = signed_area(ring);
+            if a == 0.0 || !a.is_finite() {
+                return Err(DomainError::ZeroArea);
+            }
+            if (r == 0) != (a > 0.0) {
+                ring.reverse();
+            }
+        }
+        let vertices = &vertex_buf[..total];
         // Holes inside the outer ring and not inside each other (edges do not cross, so one
         // vertex decides).
         let outer = &vertices[ring_range(0)];

@@ -100,12 +100,18 @@ impl<'a> Workspace<'a> {
 
     /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        let mut cap = f.len() / 7;
-        while cap > 0 && Self::u32_len(cap) > u.len() {
-            // u32_len grows by about 11.5 per site: jump close, then step.
-            let over = Self::u32_len(cap) - u.len();
-            cap = cap.saturating_sub(over.div_ceil(12).max(1));
+        // Both lengths grow with n: the largest n that fits both, by bisection.
+        let fits = |n: usize| Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len();
+        let (mut lo, mut hi) = (0usize, f.len() / 7 + 1);
+        while lo + 1 < hi {
+            let mid = lo + (hi - lo) / 2;
+            if fits(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
         }
+        let cap = if fits(lo) { lo } else { 0 };
         Workspace {
             f,
             u,

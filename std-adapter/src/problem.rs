@@ -287,8 +287,7 @@ impl Evaluator {
         self.evaluate_with(domain, density, sites, |_, _| {})
     }
 
-    /// [`Evaluator::evaluate`], visiting every cell; the visitor also sees the workspace
-    /// afterwards through [`Evaluator::workspace`].
+    /// [`Evaluator::evaluate`], calling `visit` with every cell as it is computed.
     ///
     /// # Errors
     /// The core's [`Error`].
