@@ -19,7 +19,7 @@ use glam::DVec2;
 
 use crate::clip::{clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, SNAP_TOLERANCE};
 use crate::density::Density;
-use crate::domain::Domain;
+use crate::domain::{wrap, Domain};
 use crate::error::Error;
 use crate::geometry::{polygon_moments_exact, Aabb, Moments};
 use crate::grid::SiteGrid;
@@ -750,17 +750,6 @@ fn seamed_moments<D: Density>(
         }
     }
     Some(total)
-}
-
-/// `x` wrapped into `[0, w)` (`libm`, so the same bits everywhere).
-#[inline]
-fn wrap(x: f64, w: f64) -> f64 {
-    let r = x - libm::floor(x / w) * w;
-    if r >= w || r < 0.0 {
-        0.0
-    } else {
-        r
-    }
 }
 
 /// Moments of one convex polygon (relative to the site at `origin`): exact for ρ ≡ 1.

@@ -123,11 +123,67 @@ impl<'a> Domain<'a> {
         }
     }
 
+    /// The point of the closed domain nearest to `p` (`p` itself if inside); for periodic
+    /// domains, `p` wrapped into `[0,W) × [0,H)`.
+    ///
+    /// The optimisers use it to keep sites in Ω: a trial step is projected site by site.
+    pub fn project(&self, p: DVec2) -> DVec2 {
+        if let Domain::Periodic(d) = self {
+            return DVec2::new(wrap(p.x, d.size.x), wrap(p.y, d.size.y));
+        }
+        if self.contains(p) {
+            return p;
+        }
+        match self {
+            Domain::Convex(c) => nearest_on_ring(c.vertices(), p),
+            Domain::HexPattern(h) => h.nearest(p),
+            Domain::Polygon(poly) => {
+                let mut best = nearest_on_ring(poly.ring(0), p);
+                for r in 1..poly.ring_count() {
+                    let q = nearest_on_ring(poly.ring(r), p);
+                    if (q - p).length_squared() < (best - p).length_squared() {
+                        best = q;
+                    }
+                }
+                best
+            }
+            Domain::Periodic(_) => p,
+        }
+    }
+
     /// A length scale of the domain (the larger side of its bounding box).
     pub fn extent(&self) -> f64 {
         let s = self.bounding_box().size();
         s.x.max(s.y)
     }
+}
+
+/// `x` wrapped into `[0, w)`.
+pub(crate) fn wrap(x: f64, w: f64) -> f64 {
+    let r = x - libm::floor(x / w) * w;
+    if r >= w || r < 0.0 {
+        0.0
+    } else {
+        r
+    }
+}
+
+/// The point of the closed ring's boundary nearest to `p`.
+pub(crate) fn nearest_on_ring(ring: &[DVec2], p: DVec2) -> DVec2 {
+    let mut best = ring[0];
+    let mut best_d2 = f64::INFINITY;
+    for k in 0..ring.len() {
+        let a = ring[k];
+        let e = ring[(k + 1) % ring.len()] - a;
+        let t = ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+        let q = a + e * t;
+        let d2 = (q - p).length_squared();
+        if d2 < best_d2 {
+            best_d2 = d2;
+            best = q;
+        }
+    }
+    best
 }
 
 /// A convex polygon domain, counter-clockwise, at most [`CONVEX_CAPACITY`] vertices.
@@ -374,6 +430,44 @@ impl HexPattern {
                 q.x <= SQRT3 * 0.5 + tol && 0.5 * q.x + SQRT3 * 0.5 * q.y <= SQRT3 * 0.5 + tol;
             !inside
         })
+    }
+
+    /// The corners of hexagon `(col, row)`, counter-clockwise from the lower right.
+    fn corners(&self, col: i64, row: i64) -> [DVec2; 6] {
+        let c = self.centre(col, row);
+        let h = SQRT3 * 0.5;
+        [
+            (h, -0.5),
+            (h, 0.5),
+            (0.0, 1.0),
+            (-h, 0.5),
+            (-h, -0.5),
+            (0.0, -1.0),
+        ]
+        .map(|(x, y)| c + DVec2::new(x, y))
+    }
+
+    /// The nearest point of the pattern to a point outside it.
+    fn nearest(&self, p: DVec2) -> DVec2 {
+        // A first candidate: the hexagon at the lattice position clamped into the pattern;
+        // then every pattern hexagon within that distance.
+        let q = p + self.offset;
+        let row = libm::round(q.y / 1.5).clamp(0.0, self.rows as f64 - 1.0) as i64;
+        let shift = if row & 1 == 1 { SQRT3 * 0.5 } else { 0.0 };
+        let col = libm::round((q.x - shift) / SQRT3).clamp(0.0, self.cols as f64 - 1.0) as i64;
+        let mut best = nearest_on_ring(&self.corners(col, row), p);
+        let reach = (best - p).length();
+        let search = Aabb::new(p - DVec2::splat(reach), p + DVec2::splat(reach));
+        self.for_each_lattice_hex(&search, |c, r| {
+            if self.exists(c, r) {
+                let cand = nearest_on_ring(&self.corners(c, r), p);
+                if (cand - p).length_squared() < (best - p).length_squared() {
+                    best = cand;
+                }
+            }
+            true
+        });
+        best
     }
 
     /// True if the box lies inside the pattern (conservative: false may still be inside).

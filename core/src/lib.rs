@@ -8,7 +8,8 @@
 //! The data flows one way through the modules:
 //! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
 //! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
-//! [`energy`] (energy, gradient, residuals), all in caller storage ([`workspace`]).
+//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`lloyd`], all in
+//! caller storage ([`workspace`]), watched through [`observer`].
 //!
 //! Every buffer comes from the caller, every random number from the caller's RNG
 //! ([`sampling`]); the same input gives the same bits on every machine (f64, `libm`, sums in
@@ -43,6 +44,10 @@ pub mod energy;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod lbfgs;
+pub mod lloyd;
+pub mod objective;
+pub mod observer;
 pub mod polygon;
 pub mod quadrature;
 pub mod sampling;
@@ -54,6 +59,10 @@ pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
 pub use energy::{evaluate, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G};
 pub use error::{DomainError, Error};
 pub use geometry::{Aabb, Moments};
+pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
+pub use lloyd::{lloyd, LloydConfig};
+pub use objective::{CvtObjective, Objective};
+pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;
 pub use workspace::Workspace;

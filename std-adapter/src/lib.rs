@@ -17,8 +17,11 @@
 #![deny(missing_docs)]
 
 pub mod bench;
+pub mod local;
+pub mod output;
 pub mod problem;
 pub mod sites_io;
 
 pub use gersho_core as core;
+pub use local::{minimize_sites, LocalMethod, LocalOutcome, Tolerances};
 pub use problem::{random_sites, DensityKind, DomainSpec, Evaluator, SpecError};

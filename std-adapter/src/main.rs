@@ -16,6 +16,41 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
+    /// OUT/sites.csv and OUT/report.json and prints a summary.
+    Run {
+        /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
+        #[arg(long, default_value = "unit")]
+        domain: String,
+        /// Number of sites (ignored with --init).
+        #[arg(long, default_value_t = 1000)]
+        n: usize,
+        /// Density: uniform, rho1, rho2.
+        #[arg(long, default_value = "uniform")]
+        density: String,
+        /// Local method: lbfgs or lloyd.
+        #[arg(long, default_value = "lbfgs")]
+        method: String,
+        /// Seed of the random start: Xoshiro256PlusPlus::seed_from_u64(SEED), each site drawn
+        /// as (x, y) uniform in the bounding box, rejected until inside the domain.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Stop when the scale-free residual ε ≤ EPS (0 disables).
+        #[arg(long, default_value_t = 1e-6)]
+        tol: f64,
+        /// Stop when Lu's ‖∇F‖/‖X‖ ≤ G (0 disables).
+        #[arg(long, default_value_t = 0.0)]
+        tol_grad: f64,
+        /// Most iterations.
+        #[arg(long, default_value_t = 100_000)]
+        max_iter: usize,
+        /// Start from these sites (x,y a line) instead of a random start.
+        #[arg(long, value_name = "SITES.csv")]
+        init: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "gersho-out")]
+        out: PathBuf,
+    },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH.
@@ -73,6 +108,20 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
+        Command::Run {
+            domain,
+            n,
+            density,
+            method,
+            seed,
+            tol,
+            tol_grad,
+            max_iter,
+            init,
+            out,
+        } => run_local(
+            &domain, n, &density, &method, seed, tol, tol_grad, max_iter, init, &out,
+        ),
         Command::Eval {
             domain,
             density,
@@ -147,3 +196,124 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         },
     }
 }
+
+#[allow(clippy::too_many_arguments)]
+fn run_local(
+    domain: &str,
+    n: usize,
+    density: &str,
+    method: &str,
+    seed: u64,
+    tol: f64,
+    tol_grad: f64,
+    max_iter: usize,
+    init: Option<PathBuf>,
+    out: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    // Everything is checked before the output directory is touched.
+    let spec = DomainSpec::parse(domain)?;
+    let density = DensityKind::parse(density)?;
+    let method = match method {
+        "lbfgs" => gersho::LocalMethod::Lbfgs,
+        "lloyd" => gersho::LocalMethod::Lloyd,
+        other => return Err(format!("unknown method '{other}' (expected lbfgs or lloyd)").into()),
+    };
+    if !(tol >= 0.0 && tol_grad >= 0.0) {
+        return Err("--tol and --tol-grad must be non-negative numbers".into());
+    }
+    if tol == 0.0 && tol_grad == 0.0 && max_iter == 0 {
+        return Err("nothing would stop the run: give --tol, --tol-grad or --max-iter".into());
+    }
+    let mut sites = match &init {
+        Some(path) => sites_io::read_sites(path).map_err(|e| format!("{}: {e}", path.display()))?,
+        None => {
+            if n == 0 {
+                return Err("--n must be at least 1".into());
+            }
+            if n > MAX_SITES {
+                return Err(format!(
+                    "--n {n} exceeds the largest supported problem ({MAX_SITES} sites)"
+                )
+                .into());
+            }
+            gersho::random_sites(&spec.domain(), n, seed)
+        }
+    };
+    gersho::core::validate_sites(&spec.domain(), &sites).map_err(|e| match &init {
+        Some(p) => format!("{}: {e}", p.display()),
+        None => e.to_string(),
+    })?;
+    let n = sites.len() / 2;
+    let tolerances = gersho::Tolerances {
+        eps: tol,
+        grad_rel: tol_grad,
+        max_iterations: max_iter,
+    };
+    let result = gersho::minimize_sites(
+        &spec.domain(),
+        density,
+        method,
+        tolerances,
+        &mut sites,
+        &mut (),
+    )?;
+    let e = result.evaluation;
+    let ratio = if density == DensityKind::Uniform {
+        serde_json::json!(e.ratio())
+    } else {
+        serde_json::Value::Null
+    };
+    let report = serde_json::json!({
+        "method": method.name(),
+        "domain": spec.name(),
+        "density": density.name(),
+        "n": n,
+        "seed": if init.is_some() { serde_json::Value::Null } else { serde_json::json!(seed) },
+        "init": init.as_ref().map(|p| p.display().to_string()),
+        "energy": e.energy,
+        "ratio": ratio,
+        "mass": e.mass,
+        "eps": e.eps,
+        "grad_rel": e.grad_rel,
+        "iterations": result.report.iterations,
+        "evaluations": result.report.evaluations,
+        "termination": result.report.termination.name(),
+        "interior_irregular": e.interior_irregular,
+        "boundary_sites": e.boundary_sites,
+        "wall_s": result.wall_s,
+        "threads": 1,
+        "tol": tol,
+        "tol_grad": tol_grad,
+    });
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    gersho::output::write_atomic(
+        &out.join("sites.csv"),
+        sites_io::format_sites(&sites).as_bytes(),
+    )?;
+    let mut text = serde_json::to_string_pretty(&report)?;
+    text.push('\n');
+    gersho::output::write_atomic(&out.join("report.json"), text.as_bytes())?;
+    let r = if density == DensityKind::Uniform {
+        format!(" R = {:.6}", e.ratio())
+    } else {
+        String::new()
+    };
+    println!(
+        "{} on {} ({}), n = {n}: F = {:.10e}{r}, eps = {:.2e}, {} iterations, {} evaluations, {} in {:.3} s -> {}",
+        method.name(),
+        spec.name(),
+        density.name(),
+        e.energy,
+        e.eps,
+        result.report.iterations,
+        result.report.evaluations,
+        result.report.termination.name(),
+        result.wall_s,
+        out.display()
+    );
+    Ok(())
+}
+
+/// The largest site count the command line accepts (site indices are u32 in the core; the
+/// buffers of 1e8 sites already take ≈ 11 GB).
+const MAX_SITES: usize = 100_000_000;

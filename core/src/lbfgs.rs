@@ -1,0 +1,562 @@
+//! L-BFGS (Liu & Nocedal 1989) with a strong-Wolfe line search, in caller storage.
+//!
+//! Lu 2012 §4 and Ye 2019 use L-BFGS (Liu et al. 2009 for CVT) as the local search. Here:
+//! history length `m` (default 7), the two-loop recursion with the scaling
+//! `γ = sᵀy / yᵀy`, and the bracket-and-zoom line search of Nocedal & Wright (Algorithms 3.5
+//! and 3.6) with safeguarded cubic interpolation, on the projected path
+//! `x(α) = P(x + α d)` (see [`crate::objective`]). Every sum runs in index order, so a run
+//! is bit-for-bit repeatable.
+//!
+//! Accepted steps satisfy the sufficient-decrease condition, so the energy never increases.
+//! A line search that finds no decrease is retried once along the steepest descent with the
+//! history cleared; if that fails too the run ends with [`Termination::LineSearchFailed`]:
+//! a reported reason, never a panic or a NaN.
+
+use core::ops::ControlFlow;
+
+use crate::error::Error;
+use crate::objective::Objective;
+use crate::observer::{Event, Observer};
+
+/// Why a local minimisation stopped.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    /// ε ≤ the ε tolerance (SPEC §5).
+    EpsTolerance,
+    /// Lu's ‖∇F‖/‖X‖ ≤ its tolerance.
+    GradientTolerance,
+    /// The iteration limit was reached.
+    MaxIterations,
+    /// The evaluation limit was reached.
+    MaxEvaluations,
+    /// The energy stopped decreasing (relative decrease below 1e-15 for 10 iterations).
+    Stalled,
+    /// No step along the steepest descent decreased the energy.
+    LineSearchFailed,
+    /// The observer asked to stop.
+    Interrupted,
+}
+
+impl Termination {
+    /// A short lower-case name for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::EpsTolerance => "eps_tolerance",
+            Self::GradientTolerance => "gradient_tolerance",
+            Self::MaxIterations => "max_iterations",
+            Self::MaxEvaluations => "max_evaluations",
+            Self::Stalled => "stalled",
+            Self::LineSearchFailed => "line_search_failed",
+            Self::Interrupted => "interrupted",
+        }
+    }
+
+    /// True if a tolerance was met.
+    pub fn converged(&self) -> bool {
+        matches!(self, Self::EpsTolerance | Self::GradientTolerance)
+    }
+}
+
+/// What a local minimisation did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Report {
+    /// Why it stopped.
+    pub termination: Termination,
+    /// Accepted iterations.
+    pub iterations: usize,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// The final energy.
+    pub energy: f64,
+    /// The final ε.
+    pub eps: f64,
+    /// The final ‖∇F‖/‖X‖.
+    pub grad_rel: f64,
+}
+
+/// Settings of [`minimize`].
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LbfgsConfig {
+    /// History length `m`.
+    pub memory: usize,
+    /// Stop when ε ≤ this (0 disables).
+    pub tol_eps: f64,
+    /// Stop when ‖∇F‖/‖X‖ ≤ this (0 disables); Lu's criterion.
+    pub tol_grad_rel: f64,
+    /// Most iterations.
+    pub max_iterations: usize,
+    /// Most objective evaluations.
+    pub max_evaluations: usize,
+    /// Sufficient-decrease constant of the Wolfe conditions.
+    pub c1: f64,
+    /// Curvature constant of the strong Wolfe conditions.
+    pub c2: f64,
+    /// Most evaluations in one line search.
+    pub max_line_search: usize,
+}
+
+impl Default for LbfgsConfig {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LbfgsConfig {
+    /// m = 7, ε ≤ 1e-6, no gradient tolerance, 100,000 iterations and 200,000 evaluations,
+    /// c1 = 1e-4, c2 = 0.9, 30 evaluations per line search.
+    pub const fn new() -> Self {
+        LbfgsConfig {
+            memory: 7,
+            tol_eps: 1e-6,
+            tol_grad_rel: 0.0,
+            max_iterations: 100_000,
+            max_evaluations: 200_000,
+            c1: 1e-4,
+            c2: 0.9,
+            max_line_search: 30,
+        }
+    }
+}
+
+/// L-BFGS storage for `dim` variables and history `m`, from a caller slice.
+pub struct LbfgsMemory<'a> {
+    buf: &'a mut [f64],
+    dim: usize,
+    m: usize,
+}
+
+impl<'a> LbfgsMemory<'a> {
+    /// `f64` elements needed.
+    pub const fn f64_len(dim: usize, m: usize) -> usize {
+        4 * dim + 2 * m * dim + 2 * m
+    }
+
+    /// Storage over `buf`.
+    ///
+    /// # Errors
+    /// [`Error::BufferTooSmall`] if `buf` is shorter than [`LbfgsMemory::f64_len`], and also
+    /// for `m = 0`.
+    pub fn new(buf: &'a mut [f64], dim: usize, m: usize) -> Result<Self, Error> {
+        let needed = Self::f64_len(dim, m.max(1));
+        if buf.len() < needed || m == 0 {
+            return Err(Error::BufferTooSmall {
+                needed,
+                got: buf.len(),
+            });
+        }
+        Ok(LbfgsMemory { buf, dim, m })
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for k in 0..a.len() {
+        s += a[k] * b[k];
+    }
+    s
+}
+
+/// One point of the line search: step, value and directional derivative.
+#[derive(Clone, Copy)]
+struct Sample {
+    alpha: f64,
+    f: f64,
+    df: f64,
+}
+
+/// Minimises `objective` from `x` (overwritten with the result).
+///
+/// # Errors
+/// A buffer too small, or an error of the objective at an accepted point (at a trial point a
+/// [`Error::DuplicateSites`], from two sites projected onto one boundary point, only shortens
+/// the step).
+pub fn minimize<O: Objective, B: Observer>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &LbfgsConfig,
+    memory: &mut LbfgsMemory<'_>,
+    observer: &mut B,
+) -> Result<Report, Error> {
+    let dim = objective.dim();
+    if x.len() != dim || memory.dim != dim {
+        return Err(Error::BufferTooSmall {
+            needed: dim,
+            got: x.len().min(memory.dim),
+        });
+    }
+    let m = memory.m.min(config.memory.max(1));
+    let (g, rest) = memory.buf.split_at_mut(dim);
+    let (d, rest) = rest.split_at_mut(dim);
+    let (xt, rest) = rest.split_at_mut(dim);
+    let (gt, rest) = rest.split_at_mut(dim);
+    let (s_hist, rest) = rest.split_at_mut(memory.m * dim);
+    let (y_hist, rest) = rest.split_at_mut(memory.m * dim);
+    let (rho, alpha_hist) = rest.split_at_mut(memory.m);
+
+    objective.project(x);
+    let mut f = objective.evaluate(x, g)?;
+    let mut evaluations = 1usize;
+    let mut iterations = 0usize;
+    let mut history = 0usize; // pairs stored
+    let mut newest = 0usize; // slot of the newest pair
+    let mut stalled = 0usize;
+    let mut steepest_retry = false;
+    let report = |t: Termination, it: usize, ev: usize, o: &O| {
+        let e = o.last();
+        Report {
+            termination: t,
+            iterations: it,
+            evaluations: ev,
+            energy: e.energy,
+            eps: e.eps,
+            grad_rel: e.grad_rel,
+        }
+    };
+    if let Some(t) = converged(objective, config) {
+        return Ok(report(t, 0, evaluations, objective));
+    }
+    loop {
+        if iterations >= config.max_iterations {
+            return Ok(report(
+                Termination::MaxIterations,
+                iterations,
+                evaluations,
+                objective,
+            ));
+        }
+        // Direction by the two-loop recursion (newest pair first, then oldest first).
+        d.copy_from_slice(g);
+        for j in 0..history {
+            let slot = (newest + m - j) % m;
+            let s = &s_hist[slot * dim..(slot + 1) * dim];
+            let y = &y_hist[slot * dim..(slot + 1) * dim];
+            let a = rho[slot] * dot(s, d);
+            alpha_hist[slot] = a;
+            for k in 0..dim {
+                d[k] -= a * y[k];
+            }
+        }
+        if history > 0 {
+            let s = &s_hist[newest * dim..(newest + 1) * dim];
+            let y = &y_hist[newest * dim..(newest + 1) * dim];
+            let gamma = dot(s, y) / dot(y, y);
+            for v in d.iter_mut() {
+                *v *= gamma;
+            }
+        }
+        for j in (0..history).rev() {
+            let slot = (newest + m - j) % m;
+            let s = &s_hist[slot * dim..(slot + 1) * dim];
+            let y = &y_hist[slot * dim..(slot + 1) * dim];
+            let b = rho[slot] * dot(y, d);
+            let a = alpha_hist[slot];
+            for k in 0..dim {
+                d[k] += s[k] * (a - b);
+            }
+        }
+        for v in d.iter_mut() {
+            *v = -*v;
+        }
+        let mut df0 = dot(g, d);
+        if df0.is_nan() || df0 >= 0.0 || !df0.is_finite() {
+            // Not a descent direction (rounding, or a stale history): steepest descent.
+            history = 0;
+            for k in 0..dim {
+                d[k] = -g[k];
+            }
+            df0 = -dot(g, g);
+            if df0.is_nan() || df0 >= 0.0 {
+                return Ok(report(
+                    Termination::Stalled,
+                    iterations,
+                    evaluations,
+                    objective,
+                ));
+            }
+        }
+        let alpha0 = if history == 0 {
+            objective.initial_step()
+        } else {
+            1.0
+        };
+        let budget = config.max_evaluations.saturating_sub(evaluations);
+        if budget == 0 {
+            return Ok(report(
+                Termination::MaxEvaluations,
+                iterations,
+                evaluations,
+                objective,
+            ));
+        }
+        let search = line_search(
+            objective,
+            x,
+            d,
+            xt,
+            gt,
+            Sample {
+                alpha: 0.0,
+                f,
+                df: df0,
+            },
+            alpha0,
+            config,
+            budget.min(config.max_line_search),
+        )?;
+        evaluations += search.evaluations;
+        let Some(step) = search.step else {
+            if history > 0 && !steepest_retry {
+                history = 0;
+                steepest_retry = true;
+                continue;
+            }
+            let t = if evaluations >= config.max_evaluations {
+                Termination::MaxEvaluations
+            } else {
+                Termination::LineSearchFailed
+            };
+            // The objective's last evaluation may be a rejected trial: re-evaluate the best.
+            f = objective.evaluate(x, g)?;
+            let _ = f;
+            return Ok(report(t, iterations, evaluations + 1, objective));
+        };
+        steepest_retry = false;
+        // The new pair (s, y), kept only if it has positive curvature.
+        let slot = if history == 0 { 0 } else { (newest + 1) % m };
+        let (mut sy, mut yy) = (0.0, 0.0);
+        {
+            let s = &mut s_hist[slot * dim..(slot + 1) * dim];
+            let y = &mut y_hist[slot * dim..(slot + 1) * dim];
+            for k in 0..dim {
+                s[k] = xt[k] - x[k];
+                y[k] = gt[k] - g[k];
+                sy += s[k] * y[k];
+                yy += y[k] * y[k];
+            }
+        }
+        if sy > 1e-300 && yy > 0.0 && sy.is_finite() {
+            rho[slot] = 1.0 / sy;
+            newest = slot;
+            history = (history + 1).min(m);
+        }
+        x.copy_from_slice(xt);
+        g.copy_from_slice(gt);
+        let decrease = f - step.f;
+        f = step.f;
+        iterations += 1;
+        stalled = if decrease <= 1e-15 * libm::fabs(f) {
+            stalled + 1
+        } else {
+            0
+        };
+        let e = objective.last();
+        let event = Event::Iteration {
+            iteration: iterations,
+            evaluations,
+            energy: f,
+            eps: e.eps,
+            grad_rel: e.grad_rel,
+            step: step.alpha,
+        };
+        if let ControlFlow::Break(()) = observer.observe(&event) {
+            return Ok(report(
+                Termination::Interrupted,
+                iterations,
+                evaluations,
+                objective,
+            ));
+        }
+        if let Some(t) = converged(objective, config) {
+            return Ok(report(t, iterations, evaluations, objective));
+        }
+        if stalled >= 10 {
+            return Ok(report(
+                Termination::Stalled,
+                iterations,
+                evaluations,
+                objective,
+            ));
+        }
+        if evaluations >= config.max_evaluations {
+            return Ok(report(
+                Termination::MaxEvaluations,
+                iterations,
+                evaluations,
+                objective,
+            ));
+        }
+    }
+}
+
+fn converged<O: Objective>(o: &O, c: &LbfgsConfig) -> Option<Termination> {
+    let e = o.last();
+    if c.tol_eps > 0.0 && e.eps <= c.tol_eps {
+        Some(Termination::EpsTolerance)
+    } else if c.tol_grad_rel > 0.0 && e.grad_rel <= c.tol_grad_rel {
+        Some(Termination::GradientTolerance)
+    } else {
+        None
+    }
+}
+
+struct SearchResult {
+    /// The accepted step (its point and gradient are in `xt`, `gt`), if any.
+    step: Option<Sample>,
+    evaluations: usize,
+}
+
+/// φ(α) = f(P(x + α d)) and φ'(α) ≈ ∇f·d, written into `xt`, `gt`. A trial point where two
+/// sites were projected onto one counts as +∞ (the step is too long).
+fn trial<O: Objective>(
+    o: &mut O,
+    x: &[f64],
+    d: &[f64],
+    alpha: f64,
+    xt: &mut [f64],
+    gt: &mut [f64],
+) -> Result<Sample, Error> {
+    for k in 0..x.len() {
+        xt[k] = x[k] + alpha * d[k];
+    }
+    o.project(xt);
+    match o.evaluate(xt, gt) {
+        Ok(f) if f.is_finite() => Ok(Sample {
+            alpha,
+            f,
+            df: dot(gt, d),
+        }),
+        Ok(_) | Err(Error::DuplicateSites { .. }) => Ok(Sample {
+            alpha,
+            f: f64::INFINITY,
+            df: f64::NAN,
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+/// Strong-Wolfe line search (Nocedal & Wright, Algorithms 3.5 and 3.6).
+#[allow(clippy::too_many_arguments)]
+fn line_search<O: Objective>(
+    o: &mut O,
+    x: &[f64],
+    d: &[f64],
+    xt: &mut [f64],
+    gt: &mut [f64],
+    s0: Sample,
+    alpha0: f64,
+    c: &LbfgsConfig,
+    budget: usize,
+) -> Result<SearchResult, Error> {
+    let mut evaluations = 0;
+    let armijo = |s: &Sample| s.f <= s0.f + c.c1 * s.alpha * s0.df;
+    let curvature = |s: &Sample| libm::fabs(s.df) <= -c.c2 * s0.df;
+    let mut prev = s0;
+    let mut alpha = alpha0;
+    let (mut lo, mut hi);
+    loop {
+        if evaluations == budget {
+            return finish(o, x, d, xt, gt, None, evaluations, s0);
+        }
+        let s = trial(o, x, d, alpha, xt, gt)?;
+        evaluations += 1;
+        if !armijo(&s) || (evaluations > 1 && s.f >= prev.f) {
+            lo = prev;
+            hi = s;
+            break;
+        }
+        if curvature(&s) {
+            return Ok(SearchResult {
+                step: Some(s),
+                evaluations,
+            });
+        }
+        if s.df >= 0.0 {
+            lo = s;
+            hi = prev;
+            break;
+        }
+        prev = s;
+        alpha *= 4.0;
+    }
+    // Zoom: `lo` satisfies sufficient decrease and has the lowest value seen.
+    loop {
+        if evaluations == budget {
+            return finish(o, x, d, xt, gt, Some(lo), evaluations, s0);
+        }
+        let alpha = interpolate(&lo, &hi);
+        let width = libm::fabs(hi.alpha - lo.alpha);
+        if width.is_nan() || width <= 1e-16 * libm::fabs(lo.alpha).max(1e-300) {
+            return finish(o, x, d, xt, gt, Some(lo), evaluations, s0);
+        }
+        let s = trial(o, x, d, alpha, xt, gt)?;
+        evaluations += 1;
+        if !armijo(&s) || s.f >= lo.f {
+            hi = s;
+        } else {
+            if curvature(&s) {
+                return Ok(SearchResult {
+                    step: Some(s),
+                    evaluations,
+                });
+            }
+            if s.df * (hi.alpha - lo.alpha) >= 0.0 {
+                hi = lo;
+            }
+            lo = s;
+        }
+    }
+}
+
+/// Ends a line search that ran out of budget: the best decreasing step, if any, is accepted
+/// (it satisfies sufficient decrease, not curvature), after re-evaluating it into `xt`, `gt`.
+#[allow(clippy::too_many_arguments)]
+fn finish<O: Objective>(
+    o: &mut O,
+    x: &[f64],
+    d: &[f64],
+    xt: &mut [f64],
+    gt: &mut [f64],
+    lo: Option<Sample>,
+    evaluations: usize,
+    s0: Sample,
+) -> Result<SearchResult, Error> {
+    match lo {
+        Some(lo) if lo.alpha > 0.0 && lo.f < s0.f => {
+            let s = trial(o, x, d, lo.alpha, xt, gt)?;
+            Ok(SearchResult {
+                step: Some(s),
+                evaluations: evaluations + 1,
+            })
+        }
+        _ => Ok(SearchResult {
+            step: None,
+            evaluations,
+        }),
+    }
+}
+
+/// The minimiser of the cubic through two samples, kept inside the middle 80% of the bracket;
+/// bisection when the samples are not finite or the cubic has no minimiser there.
+fn interpolate(lo: &Sample, hi: &Sample) -> f64 {
+    let (a, b) = (lo.alpha, hi.alpha);
+    let (left, right) = (a.min(b), a.max(b));
+    let margin = 0.1 * (right - left);
+    let mid = 0.5 * (a + b);
+    if !(lo.f.is_finite() && hi.f.is_finite() && lo.df.is_finite() && hi.df.is_finite()) {
+        return mid;
+    }
+    let d1 = lo.df + hi.df - 3.0 * (lo.f - hi.f) / (a - b);
+    let disc = d1 * d1 - lo.df * hi.df;
+    if disc.is_nan() || disc < 0.0 {
+        return mid;
+    }
+    let d2 = libm::copysign(libm::sqrt(disc), b - a);
+    let t = b - (b - a) * (hi.df + d2 - d1) / (hi.df - lo.df + 2.0 * d2);
+    if t.is_finite() && t >= left + margin && t <= right - margin {
+        t
+    } else {
+        mid
+    }
+}

@@ -1,0 +1,171 @@
+//! The CVT energy as an objective for the local optimisers.
+//!
+//! The variables are the site coordinates `x = (x_0, y_0, x_1, y_1, …)`. F is defined for
+//! sites in Ω only, so every trial point an optimiser makes is first passed through
+//! [`Objective::project`]: sites that a step would carry out of Ω are put on the nearest point
+//! of Ω (a projected line search); on a periodic domain the optimiser works on unwrapped
+//! coordinates and sites are wrapped into `[0,W) × [0,H)` only to be evaluated, so a site
+//! crossing the seam moves continuously.
+
+use glam::DVec2;
+
+use crate::density::Density;
+use crate::domain::Domain;
+use crate::energy::{evaluate, Evaluation};
+use crate::error::Error;
+use crate::quadrature::QuadratureRule;
+use crate::workspace::Workspace;
+
+/// A smooth function of `dim()` variables with a feasible set.
+pub trait Objective {
+    /// Number of variables.
+    fn dim(&self) -> usize;
+
+    /// Maps a point into the feasible set, in place.
+    fn project(&self, x: &mut [f64]);
+
+    /// `f(x)`, writing `∇f(x)` into `grad`.
+    ///
+    /// # Errors
+    /// Whatever the evaluation reports; the optimisers stop with it.
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error>;
+
+    /// Figures of the last evaluation (the optimisers test convergence on them).
+    fn last(&self) -> Evaluation;
+
+    /// A first step length along `−∇f` that is of the right scale.
+    fn initial_step(&self) -> f64 {
+        1.0
+    }
+}
+
+/// The CVT energy of sites in a domain under a density.
+pub struct CvtObjective<'w, 'd, D> {
+    domain: Domain<'d>,
+    density: D,
+    rule: QuadratureRule,
+    workspace: Workspace<'w>,
+    /// Wrapped copy of the sites (periodic domains), `2n` values.
+    scratch: &'w mut [f64],
+    last: Evaluation,
+    n: usize,
+}
+
+impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
+    /// `f64` scratch the objective needs beyond the workspace, for `n` sites.
+    pub const fn scratch_len(n: usize) -> usize {
+        2 * n
+    }
+
+    /// The objective for `n` sites.
+    ///
+    /// # Errors
+    /// [`Error::TooManySites`] if the workspace is too small, [`Error::BufferTooSmall`] if
+    /// `scratch` is shorter than [`CvtObjective::scratch_len`].
+    pub fn new(
+        domain: Domain<'d>,
+        density: D,
+        rule: QuadratureRule,
+        workspace: Workspace<'w>,
+        scratch: &'w mut [f64],
+        n: usize,
+    ) -> Result<Self, Error> {
+        if n > workspace.capacity() {
+            return Err(Error::TooManySites {
+                n,
+                capacity: workspace.capacity(),
+            });
+        }
+        if scratch.len() < 2 * n {
+            return Err(Error::BufferTooSmall {
+                needed: 2 * n,
+                got: scratch.len(),
+            });
+        }
+        Ok(CvtObjective {
+            domain,
+            density,
+            rule,
+            workspace,
+            scratch,
+            last: Evaluation::default(),
+            n,
+        })
+    }
+
+    /// The workspace, holding the per-cell results of the last evaluation.
+    pub fn workspace(&self) -> &Workspace<'w> {
+        &self.workspace
+    }
+
+    /// The domain.
+    pub fn domain(&self) -> &Domain<'d> {
+        &self.domain
+    }
+
+    /// Writes the feasible representative of `x` (sites wrapped on periodic domains).
+    pub fn canonical(&self, x: &mut [f64]) {
+        for p in x.chunks_exact_mut(2) {
+            let q = self.domain.project(DVec2::new(p[0], p[1]));
+            p[0] = q.x;
+            p[1] = q.y;
+        }
+    }
+}
+
+impl<D: Density> Objective for CvtObjective<'_, '_, D> {
+    fn dim(&self) -> usize {
+        2 * self.n
+    }
+
+    fn project(&self, x: &mut [f64]) {
+        if self.domain.period().is_some() {
+            return;
+        }
+        self.canonical(x);
+    }
+
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        let e = if self.domain.period().is_some() {
+            let s = &mut self.scratch[..x.len()];
+            s.copy_from_slice(x);
+            for p in s.chunks_exact_mut(2) {
+                let q = self.domain.project(DVec2::new(p[0], p[1]));
+                p[0] = q.x;
+                p[1] = q.y;
+            }
+            evaluate(
+                &self.domain,
+                &self.density,
+                &self.rule,
+                s,
+                &mut self.workspace,
+                grad,
+            )?
+        } else {
+            evaluate(
+                &self.domain,
+                &self.density,
+                &self.rule,
+                x,
+                &mut self.workspace,
+                grad,
+            )?
+        };
+        self.last = e;
+        Ok(e.energy)
+    }
+
+    fn last(&self) -> Evaluation {
+        self.last
+    }
+
+    /// A Lloyd-sized step: `x − c = ∇F/(2m)`, with the mean cell mass for `m`.
+    fn initial_step(&self) -> f64 {
+        if self.last.mass > 0.0 {
+            0.5 * self.n as f64 / self.last.mass
+        } else {
+            1.0
+        }
+    }
+}

@@ -1,0 +1,42 @@
+//! Watching an optimiser without allocation or `dyn`: an [`Observer`] trait with a default
+//! no-op body (argmin-style), implemented for `()` and for closures.
+
+use core::ops::ControlFlow;
+
+/// What an optimiser reports.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Event {
+    /// One accepted iteration of a local method.
+    Iteration {
+        /// Iteration number, from 1.
+        iteration: usize,
+        /// Evaluations so far.
+        evaluations: usize,
+        /// The energy after the iteration.
+        energy: f64,
+        /// The scale-free residual ε after it (SPEC §5).
+        eps: f64,
+        /// Lu's ‖∇F‖/‖X‖ after it.
+        grad_rel: f64,
+        /// The step length taken along the search direction.
+        step: f64,
+    },
+}
+
+/// Sees every event; returning `ControlFlow::Break(())` stops the run (reported as
+/// [`crate::lbfgs::Termination::Interrupted`]).
+pub trait Observer {
+    /// Called for every event.
+    fn observe(&mut self, _event: &Event) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+impl Observer for () {}
+
+impl<F: FnMut(&Event) -> ControlFlow<()>> Observer for F {
+    fn observe(&mut self, event: &Event) -> ControlFlow<()> {
+        self(event)
+    }
+}

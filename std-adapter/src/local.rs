@@ -1,0 +1,132 @@
+//! Local minimisation with owned buffers: L-BFGS or Lloyd from given or random sites.
+
+use std::time::Instant;
+
+use gersho_core::{
+    lloyd, minimize, CvtObjective, Density, Domain, Error, Evaluation, LbfgsConfig, LbfgsMemory,
+    LloydConfig, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
+};
+
+use crate::problem::DensityKind;
+
+/// The local methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LocalMethod {
+    /// L-BFGS with a strong-Wolfe line search.
+    Lbfgs,
+    /// Lloyd's centroid iteration.
+    Lloyd,
+}
+
+impl LocalMethod {
+    /// The name used on the command line and in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Lbfgs => "lbfgs",
+            Self::Lloyd => "lloyd",
+        }
+    }
+}
+
+/// Stopping rules of a local minimisation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// ε tolerance (0 disables).
+    pub eps: f64,
+    /// ‖∇F‖/‖X‖ tolerance (0 disables).
+    pub grad_rel: f64,
+    /// Most iterations.
+    pub max_iterations: usize,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            eps: 1e-6,
+            grad_rel: 0.0,
+            max_iterations: 100_000,
+        }
+    }
+}
+
+/// The outcome of [`minimize_sites`].
+#[derive(Debug, Clone, Copy)]
+pub struct LocalOutcome {
+    /// What the optimiser reported.
+    pub report: Report,
+    /// A fresh evaluation of the final sites (the figures every report carries).
+    pub evaluation: Evaluation,
+    /// Wall time of the minimisation, seconds.
+    pub wall_s: f64,
+}
+
+/// Minimises the CVT energy from `sites` (overwritten with the local minimiser, each site in
+/// Ω; wrapped on periodic domains), watched by `observer`.
+///
+/// # Errors
+/// The core's [`Error`] (invalid start sites, a failed evaluation).
+pub fn minimize_sites<B: Observer>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    method: LocalMethod,
+    tolerances: Tolerances,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<LocalOutcome, Error> {
+    gersho_core::validate_sites(domain, sites)?;
+    match density {
+        DensityKind::Uniform => run(
+            domain, Uniform, density, method, tolerances, sites, observer,
+        ),
+        DensityKind::Rho1 => run(domain, Rho1, density, method, tolerances, sites, observer),
+        DensityKind::Rho2 => run(domain, Rho2, density, method, tolerances, sites, observer),
+    }
+}
+
+fn run<D: Density, B: Observer>(
+    domain: &Domain<'_>,
+    density: D,
+    kind: DensityKind,
+    method: LocalMethod,
+    tol: Tolerances,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<LocalOutcome, Error> {
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
+    let rule = QuadratureRule::default();
+    let ws = Workspace::new(&mut f, &mut u);
+    let mut objective = CvtObjective::new(*domain, density, rule.clone(), ws, &mut scratch, n)?;
+    let start = Instant::now();
+    let report = match method {
+        LocalMethod::Lbfgs => {
+            let mut config = LbfgsConfig::new();
+            config.tol_eps = tol.eps;
+            config.tol_grad_rel = tol.grad_rel;
+            config.max_iterations = tol.max_iterations;
+            config.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+            let mut buf = vec![0.0; LbfgsMemory::f64_len(2 * n, config.memory)];
+            let mut memory = LbfgsMemory::new(&mut buf, 2 * n, config.memory)?;
+            minimize(&mut objective, sites, &config, &mut memory, observer)?
+        }
+        LocalMethod::Lloyd => {
+            let mut config = LloydConfig::new();
+            config.tol_eps = tol.eps;
+            config.tol_grad_rel = tol.grad_rel;
+            config.max_iterations = tol.max_iterations;
+            let mut grad = vec![0.0; 2 * n];
+            lloyd(&mut objective, sites, &config, &mut grad, observer)?
+        }
+    };
+    let wall_s = start.elapsed().as_secs_f64();
+    objective.canonical(sites);
+    // A fresh evaluation of exactly the sites that are returned (and written).
+    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, sites)?;
+    Ok(LocalOutcome {
+        report,
+        evaluation,
+        wall_s,
+    })
+}
