@@ -2,12 +2,15 @@
 //!
 //! Lu 2012 §4 and Ye 2019 use L-BFGS (Liu et al. 2009 for CVT) as the local search. Here:
 //! history length `m` (default 7), the two-loop recursion with the scaling
-//! `γ = sᵀy / yᵀy`, and the bracket-and-zoom line search of Nocedal & Wright (Algorithms 3.5
+//! preconditioned initial matrix `H0 = γP` ([`Objective::precondition`], `γ = sᵀy / yᵀPy`),
+//! and the bracket-and-zoom line search of Nocedal & Wright (Algorithms 3.5
 //! and 3.6) with safeguarded cubic interpolation, on the projected path
 //! `x(α) = P(x + α d)` (see [`crate::objective`]). Every sum runs in index order, so a run
 //! is bit-for-bit repeatable.
 //!
-//! Accepted steps satisfy the sufficient-decrease condition, so the energy never increases.
+//! Accepted steps satisfy the sufficient-decrease condition — or, where the energy's change is
+//! at rounding level, Hager & Zhang's approximate Wolfe conditions — so the energy never
+//! increases by more than its own rounding error ([`ROUNDING`], relative).
 //! A line search that finds no decrease is retried once along the steepest descent with the
 //! history cleared; if that fails too the run ends with [`Termination::LineSearchFailed`]:
 //! a reported reason, never a panic or a NaN.
@@ -30,7 +33,8 @@ pub enum Termination {
     MaxIterations,
     /// The evaluation limit was reached.
     MaxEvaluations,
-    /// The energy stopped decreasing (relative decrease below 1e-15 for 10 iterations).
+    /// Neither the energy (relative decrease 1e-15) nor the gradient norm (0.1%) improved for
+    /// 10 iterations.
     Stalled,
     /// No step along the steepest descent decreased the energy.
     LineSearchFailed,
@@ -158,6 +162,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// How far an accepted step may raise the energy: its own rounding (a few ulps of a sum of
+/// `n` cell energies), below which F cannot tell a decrease from an increase. Near a minimum
+/// the line search then goes by the gradient alone (approximate Wolfe), as CG_DESCENT does.
+pub const ROUNDING: f64 = 8.0 * f64::EPSILON;
+
 /// One point of the line search: step, value and directional derivative.
 #[derive(Clone, Copy)]
 struct Sample {
@@ -202,6 +211,7 @@ pub fn minimize<O: Objective, B: Observer>(
     let mut history = 0usize; // pairs stored
     let mut newest = 0usize; // slot of the newest pair
     let mut stalled = 0usize;
+    let mut best_grad = f64::INFINITY;
     let mut steepest_retry = false;
     let report = |t: Termination, it: usize, ev: usize, o: &O| {
         let e = o.last();
@@ -238,10 +248,15 @@ pub fn minimize<O: Objective, B: Observer>(
                 d[k] -= a * y[k];
             }
         }
+        // Initial inverse Hessian H0 = γ·P, with the objective's preconditioner P (for the CVT
+        // energy the Lloyd scaling 1/(2 m_i), SPEC §6) and γ = sᵀy / yᵀPy.
+        objective.precondition(d);
         if history > 0 {
             let s = &s_hist[newest * dim..(newest + 1) * dim];
             let y = &y_hist[newest * dim..(newest + 1) * dim];
-            let gamma = dot(s, y) / dot(y, y);
+            gt.copy_from_slice(y);
+            objective.precondition(gt);
+            let gamma = dot(s, y) / dot(y, gt);
             for v in d.iter_mut() {
                 *v *= gamma;
             }
@@ -261,12 +276,15 @@ pub fn minimize<O: Objective, B: Observer>(
         }
         let mut df0 = dot(g, d);
         if df0.is_nan() || df0 >= 0.0 || !df0.is_finite() {
-            // Not a descent direction (rounding, or a stale history): steepest descent.
+            // Not a descent direction (rounding, or a stale history): preconditioned steepest
+            // descent.
             history = 0;
-            for k in 0..dim {
-                d[k] = -g[k];
+            d.copy_from_slice(g);
+            objective.precondition(d);
+            for v in d.iter_mut() {
+                *v = -*v;
             }
-            df0 = -dot(g, g);
+            df0 = dot(g, d);
             if df0.is_nan() || df0 >= 0.0 {
                 return Ok(report(
                     Termination::Stalled,
@@ -346,12 +364,11 @@ pub fn minimize<O: Objective, B: Observer>(
         let decrease = f - step.f;
         f = step.f;
         iterations += 1;
-        stalled = if decrease <= 1e-15 * libm::fabs(f) {
-            stalled + 1
-        } else {
-            0
-        };
         let e = objective.last();
+        // Stalled: neither the energy nor the gradient has improved for 10 iterations.
+        let improved = decrease > 1e-15 * libm::fabs(f) || e.grad_norm < 0.999 * best_grad;
+        best_grad = best_grad.min(e.grad_norm);
+        stalled = if improved { 0 } else { stalled + 1 };
         let event = Event::Iteration {
             iteration: iterations,
             evaluations,
@@ -451,7 +468,17 @@ fn line_search<O: Objective>(
 ) -> Result<SearchResult, Error> {
     let mut evaluations = 0;
     let armijo = |s: &Sample| s.f <= s0.f + c.c1 * s.alpha * s0.df;
-    let curvature = |s: &Sample| libm::fabs(s.df) <= -c.c2 * s0.df;
+    // Strong Wolfe, or Hager & Zhang's approximate Wolfe conditions where the energy's change
+    // is at rounding level (near a minimum F stops resolving the decrease that the gradient
+    // still sees): no increase beyond rounding, and the slope between σφ'(0) and
+    // (2δ − 1)φ'(0), δ = 0.1.
+    let curvature = |s: &Sample| {
+        let strong = armijo(s) && libm::fabs(s.df) <= -c.c2 * s0.df;
+        let flat =
+            s.f <= s0.f + ROUNDING * libm::fabs(s0.f) && s0.f - s.f <= 1e-12 * libm::fabs(s0.f);
+        let approximate = flat && s.df >= c.c2 * s0.df && s.df <= -0.8 * s0.df;
+        strong || approximate
+    };
     let mut prev = s0;
     let mut alpha = alpha0;
     let (mut lo, mut hi);
@@ -461,16 +488,16 @@ fn line_search<O: Objective>(
         }
         let s = trial(o, x, d, alpha, xt, gt)?;
         evaluations += 1;
-        if !armijo(&s) || (evaluations > 1 && s.f >= prev.f) {
-            lo = prev;
-            hi = s;
-            break;
-        }
         if curvature(&s) {
             return Ok(SearchResult {
                 step: Some(s),
                 evaluations,
             });
+        }
+        if !armijo(&s) || (evaluations > 1 && s.f >= prev.f) {
+            lo = prev;
+            hi = s;
+            break;
         }
         if s.df >= 0.0 {
             lo = s;
@@ -492,15 +519,15 @@ fn line_search<O: Objective>(
         }
         let s = trial(o, x, d, alpha, xt, gt)?;
         evaluations += 1;
+        if curvature(&s) {
+            return Ok(SearchResult {
+                step: Some(s),
+                evaluations,
+            });
+        }
         if !armijo(&s) || s.f >= lo.f {
             hi = s;
         } else {
-            if curvature(&s) {
-                return Ok(SearchResult {
-                    step: Some(s),
-                    evaluations,
-                });
-            }
             if s.df * (hi.alpha - lo.alpha) >= 0.0 {
                 hi = lo;
             }

@@ -33,10 +33,14 @@ pub trait Objective {
     /// Figures of the last evaluation (the optimisers test convergence on them).
     fn last(&self) -> Evaluation;
 
-    /// A first step length along `−∇f` that is of the right scale.
+    /// A first step length along the preconditioned `−P∇f` that is of the right scale.
     fn initial_step(&self) -> f64 {
         1.0
     }
+
+    /// Applies a symmetric positive definite approximation `P` of the inverse Hessian at the
+    /// last evaluated point to `v`, in place (the identity by default).
+    fn precondition(&self, _v: &mut [f64]) {}
 }
 
 /// The CVT energy of sites in a domain under a density.
@@ -160,12 +164,19 @@ impl<D: Density> Objective for CvtObjective<'_, '_, D> {
         self.last
     }
 
-    /// A Lloyd-sized step: `x − c = ∇F/(2m)`, with the mean cell mass for `m`.
-    fn initial_step(&self) -> f64 {
-        if self.last.mass > 0.0 {
-            0.5 * self.n as f64 / self.last.mass
-        } else {
-            1.0
+    /// The Lloyd scaling `P = diag(1/(2 m_i))`: `−P∇F` moves every site to its centroid, so
+    /// step 1 along it is a Lloyd step, and cells of very different mass (Lu's densities) are
+    /// balanced. Masses are floored at `1e-9` of the mean, so empty cells cannot blow it up.
+    fn precondition(&self, v: &mut [f64]) {
+        let masses = self.workspace.masses();
+        if masses.len() * 2 != v.len() || self.last.mass <= 0.0 {
+            return;
+        }
+        let floor = 1e-9 * self.last.mass / self.n as f64;
+        for (i, p) in v.chunks_exact_mut(2).enumerate() {
+            let scale = 0.5 / masses[i].max(floor);
+            p[0] *= scale;
+            p[1] *= scale;
         }
     }
 }
