@@ -32,3 +32,43 @@ pub fn uniform_sites<R: Rng + ?Sized>(domain: &Domain<'_>, rng: &mut R, out: &mu
     }
     drawn
 }
+
+/// Fills `out` with points distributed by `density` in `domain`: uniform candidates (as in
+/// [`uniform_sites`]) accepted with probability `ρ(p)/rho_max` (one more draw each).
+///
+/// `rho_max` must bound ρ on the domain; a point where `ρ > rho_max` is always accepted.
+/// Returns the number of candidates drawn, or `None` if `rho_max` is not positive and finite
+/// or a candidate's density is not finite (which would make the loop endless or meaningless).
+pub fn density_sites<R: Rng + ?Sized, D: crate::density::Density>(
+    domain: &Domain<'_>,
+    density: &D,
+    rho_max: f64,
+    rng: &mut R,
+    out: &mut [f64],
+) -> Option<usize> {
+    if !(rho_max > 0.0 && rho_max.is_finite()) {
+        return None;
+    }
+    let b = domain.bounding_box();
+    let size = b.size();
+    let mut drawn = 0;
+    for pair in out.chunks_exact_mut(2) {
+        loop {
+            drawn += 1;
+            let p = b.min + DVec2::new(unit_f64(rng) * size.x, unit_f64(rng) * size.y);
+            if !domain.contains(p) {
+                continue;
+            }
+            let rho = density.value(p);
+            if !rho.is_finite() {
+                return None;
+            }
+            if unit_f64(rng) * rho_max < rho {
+                pair[0] = p.x;
+                pair[1] = p.y;
+                break;
+            }
+        }
+    }
+    Some(drawn)
+}

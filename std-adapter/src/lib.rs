@@ -17,6 +17,7 @@
 #![deny(missing_docs)]
 
 pub mod bench;
+pub mod experiment;
 pub mod local;
 pub mod output;
 pub mod problem;
@@ -24,4 +25,4 @@ pub mod sites_io;
 
 pub use gersho_core as core;
 pub use local::{minimize_sites, LocalMethod, LocalOutcome, Tolerances};
-pub use problem::{random_sites, DensityKind, DomainSpec, Evaluator, SpecError};
+pub use problem::{density_sites, random_sites, DensityKind, DomainSpec, Evaluator, SpecError};

@@ -44,6 +44,9 @@ enum Command {
         /// Most iterations.
         #[arg(long, default_value_t = 100_000)]
         max_iter: usize,
+        /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
+        #[arg(long, default_value = "uniform")]
+        start: String,
         /// Start from these sites (x,y a line) instead of a random start.
         #[arg(long, value_name = "SITES.csv")]
         init: Option<PathBuf>,
@@ -69,10 +72,38 @@ enum Command {
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
     },
+    /// Presets reproducing the papers' tables; each prints our figures beside the paper's.
+    Experiment {
+        #[command(subcommand)]
+        which: ExperimentCommand,
+    },
     /// Benchmarks printing JSON lines.
     Bench {
         #[command(subcommand)]
         which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum ExperimentCommand {
+    /// Lu 2012 Table 3, column F_local: mean local-minimum energy over random starts (L-BFGS
+    /// to Lu's ‖∇F‖/‖X‖ ≤ 1e-12) for the 7 rows, beside Lu's values and times.
+    LuLocal {
+        /// Random starts per row (seeds 1..=R).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Rows to run (1-based, comma-separated; default all 7).
+        #[arg(long, value_delimiter = ',')]
+        rows: Vec<usize>,
+        /// Random starts: `density` (sampled by ρ) or `uniform`.
+        #[arg(long, default_value = "density")]
+        start: String,
+        /// Worker threads for independent runs (results do not depend on it).
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "lu-local.json")]
+        json: PathBuf,
     },
 }
 
@@ -117,10 +148,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             tol,
             tol_grad,
             max_iter,
+            start,
             init,
             out,
         } => run_local(
-            &domain, n, &density, &method, seed, tol, tol_grad, max_iter, init, &out,
+            &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &start, init, &out,
         ),
         Command::Eval {
             domain,
@@ -168,6 +200,15 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             println!("{line}");
             Ok(())
         }
+        Command::Experiment { which } => match which {
+            ExperimentCommand::LuLocal {
+                runs,
+                rows,
+                start,
+                threads,
+                json,
+            } => lu_local(runs, &rows, &start, threads, &json),
+        },
         Command::Bench { which } => match which {
             BenchCommand::Eval {
                 n,
@@ -207,6 +248,7 @@ fn run_local(
     tol: f64,
     tol_grad: f64,
     max_iter: usize,
+    start: &str,
     init: Option<PathBuf>,
     out: &std::path::Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
@@ -236,7 +278,15 @@ fn run_local(
                 )
                 .into());
             }
-            gersho::random_sites(&spec.domain(), n, seed)
+            match start {
+                "uniform" => gersho::random_sites(&spec.domain(), n, seed),
+                "density" => gersho::density_sites(&spec.domain(), density, n, seed),
+                other => {
+                    return Err(
+                        format!("unknown --start '{other}' (expected uniform or density)").into(),
+                    )
+                }
+            }
         }
     };
     gersho::core::validate_sites(&spec.domain(), &sites).map_err(|e| match &init {
@@ -270,6 +320,7 @@ fn run_local(
         "n": n,
         "seed": if init.is_some() { serde_json::Value::Null } else { serde_json::json!(seed) },
         "init": init.as_ref().map(|p| p.display().to_string()),
+        "start": if init.is_some() { "file" } else { start },
         "energy": e.energy,
         "ratio": ratio,
         "mass": e.mass,
@@ -317,3 +368,73 @@ fn run_local(
 /// The largest site count the command line accepts (site indices are u32 in the core; the
 /// buffers of 1e8 sites already take ≈ 11 GB).
 const MAX_SITES: usize = 100_000_000;
+
+fn lu_local(
+    runs: usize,
+    rows: &[usize],
+    start: &str,
+    threads: usize,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{lu_local_row, Start, LU_TABLE3};
+    let start = match start {
+        "density" => Start::Density,
+        "uniform" => Start::Uniform,
+        other => {
+            return Err(format!("unknown --start '{other}' (expected density or uniform)").into())
+        }
+    };
+    if runs == 0 {
+        return Err("--runs must be at least 1".into());
+    }
+    let chosen: Vec<usize> = if rows.is_empty() {
+        (1..=7).collect()
+    } else {
+        rows.to_vec()
+    };
+    if let Some(bad) = chosen.iter().find(|&&r| r == 0 || r > 7) {
+        return Err(format!("--rows: row {bad} does not exist (1..=7)").into());
+    }
+    println!("Lu 2012 Table 3, F_local: {runs} random starts per row ({start:?} starts), L-BFGS to ‖g‖/‖X‖ ≤ 1e-12");
+    println!(
+        "{:>5} {:>4} {:>8} | {:>11} {:>11} {:>8} {:>11} | {:>9} {:>9}",
+        "n", "dom", "rho", "ours mean", "Lu F_local", "ratio", "ours best", "ours t s", "Lu t s"
+    );
+    let mut report = Vec::new();
+    for &r in &chosen {
+        let row = &LU_TABLE3[r - 1];
+        let runs_out = lu_local_row(row, runs, start, threads)?;
+        let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / runs as f64;
+        let best = runs_out
+            .iter()
+            .map(|x| x.energy)
+            .fold(f64::INFINITY, f64::min);
+        let t = runs_out.iter().map(|x| x.wall_s).sum::<f64>() / runs as f64;
+        println!(
+            "{:>5} {:>4} {:>8} | {:>11.4e} {:>11.4e} {:>8.4} {:>11.4e} | {:>9.3} {:>9.2}",
+            row.n,
+            row.domain,
+            row.density.name(),
+            mean,
+            row.f_local,
+            mean / row.f_local,
+            best,
+            t,
+            row.t_local
+        );
+        report.push(serde_json::json!({
+            "row": r, "n": row.n, "domain": row.domain, "density": row.density.name(),
+            "lu_f_local": row.f_local, "lu_t_local": row.t_local, "mean": mean, "best": best, "mean_wall_s": t,
+            "runs": runs_out.iter().map(|x| serde_json::json!({
+                "seed": x.seed, "energy": x.energy, "grad_rel": x.grad_rel, "eps": x.eps,
+                "iterations": x.iterations, "termination": x.termination, "wall_s": x.wall_s,
+            })).collect::<Vec<_>>(),
+        }));
+    }
+    let text = serde_json::to_string_pretty(
+        &serde_json::json!({ "experiment": "lu-local", "start": format!("{start:?}"), "rows": report }),
+    )?;
+    gersho::output::write_atomic(json, text.as_bytes())?;
+    println!("every run: {}", json.display());
+    Ok(())
+}

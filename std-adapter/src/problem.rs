@@ -235,6 +235,29 @@ impl DensityKind {
     }
 }
 
+/// Sites distributed by the density (rejection against ρ's maximum on SPEC §2's domains:
+/// 1.05 for ρ1, 1 for ρ2), from `Xoshiro256PlusPlus::seed_from_u64(seed)`; uniform for ρ ≡ 1.
+pub fn density_sites(domain: &Domain<'_>, density: DensityKind, n: usize, seed: u64) -> Vec<f64> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut out = vec![0.0; 2 * n];
+    let drawn = match density {
+        DensityKind::Uniform => Some(gersho_core::sampling::uniform_sites(
+            domain, &mut rng, &mut out,
+        )),
+        DensityKind::Rho1 => {
+            gersho_core::sampling::density_sites(domain, &Rho1, 1.05, &mut rng, &mut out)
+        }
+        DensityKind::Rho2 => {
+            gersho_core::sampling::density_sites(domain, &Rho2, 1.0, &mut rng, &mut out)
+        }
+    };
+    debug_assert!(
+        drawn.is_some(),
+        "the built-in densities are finite with these bounds"
+    );
+    out
+}
+
 /// Uniform random sites in `domain` from `Xoshiro256PlusPlus::seed_from_u64(seed)`.
 pub fn random_sites(domain: &Domain<'_>, n: usize, seed: u64) -> Vec<f64> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
