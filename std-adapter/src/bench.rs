@@ -87,3 +87,86 @@ pub fn bench_eval(
         energy: e.energy,
     })
 }
+
+/// One `bench lbfgs` measurement: a local method from uniform random sites in `unit` (seed 1)
+/// to a residual tolerance, checked by a fresh evaluation of the result.
+#[derive(Debug, Clone)]
+pub struct LocalBench {
+    /// Method name.
+    pub method: &'static str,
+    /// Sites.
+    pub n: usize,
+    /// The ε tolerance asked for.
+    pub tol: f64,
+    /// Iterations.
+    pub iterations: usize,
+    /// Evaluations.
+    pub evaluations: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+    /// R of the result.
+    pub ratio: f64,
+    /// ε of the result, by a fresh evaluation.
+    pub eps: f64,
+    /// Termination name.
+    pub termination: &'static str,
+}
+
+impl LocalBench {
+    /// The JSON line.
+    pub fn json(&self) -> String {
+        serde_json::json!({
+            "bench": "local",
+            "method": self.method,
+            "n": self.n,
+            "tol_eps": self.tol,
+            "iterations": self.iterations,
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "ratio": self.ratio,
+            "eps": self.eps,
+            "termination": self.termination,
+            "threads": 1,
+        })
+        .to_string()
+    }
+}
+
+/// Runs `method` on `n` uniform random sites in `unit` (seed 1) to ε ≤ `tol`, at most
+/// `max_iterations` iterations.
+///
+/// # Errors
+/// The core's error.
+pub fn bench_local(
+    method: crate::local::LocalMethod,
+    n: usize,
+    tol: f64,
+    max_iterations: usize,
+) -> Result<LocalBench, gersho_core::Error> {
+    let domain = Domain::unit();
+    let mut sites = random_sites(&domain, n, 1);
+    let tol_s = crate::local::Tolerances {
+        eps: tol,
+        grad_rel: 0.0,
+        max_iterations,
+    };
+    let out = crate::local::minimize_sites(
+        &domain,
+        DensityKind::Uniform,
+        method,
+        tol_s,
+        &mut sites,
+        &mut (),
+    )?;
+    Ok(LocalBench {
+        method: method.name(),
+        n,
+        tol,
+        iterations: out.report.iterations,
+        evaluations: out.report.evaluations,
+        wall_s: out.wall_s,
+        ratio: out.evaluation.ratio(),
+        eps: out.evaluation.eps,
+        termination: out.report.termination.name(),
+    })
+}

@@ -109,6 +109,22 @@ enum ExperimentCommand {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// L-BFGS and Lloyd from uniform random sites in `unit` to ε ≤ 1e-4 and 1e-6: iterations,
+    /// evaluations, wall time and R (Lloyd is capped at --lloyd-max-iter iterations).
+    Lbfgs {
+        /// Site counts (default 1000, 4000, 16000).
+        #[arg(long, value_delimiter = ',')]
+        n: Vec<usize>,
+        /// ε tolerances (default 1e-4, 1e-6).
+        #[arg(long, value_delimiter = ',')]
+        tol: Vec<f64>,
+        /// Iteration cap of Lloyd (it converges far more slowly).
+        #[arg(long, default_value_t = 2000)]
+        lloyd_max_iter: usize,
+        /// Skip Lloyd.
+        #[arg(long)]
+        no_lloyd: bool,
+    },
     /// Full energy + gradient evaluations of uniform random sites in `unit`.
     Eval {
         /// Site counts (default 1e3, 1e4, 1e5, 1e6).
@@ -210,6 +226,47 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             } => lu_local(runs, &rows, &start, threads, &json),
         },
         Command::Bench { which } => match which {
+            BenchCommand::Lbfgs {
+                n,
+                tol,
+                lloyd_max_iter,
+                no_lloyd,
+            } => {
+                let sizes = if n.is_empty() {
+                    vec![1000, 4000, 16000]
+                } else {
+                    n
+                };
+                let tols = if tol.is_empty() {
+                    vec![1e-4, 1e-6]
+                } else {
+                    tol
+                };
+                if sizes.contains(&0) || tols.iter().any(|t| !(*t > 0.0)) {
+                    return Err("bench lbfgs: n and tol must be positive".into());
+                }
+                for &n in &sizes {
+                    for &t in &tols {
+                        println!(
+                            "{}",
+                            bench::bench_local(gersho::LocalMethod::Lbfgs, n, t, 100_000)?.json()
+                        );
+                        if !no_lloyd {
+                            println!(
+                                "{}",
+                                bench::bench_local(
+                                    gersho::LocalMethod::Lloyd,
+                                    n,
+                                    t,
+                                    lloyd_max_iter
+                                )?
+                                .json()
+                            );
+                        }
+                    }
+                }
+                Ok(())
+            }
             BenchCommand::Eval {
                 n,
                 density,
