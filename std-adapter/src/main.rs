@@ -242,7 +242,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 } else {
                     tol
                 };
-                if sizes.contains(&0) || tols.iter().any(|t| !(*t > 0.0)) {
+                if sizes.contains(&0) || tols.iter().any(|t| t.is_nan() || *t <= 0.0) {
                     return Err("bench lbfgs: n and tol must be positive".into());
                 }
                 for &n in &sizes {
