@@ -493,17 +493,8 @@ impl HexPattern {
             if !self.exists(c, r) {
                 return true;
             }
-            let centre = self.centre(c, r) - origin;
-            // Vertices counter-clockwise from the lower-right one; edge k's neighbour hexagon.
-            let h = SQRT3 * 0.5;
-            let corners = [
-                (h, -0.5),
-                (h, 0.5),
-                (0.0, 1.0),
-                (-h, 0.5),
-                (-h, -0.5),
-                (0.0, -1.0),
-            ];
+            // Edge k runs from corner k to corner k + 1; the neighbour hexagon across it.
+            let corners = self.corners(c, r);
             let odd = r & 1;
             // Neighbour across each edge: E, NE, NW, W, SW, SE in odd-r offset coordinates.
             let neighbours = [
@@ -522,8 +513,7 @@ impl HexPattern {
                 } else {
                     BOUNDARY
                 };
-                let v = centre + DVec2::new(corners[k].0, corners[k].1);
-                if scratch.push(v, label).is_err() {
+                if scratch.push(corners[k] - origin, label).is_err() {
                     result = Err(overflow);
                     return false;
                 }

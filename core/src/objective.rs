@@ -109,11 +109,7 @@ impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
 
     /// Writes the feasible representative of `x` (sites wrapped on periodic domains).
     pub fn canonical(&self, x: &mut [f64]) {
-        for p in x.chunks_exact_mut(2) {
-            let q = self.domain.project(DVec2::new(p[0], p[1]));
-            p[0] = q.x;
-            p[1] = q.y;
-        }
+        project_sites(&self.domain, x);
     }
 }
 
@@ -178,5 +174,14 @@ impl<D: Density> Objective for CvtObjective<'_, '_, D> {
             p[0] *= scale;
             p[1] *= scale;
         }
+    }
+}
+
+/// Projects every site of `x` into the domain ([`Domain::project`]).
+fn project_sites(domain: &Domain<'_>, x: &mut [f64]) {
+    for p in x.chunks_exact_mut(2) {
+        let q = domain.project(DVec2::new(p[0], p[1]));
+        p[0] = q.x;
+        p[1] = q.y;
     }
 }

@@ -9,6 +9,7 @@
 use glam::DVec2;
 
 use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
+use crate::domain::nearest_on_ring;
 use crate::error::DomainError;
 use crate::geometry::{
     coordinate_ok, orient, point_in_ring, segments_intersect, signed_area, Aabb,
@@ -320,16 +321,8 @@ impl<'a> PolygonDomain<'a> {
     }
 
     fn near_boundary(&self, p: DVec2, tol: f64) -> bool {
-        (0..self.ring_count()).any(|r| {
-            let ring = self.ring(r);
-            (0..ring.len()).any(|k| {
-                let a = ring[k];
-                let b = ring[(k + 1) % ring.len()];
-                let e = b - a;
-                let t = ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0);
-                (a + e * t - p).length_squared() <= tol * tol
-            })
-        })
+        (0..self.ring_count())
+            .any(|r| (nearest_on_ring(self.ring(r), p) - p).length_squared() <= tol * tol)
     }
 
     /// True if no ring edge meets the box (so a box around a point inside lies inside).

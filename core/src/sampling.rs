@@ -16,13 +16,11 @@ pub fn unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 /// Each candidate takes two draws (x then y); the stream is therefore fully determined by the
 /// RNG's state. Returns the number of candidates drawn.
 pub fn uniform_sites<R: Rng + ?Sized>(domain: &Domain<'_>, rng: &mut R, out: &mut [f64]) -> usize {
-    let b = domain.bounding_box();
-    let size = b.size();
     let mut drawn = 0;
     for pair in out.chunks_exact_mut(2) {
         loop {
             drawn += 1;
-            let p = b.min + DVec2::new(unit_f64(rng) * size.x, unit_f64(rng) * size.y);
+            let p = candidate(domain, rng);
             if domain.contains(p) {
                 pair[0] = p.x;
                 pair[1] = p.y;
@@ -49,13 +47,11 @@ pub fn density_sites<R: Rng + ?Sized, D: crate::density::Density>(
     if !(rho_max > 0.0 && rho_max.is_finite()) {
         return None;
     }
-    let b = domain.bounding_box();
-    let size = b.size();
     let mut drawn = 0;
     for pair in out.chunks_exact_mut(2) {
         loop {
             drawn += 1;
-            let p = b.min + DVec2::new(unit_f64(rng) * size.x, unit_f64(rng) * size.y);
+            let p = candidate(domain, rng);
             if !domain.contains(p) {
                 continue;
             }
@@ -71,4 +67,11 @@ pub fn density_sites<R: Rng + ?Sized, D: crate::density::Density>(
         }
     }
     Some(drawn)
+}
+
+/// A uniform point of the domain's bounding box: two draws, x then y.
+fn candidate<R: Rng + ?Sized>(domain: &Domain<'_>, rng: &mut R) -> DVec2 {
+    let b = domain.bounding_box();
+    let size = b.size();
+    b.min + DVec2::new(unit_f64(rng) * size.x, unit_f64(rng) * size.y)
 }
