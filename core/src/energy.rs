@@ -188,12 +188,17 @@ pub fn evaluate_with<D: Density>(
         area: domain.area(),
         ..Evaluation::default()
     };
+    // The energy and mass are summed with Neumaier's compensation: near a minimum the line
+    // search compares energies that differ in their last bits, so the sum must not add
+    // √n ulps of its own rounding (still in site order, so still deterministic).
+    let mut energy = CompensatedSum::default();
+    let mut total_mass = CompensatedSum::default();
     let mut residual = 0.0;
     let mut g2 = 0.0;
     let mut x2 = 0.0;
     for i in 0..n {
-        e.energy += cell_energy[i];
-        e.mass += mass[i];
+        energy.add(cell_energy[i]);
+        total_mass.add(mass[i]);
         let fm = DVec2::new(first[2 * i], first[2 * i + 1]);
         if mass[i] > 0.0 {
             residual += fm.length_squared() / mass[i];
@@ -209,6 +214,8 @@ pub fn evaluate_with<D: Density>(
             }
         }
     }
+    e.energy = energy.value();
+    e.mass = total_mass.value();
     e.eps = if e.mass > 0.0 {
         libm::sqrt(residual / e.mass) / libm::sqrt(e.area / n as f64)
     } else {
@@ -233,4 +240,29 @@ fn record_neighbours(cell: &Cell<'_>, pool: &mut [u32], start: usize) -> Result<
     }
     pool[start..end].copy_from_slice(nb);
     Ok(end)
+}
+
+/// Neumaier's compensated summation (Kahan–Babuška): the sum of `n` terms to within about
+/// one ulp, independent of `n`.
+#[derive(Clone, Copy, Debug, Default)]
+struct CompensatedSum {
+    sum: f64,
+    compensation: f64,
+}
+
+impl CompensatedSum {
+    #[inline]
+    fn add(&mut self, x: f64) {
+        let t = self.sum + x;
+        if libm::fabs(self.sum) >= libm::fabs(x) {
+            self.compensation += (self.sum - t) + x;
+        } else {
+            self.compensation += (x - t) + self.sum;
+        }
+        self.sum = t;
+    }
+
+    fn value(&self) -> f64 {
+        self.sum + self.compensation
+    }
 }
