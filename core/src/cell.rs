@@ -506,7 +506,10 @@ const NEAR_CAPACITY: usize = 64;
 /// The candidates of the 3×3 block, sorted by distance.
 struct Near {
     items: [Candidate; NEAR_CAPACITY],
-    keys: [u64; NEAR_CAPACITY],
+    /// Sort keys as floats (see `push`); entries past `len` up to a multiple of 4 are +∞.
+    keys: [f64; NEAR_CAPACITY],
+    /// `order[r]` is the index of the candidate of rank `r`.
+    order: [u8; NEAR_CAPACITY],
     len: usize,
 }
 
@@ -518,7 +521,8 @@ impl Near {
                 u2: 0.0,
                 label: 0,
             }; NEAR_CAPACITY],
-            keys: [0; NEAR_CAPACITY],
+            keys: [0.0; NEAR_CAPACITY],
+            order: [0; NEAR_CAPACITY],
             len: 0,
         }
     }
@@ -529,32 +533,36 @@ impl Near {
         if self.len == NEAR_CAPACITY {
             return Err(c);
         }
-        // The squared distance's bits order like the distance (non-negative floats), with the
-        // index in the low 6 bits: near-ties fall back to gathering order, deterministically.
-        self.keys[self.len] = (c.u2.to_bits() & !63) | self.len as u64;
+        // The squared distance with the index in the low 6 mantissa bits: still a finite
+        // non-negative float ordered like the distance, and all keys distinct, so near-ties
+        // fall back to gathering order, deterministically.
+        self.keys[self.len] = f64::from_bits((c.u2.to_bits() & !63) | self.len as u64);
         self.items[self.len] = c;
         self.len += 1;
         Ok(())
     }
 
-    /// Insertion sort of the keys (a dozen or two of them).
+    /// Sorts by rank counting: the rank of a key is the number of smaller keys (all keys are
+    /// distinct). Its n² comparisons are branch-free and vectorise, where an insertion sort of
+    /// two dozen random keys mispredicts about once per key.
     fn sort(&mut self) {
-        let keys = &mut self.keys[..self.len];
-        for i in 1..keys.len() {
+        let n = self.len;
+        // Pad to a multiple of 4 with keys larger than any real one, so the inner loop has no
+        // remainder.
+        let padded = (n + 3) & !3;
+        self.keys[n..padded].fill(f64::INFINITY);
+        let keys = &self.keys[..padded];
+        for i in 0..n {
             let key = keys[i];
-            let mut j = i;
-            while j > 0 && keys[j - 1] > key {
-                keys[j] = keys[j - 1];
-                j -= 1;
-            }
-            keys[j] = key;
+            let rank = keys.iter().fold(0u32, |r, &k| r + (k < key) as u32);
+            self.order[rank as usize] = i as u8;
         }
     }
 
     fn sorted(&self) -> impl Iterator<Item = Candidate> + '_ {
-        self.keys[..self.len]
+        self.order[..self.len]
             .iter()
-            .map(|&k| self.items[(k & 63) as usize])
+            .map(|&i| self.items[i as usize])
     }
 }
 
