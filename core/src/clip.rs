@@ -129,11 +129,10 @@ impl Polygon {
         Ok(())
     }
 
-    /// Largest squared distance of a vertex from the origin.
+    /// Largest squared distance of a vertex from the origin (kept up to date by every writer).
+    #[inline]
     pub fn max_norm_squared(&self) -> f64 {
-        self.vertices()
-            .iter()
-            .fold(0.0, |m, v| m.max(v.length_squared()))
+        self.max_norm2
     }
 
     /// Clips to the half-plane `normal·v ≤ offset` into `out`; new edges get `label`.
@@ -141,7 +140,133 @@ impl Polygon {
     /// `tolerance` is the snapping distance times `|normal|`: vertices with
     /// `|normal·v − offset| ≤ tolerance` count as on the line. On [`ClipOutcome::Unchanged`]
     /// `out` is not written.
+    #[inline]
     pub fn clip(
+        &self,
+        out: &mut Polygon,
+        normal: DVec2,
+        offset: f64,
+        tolerance: f64,
+        label: u32,
+    ) -> Result<ClipOutcome, Overflow> {
+        let n = self.len;
+        if n > 64 {
+            return self.clip_general(out, normal, offset, tolerance, label);
+        }
+        // Bit k of `outside` / `inside`: vertex k is strictly outside / strictly inside.
+        let (mut outside, mut inside) = (0u64, 0u64);
+        if n <= 8 {
+            // Cells have about six vertices: a fixed trip count has no loop exit to
+            // mispredict. Slots past `n` hold stale but finite vertices and are masked off.
+            for k in 0..8 {
+                let d = normal.dot(self.vertices[k]) - offset;
+                out.distance[k] = d;
+                let live = k < n;
+                outside |= ((live & (d > tolerance)) as u64) << k;
+                inside |= ((live & (d < -tolerance)) as u64) << k;
+            }
+        } else {
+            for k in 0..n {
+                let d = normal.dot(self.vertices[k]) - offset;
+                out.distance[k] = d;
+                outside |= ((d > tolerance) as u64) << k;
+                inside |= ((d < -tolerance) as u64) << k;
+            }
+        }
+        if outside == 0 {
+            return Ok(ClipOutcome::Unchanged);
+        }
+        out.clear();
+        if inside == 0 {
+            return Ok(ClipOutcome::Empty);
+        }
+        // Vertices k with k − 1 not outside: the starts of runs of outside vertices. A convex
+        // polygon has one run; several (only possible for rounding-level slivers) take the
+        // general vertex-by-vertex loop.
+        let full = if n == 64 { !0 } else { (1u64 << n) - 1 };
+        let prev_out = ((outside << 1) | (outside >> (n - 1))) & full;
+        let starts = outside & !prev_out;
+        if starts & (starts - 1) != 0 {
+            return Ok(self.emit_general(out, tolerance, label));
+        }
+        let next_out = ((outside >> 1) | (outside << (n - 1))) & full;
+        // The outside run is s..=e (cyclically); p and q are the kept vertices around it.
+        let s = starts.trailing_zeros() as usize;
+        let e = (outside & !next_out).trailing_zeros() as usize;
+        let p = if s == 0 { n - 1 } else { s - 1 };
+        let q = if e + 1 == n { 0 } else { e + 1 };
+        let p_in = inside >> p & 1 != 0;
+        let q_in = inside >> q & 1 != 0;
+        // The same vertices, labels and order as `emit_general` (which starts at vertex 0):
+        // the kept run q..=p, then the crossing on edge p→s if p is strictly inside (new
+        // edge), then the crossing on edge e→q if q is strictly inside (rest of edge e).
+        // An "on" vertex p starts the new edge itself.
+        let d = &out.distance;
+        let x_p = intersection(self.vertices[p], self.vertices[s], d[p], d[s]);
+        let x_e = intersection(self.vertices[e], self.vertices[q], d[e], d[q]);
+        let short = n <= 8;
+        let mut m;
+        let p_slot;
+        if outside & 1 == 0 {
+            // Vertex 0 is kept: 0..=p, crossings, then q..n (empty if q = 0).
+            m = self.copy_run(out, 0, 0, p + 1, short);
+            p_slot = p;
+            out.vertices[m] = x_p;
+            out.labels[m] = label;
+            m += p_in as usize;
+            out.vertices[m] = x_e;
+            out.labels[m] = self.labels[e];
+            m += q_in as usize;
+            if q != 0 {
+                m = self.copy_run(out, m, q, n, short);
+            }
+        } else {
+            // Vertex 0 is outside, so the kept run q..=p does not wrap.
+            out.vertices[0] = x_e;
+            out.labels[0] = self.labels[e];
+            let base = q_in as usize;
+            m = self.copy_run(out, base, q, p + 1, short);
+            p_slot = base + p - q;
+            out.vertices[m] = x_p;
+            out.labels[m] = label;
+            m += p_in as usize;
+        }
+        if !p_in {
+            out.labels[p_slot] = label;
+        }
+        out.len = m;
+        out.max_norm2 = out.vertices[..m]
+            .iter()
+            .fold(0.0f64, |r, v| r.max(v.length_squared()));
+        if m < 3 {
+            out.clear();
+            return Ok(ClipOutcome::Empty);
+        }
+        Ok(ClipOutcome::Cut)
+    }
+
+    /// Copies vertices and labels `from..to` of `self` to `out` at `at`; returns the end.
+    ///
+    /// `short` (`self.len ≤ 8`): copies a fixed eight slots instead, the ones past the run
+    /// being junk that later writes overwrite or that lies past the end, because a fixed-size
+    /// copy has no length-dependent branch to mispredict (as `memcpy` of a few bytes does).
+    #[inline(always)]
+    fn copy_run(&self, out: &mut Polygon, at: usize, from: usize, to: usize, short: bool) -> usize {
+        const MASK: usize = POLYGON_CAPACITY - 1;
+        if short {
+            for j in 0..8 {
+                out.vertices[(at + j) & MASK] = self.vertices[(from + j) & MASK];
+                out.labels[(at + j) & MASK] = self.labels[(from + j) & MASK];
+            }
+        } else {
+            out.vertices[at..at + to - from].copy_from_slice(&self.vertices[from..to]);
+            out.labels[at..at + to - from].copy_from_slice(&self.labels[from..to]);
+        }
+        at + to - from
+    }
+
+    /// [`Polygon::clip`] for any vertex count.
+    fn clip_general(
         &self,
         out: &mut Polygon,
         normal: DVec2,
@@ -165,11 +290,17 @@ impl Polygon {
         if !any_in {
             return Ok(ClipOutcome::Empty);
         }
-        // A convex polygon cut by a line gains at most one vertex; checking once lets the loop
-        // below store without per-vertex capacity checks (indices are masked into range).
+        // A convex polygon cut by a line gains at most one vertex.
         if n + 1 > POLYGON_CAPACITY {
             return Err(Overflow);
         }
+        Ok(self.emit_general(out, tolerance, label))
+    }
+
+    /// The output pass of the clip, vertex by vertex, from the distances in `out.distance`
+    /// (some vertex strictly outside, some strictly inside, `len + 1 ≤ POLYGON_CAPACITY`).
+    fn emit_general(&self, out: &mut Polygon, tolerance: f64, label: u32) -> ClipOutcome {
+        let n = self.len;
         const MASK: usize = POLYGON_CAPACITY - 1;
         let mut m = 0;
         let mut r2 = 0.0f64;
@@ -205,9 +336,9 @@ impl Polygon {
         out.max_norm2 = r2;
         if m < 3 {
             out.clear();
-            return Ok(ClipOutcome::Empty);
+            return ClipOutcome::Empty;
         }
-        Ok(ClipOutcome::Cut)
+        ClipOutcome::Cut
     }
 }
 
