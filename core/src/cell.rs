@@ -356,14 +356,34 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
         let near = &mut self.near;
         near.len = 0;
-        for dy in -1..=1 {
-            visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
-                match near.push(c) {
-                    Ok(()) => Ok(()),
-                    // More near sites than the sorter holds (clustered input): clip directly.
-                    Err(c) => clipper.clip(c),
+        let (gx, gy) = grid.dims;
+        // Non-periodic grids: the 3×3 block is three contiguous slot ranges, gathered by a
+        // tight loop when they fit the sorter.
+        let mut rows = [0..0, 0..0, 0..0];
+        let mut total = usize::MAX;
+        if grid.period.is_none() {
+            total = 0;
+            let (x0, x1) = ((bx - 1).max(0), (bx + 1).min(gx - 1));
+            for (r, dy) in rows.iter_mut().zip(-1..=1) {
+                if (0..gy).contains(&(by + dy)) {
+                    *r = grid.row_slots(by + dy, x0, x1);
+                    total += r.len();
                 }
-            })?;
+            }
+        }
+        if total <= NEAR_CAPACITY {
+            near.gather(grid, slot, p, rows);
+        } else {
+            for dy in -1..=1 {
+                visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
+                    match near.push(c) {
+                        Ok(()) => Ok(()),
+                        // More near sites than the sorter holds (clustered input): clip
+                        // directly.
+                        Err(c) => clipper.clip(c),
+                    }
+                })?;
+            }
         }
         near.sort();
         for c in near.sorted() {
@@ -373,7 +393,6 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             clipper.clip(c)?;
         }
 
-        let (gx, gy) = grid.dims;
         let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
         // Distances from the site to the four sides of its own bucket.
         let (left, right) = (p.x - lo.x, lo.x + grid.cell.x - p.x);
@@ -504,8 +523,13 @@ impl Clipper<'_> {
 const NEAR_CAPACITY: usize = 64;
 
 /// The candidates of the 3×3 block, sorted by distance.
+///
+/// Stored field by field: writing a `Candidate` whole went through a stack copy whose
+/// 16-byte reload spans two narrower stores, a store-forwarding stall on every push.
 struct Near {
-    items: [Candidate; NEAR_CAPACITY],
+    u: [DVec2; NEAR_CAPACITY],
+    u2: [f64; NEAR_CAPACITY],
+    labels: [u32; NEAR_CAPACITY],
     /// Sort keys as floats (see `push`); entries past `len` up to a multiple of 4 are +∞.
     keys: [f64; NEAR_CAPACITY],
     /// `order[r]` is the index of the candidate of rank `r`.
@@ -516,11 +540,9 @@ struct Near {
 impl Near {
     const fn new() -> Self {
         Near {
-            items: [Candidate {
-                u: DVec2::ZERO,
-                u2: 0.0,
-                label: 0,
-            }; NEAR_CAPACITY],
+            u: [DVec2::ZERO; NEAR_CAPACITY],
+            u2: [0.0; NEAR_CAPACITY],
+            labels: [0; NEAR_CAPACITY],
             keys: [0.0; NEAR_CAPACITY],
             order: [0; NEAR_CAPACITY],
             len: 0,
@@ -536,10 +558,43 @@ impl Near {
         // The squared distance with the index in the low 6 mantissa bits: still a finite
         // non-negative float ordered like the distance, and all keys distinct, so near-ties
         // fall back to gathering order, deterministically.
-        self.keys[self.len] = f64::from_bits((c.u2.to_bits() & !63) | self.len as u64);
-        self.items[self.len] = c;
-        self.len += 1;
+        let k = self.len;
+        self.keys[k] = f64::from_bits((c.u2.to_bits() & !63) | k as u64);
+        self.u[k] = c.u;
+        self.u2[k] = c.u2;
+        self.labels[k] = c.label;
+        self.len = k + 1;
         Ok(())
+    }
+
+    /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all). The
+    /// site itself gets the largest finite squared distance, so it sorts last and the
+    /// security-radius test stops before it, without a branch here.
+    #[inline(always)]
+    fn gather(
+        &mut self,
+        grid: &SiteGrid<'_>,
+        slot: usize,
+        p: DVec2,
+        rows: [core::ops::Range<usize>; 3],
+    ) {
+        let mut k = 0;
+        for row in rows {
+            for j in row {
+                let u = grid.position(j) - p;
+                let u2 = if j == slot {
+                    f64::MAX
+                } else {
+                    u.length_squared()
+                };
+                self.keys[k] = f64::from_bits((u2.to_bits() & !63) | k as u64);
+                self.u[k] = u;
+                self.u2[k] = u2;
+                self.labels[k] = grid.site_of_slot(j) as u32;
+                k += 1;
+            }
+        }
+        self.len = k;
     }
 
     /// Sorts by rank counting: the rank of a key is the number of smaller keys (all keys are
@@ -560,9 +615,11 @@ impl Near {
     }
 
     fn sorted(&self) -> impl Iterator<Item = Candidate> + '_ {
-        self.order[..self.len]
-            .iter()
-            .map(|&i| self.items[i as usize])
+        self.order[..self.len].iter().map(|&i| Candidate {
+            u: self.u[i as usize],
+            u2: self.u2[i as usize],
+            label: self.labels[i as usize],
+        })
     }
 }
 
