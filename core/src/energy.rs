@@ -154,34 +154,62 @@ pub fn evaluate_with<D: Density>(
         rest.split_at_mut(layout.neighbour_start().1 - layout.neighbour_start().0);
     let pool = &mut rest[..layout.neighbour_pool().1 - layout.neighbour_pool().0];
 
-    let grid = SiteGrid::build(
-        domain.bounding_box(),
-        domain.period(),
-        sites,
-        buckets,
-        order,
-        positions,
-    );
-    let mut builder = CellBuilder::new(*domain, &grid);
     let mut used = 0usize;
-    for slot in 0..n {
-        let cell = builder.build(slot, density, rule)?;
-        let i = cell.site;
-        let m = cell.moments;
-        mass[i] = m.mass;
-        first[2 * i] = m.first.x;
-        first[2 * i + 1] = m.first.y;
-        cell_energy[i] = m.second;
-        grad[2 * i] = -2.0 * m.first.x;
-        grad[2 * i + 1] = -2.0 * m.first.y;
-        flags[i] = cell.touches_boundary as u32;
-        slot_of_site[i] = slot as u32;
-        nbr_start[slot] = used as u32;
-        used = record_neighbours(&cell, pool, used)?;
-        spoke[i] = cell.mean_spoke;
-        visit(&cell);
+    {
+        let grid = SiteGrid::build(
+            domain.bounding_box(),
+            domain.period(),
+            sites,
+            buckets,
+            &mut *order,
+            &mut *positions,
+        );
+        let mut builder = CellBuilder::new(*domain, &grid);
+        // Per-cell results are stored by slot (the order cells are computed in), so the stores
+        // are sequential; they are moved to site order below. Scattering them by site index
+        // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
+        for slot in 0..n {
+            let cell = builder.build(slot, density, rule)?;
+            let m = cell.moments;
+            mass[slot] = m.mass;
+            first[2 * slot] = m.first.x;
+            first[2 * slot + 1] = m.first.y;
+            cell_energy[slot] = m.second;
+            flags[slot] = cell.touches_boundary as u32;
+            nbr_start[slot] = used as u32;
+            used = record_neighbours(&cell, pool, used)?;
+            spoke[slot] = cell.mean_spoke;
+            visit(&cell);
+        }
     }
     nbr_start[n] = used as u32;
+    // Slot order to site order, through the sorted positions (no longer needed) as scratch:
+    // each pass is one tight scatter loop, whose misses overlap.
+    let order = &order[..n];
+    let scratch = &mut positions[..2 * n];
+    for a in [&mut *mass, &mut *cell_energy, &mut *spoke] {
+        scratch[..n].copy_from_slice(&a[..n]);
+        for (slot, &i) in order.iter().enumerate() {
+            a[i as usize] = scratch[slot];
+        }
+    }
+    scratch.copy_from_slice(&first[..2 * n]);
+    for (slot, &i) in order.iter().enumerate() {
+        let i = i as usize;
+        first[2 * i] = scratch[2 * slot];
+        first[2 * i + 1] = scratch[2 * slot + 1];
+    }
+    for (s, f) in scratch[..n].iter_mut().zip(&flags[..n]) {
+        *s = f64::from(*f);
+    }
+    for (slot, &i) in order.iter().enumerate() {
+        flags[i as usize] = scratch[slot] as u32;
+        slot_of_site[i as usize] = slot as u32;
+    }
+    for i in 0..n {
+        grad[2 * i] = -2.0 * first[2 * i];
+        grad[2 * i + 1] = -2.0 * first[2 * i + 1];
+    }
 
     let mut e = Evaluation {
         n,
