@@ -351,8 +351,9 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             site,
             scale: libm::fabs(p.x).max(libm::fabs(p.y)),
             r2: 0.0,
+            r: 0.0,
         };
-        clipper.r2 = clipper.bufs[*clipper.cur].max_norm_squared();
+        clipper.set_radius();
 
         let near = &mut self.near;
         near.len = 0;
@@ -491,9 +492,19 @@ struct Clipper<'a> {
     scale: f64,
     /// Largest squared distance from the site to a vertex of the current polygon.
     r2: f64,
+    /// Its square root.
+    r: f64,
 }
 
 impl Clipper<'_> {
+    /// Takes the radius from the current polygon. The square root is taken once per cut, not
+    /// per candidate: it sits on the path from one clip to the next.
+    #[inline]
+    fn set_radius(&mut self) {
+        self.r2 = self.bufs[*self.cur].max_norm_squared();
+        self.r = libm::sqrt(self.r2);
+    }
+
     /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
     #[inline]
     fn clip(&mut self, c: Candidate) -> Result<(), Error> {
@@ -505,13 +516,12 @@ impl Clipper<'_> {
         }
         // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
         // saves a square root and only loosens the bound by at most √2.
-        let r = libm::sqrt(self.r2);
-        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (r + self.scale);
+        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (self.r + self.scale);
         let outcome = clip_step(self.bufs, self.cur, c.u, 0.5 * c.u2, tol, c.label)
             .map_err(|_| Error::CellTooComplex { site: self.site })?;
         match outcome {
             ClipOutcome::Unchanged => {}
-            ClipOutcome::Cut => self.r2 = self.bufs[*self.cur].max_norm_squared(),
+            ClipOutcome::Cut => self.set_radius(),
             // The site is not strictly inside its own half-plane: numerically coincident.
             ClipOutcome::Empty => return Err(duplicate(self.site, c.label as usize)),
         }
