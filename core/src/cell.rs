@@ -351,19 +351,40 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             site,
             scale: libm::fabs(p.x).max(libm::fabs(p.y)),
             r2: 0.0,
+            r: 0.0,
         };
-        clipper.r2 = clipper.bufs[*clipper.cur].max_norm_squared();
+        clipper.set_radius();
 
         let near = &mut self.near;
         near.len = 0;
-        for dy in -1..=1 {
-            visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
-                match near.push(c) {
-                    Ok(()) => Ok(()),
-                    // More near sites than the sorter holds (clustered input): clip directly.
-                    Err(c) => clipper.clip(c),
+        let (gx, gy) = grid.dims;
+        // Non-periodic grids: the 3×3 block is three contiguous slot ranges, gathered by a
+        // tight loop when they fit the sorter.
+        let mut rows = [0..0, 0..0, 0..0];
+        let mut total = usize::MAX;
+        if grid.period.is_none() {
+            total = 0;
+            let (x0, x1) = ((bx - 1).max(0), (bx + 1).min(gx - 1));
+            for (r, dy) in rows.iter_mut().zip(-1..=1) {
+                if (0..gy).contains(&(by + dy)) {
+                    *r = grid.row_slots(by + dy, x0, x1);
+                    total += r.len();
                 }
-            })?;
+            }
+        }
+        if total <= NEAR_CAPACITY {
+            near.gather(grid, slot, p, rows);
+        } else {
+            for dy in -1..=1 {
+                visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
+                    match near.push(c) {
+                        Ok(()) => Ok(()),
+                        // More near sites than the sorter holds (clustered input): clip
+                        // directly.
+                        Err(c) => clipper.clip(c),
+                    }
+                })?;
+            }
         }
         near.sort();
         for c in near.sorted() {
@@ -373,7 +394,6 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             clipper.clip(c)?;
         }
 
-        let (gx, gy) = grid.dims;
         let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
         // Distances from the site to the four sides of its own bucket.
         let (left, right) = (p.x - lo.x, lo.x + grid.cell.x - p.x);
@@ -472,9 +492,19 @@ struct Clipper<'a> {
     scale: f64,
     /// Largest squared distance from the site to a vertex of the current polygon.
     r2: f64,
+    /// Its square root.
+    r: f64,
 }
 
 impl Clipper<'_> {
+    /// Takes the radius from the current polygon. The square root is taken once per cut, not
+    /// per candidate: it sits on the path from one clip to the next.
+    #[inline]
+    fn set_radius(&mut self) {
+        self.r2 = self.bufs[*self.cur].max_norm_squared();
+        self.r = libm::sqrt(self.r2);
+    }
+
     /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
     #[inline]
     fn clip(&mut self, c: Candidate) -> Result<(), Error> {
@@ -486,13 +516,12 @@ impl Clipper<'_> {
         }
         // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
         // saves a square root and only loosens the bound by at most √2.
-        let r = libm::sqrt(self.r2);
-        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (r + self.scale);
+        let tol = SNAP_TOLERANCE * (libm::fabs(c.u.x) + libm::fabs(c.u.y)) * (self.r + self.scale);
         let outcome = clip_step(self.bufs, self.cur, c.u, 0.5 * c.u2, tol, c.label)
             .map_err(|_| Error::CellTooComplex { site: self.site })?;
         match outcome {
             ClipOutcome::Unchanged => {}
-            ClipOutcome::Cut => self.r2 = self.bufs[*self.cur].max_norm_squared(),
+            ClipOutcome::Cut => self.set_radius(),
             // The site is not strictly inside its own half-plane: numerically coincident.
             ClipOutcome::Empty => return Err(duplicate(self.site, c.label as usize)),
         }
@@ -504,21 +533,28 @@ impl Clipper<'_> {
 const NEAR_CAPACITY: usize = 64;
 
 /// The candidates of the 3×3 block, sorted by distance.
+///
+/// Stored field by field: writing a `Candidate` whole went through a stack copy whose
+/// 16-byte reload spans two narrower stores, a store-forwarding stall on every push.
 struct Near {
-    items: [Candidate; NEAR_CAPACITY],
-    keys: [u64; NEAR_CAPACITY],
+    u: [DVec2; NEAR_CAPACITY],
+    u2: [f64; NEAR_CAPACITY],
+    labels: [u32; NEAR_CAPACITY],
+    /// Sort keys as floats (see `push`); entries past `len` up to a multiple of 4 are +∞.
+    keys: [f64; NEAR_CAPACITY],
+    /// `order[r]` is the index of the candidate of rank `r`.
+    order: [u8; NEAR_CAPACITY],
     len: usize,
 }
 
 impl Near {
     const fn new() -> Self {
         Near {
-            items: [Candidate {
-                u: DVec2::ZERO,
-                u2: 0.0,
-                label: 0,
-            }; NEAR_CAPACITY],
-            keys: [0; NEAR_CAPACITY],
+            u: [DVec2::ZERO; NEAR_CAPACITY],
+            u2: [0.0; NEAR_CAPACITY],
+            labels: [0; NEAR_CAPACITY],
+            keys: [0.0; NEAR_CAPACITY],
+            order: [0; NEAR_CAPACITY],
             len: 0,
         }
     }
@@ -529,32 +565,71 @@ impl Near {
         if self.len == NEAR_CAPACITY {
             return Err(c);
         }
-        // The squared distance's bits order like the distance (non-negative floats), with the
-        // index in the low 6 bits: near-ties fall back to gathering order, deterministically.
-        self.keys[self.len] = (c.u2.to_bits() & !63) | self.len as u64;
-        self.items[self.len] = c;
-        self.len += 1;
+        // The squared distance with the index in the low 6 mantissa bits: still a finite
+        // non-negative float ordered like the distance, and all keys distinct, so near-ties
+        // fall back to gathering order, deterministically.
+        let k = self.len;
+        self.keys[k] = f64::from_bits((c.u2.to_bits() & !63) | k as u64);
+        self.u[k] = c.u;
+        self.u2[k] = c.u2;
+        self.labels[k] = c.label;
+        self.len = k + 1;
         Ok(())
     }
 
-    /// Insertion sort of the keys (a dozen or two of them).
-    fn sort(&mut self) {
-        let keys = &mut self.keys[..self.len];
-        for i in 1..keys.len() {
-            let key = keys[i];
-            let mut j = i;
-            while j > 0 && keys[j - 1] > key {
-                keys[j] = keys[j - 1];
-                j -= 1;
+    /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all). The
+    /// site itself gets the largest finite squared distance, so it sorts last and the
+    /// security-radius test stops before it, without a branch here.
+    #[inline(always)]
+    fn gather(
+        &mut self,
+        grid: &SiteGrid<'_>,
+        slot: usize,
+        p: DVec2,
+        rows: [core::ops::Range<usize>; 3],
+    ) {
+        let mut k = 0;
+        for row in rows {
+            for j in row {
+                let u = grid.position(j) - p;
+                let u2 = if j == slot {
+                    f64::MAX
+                } else {
+                    u.length_squared()
+                };
+                self.keys[k] = f64::from_bits((u2.to_bits() & !63) | k as u64);
+                self.u[k] = u;
+                self.u2[k] = u2;
+                self.labels[k] = grid.site_of_slot(j) as u32;
+                k += 1;
             }
-            keys[j] = key;
+        }
+        self.len = k;
+    }
+
+    /// Sorts by rank counting: the rank of a key is the number of smaller keys (all keys are
+    /// distinct). Its n² comparisons are branch-free and vectorise, where an insertion sort of
+    /// two dozen random keys mispredicts about once per key.
+    fn sort(&mut self) {
+        let n = self.len;
+        // Pad to a multiple of 4 with keys larger than any real one, so the inner loop has no
+        // remainder.
+        let padded = (n + 3) & !3;
+        self.keys[n..padded].fill(f64::INFINITY);
+        let keys = &self.keys[..padded];
+        for i in 0..n {
+            let key = keys[i];
+            let rank = keys.iter().fold(0u32, |r, &k| r + (k < key) as u32);
+            self.order[rank as usize] = i as u8;
         }
     }
 
     fn sorted(&self) -> impl Iterator<Item = Candidate> + '_ {
-        self.keys[..self.len]
-            .iter()
-            .map(|&k| self.items[(k & 63) as usize])
+        self.order[..self.len].iter().map(|&i| Candidate {
+            u: self.u[i as usize],
+            u2: self.u2[i as usize],
+            label: self.labels[i as usize],
+        })
     }
 }
 
