@@ -33,8 +33,8 @@ pub enum Termination {
     MaxIterations,
     /// The evaluation limit was reached.
     MaxEvaluations,
-    /// Neither the energy (relative decrease 1e-15) nor the gradient norm (0.1%) improved for
-    /// 10 iterations.
+    /// Neither the energy (relative decrease 1e-15) nor the best gradient norm (by 0.1%)
+    /// improved for [`STALL_WINDOW`] iterations.
     Stalled,
     /// No step along the steepest descent decreased the energy.
     LineSearchFailed,
@@ -166,6 +166,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// `n` cell energies), below which F cannot tell a decrease from an increase. Near a minimum
 /// the line search then goes by the gradient alone (approximate Wolfe), as CG_DESCENT does.
 pub const ROUNDING: f64 = 8.0 * f64::EPSILON;
+
+/// Iterations without progress after which a run is [`Termination::Stalled`].
+pub const STALL_WINDOW: usize = 50;
 
 /// One point of the line search: step, value and directional derivative.
 #[derive(Clone, Copy)]
@@ -365,7 +368,8 @@ pub fn minimize<O: Objective, B: Observer>(
         f = step.f;
         iterations += 1;
         let e = objective.last();
-        // Stalled: neither the energy nor the gradient has improved for 10 iterations.
+        // Stalled: neither the energy nor the best gradient has improved for a while (the
+        // gradient norm of L-BFGS is not monotone, so the window is long).
         let improved = decrease > 1e-15 * libm::fabs(f) || e.grad_norm < 0.999 * best_grad;
         best_grad = best_grad.min(e.grad_norm);
         stalled = if improved { 0 } else { stalled + 1 };
@@ -388,7 +392,7 @@ pub fn minimize<O: Objective, B: Observer>(
         if let Some(t) = converged(objective, config) {
             return Ok(report(t, iterations, evaluations, objective));
         }
-        if stalled >= 10 {
+        if stalled >= STALL_WINDOW {
             return Ok(report(
                 Termination::Stalled,
                 iterations,
