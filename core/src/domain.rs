@@ -151,6 +151,26 @@ impl<'a> Domain<'a> {
         }
     }
 
+    /// The point of the domain's boundary nearest to `p` (`None` on a periodic domain, which
+    /// has no boundary).
+    pub fn nearest_boundary_point(&self, p: DVec2) -> Option<DVec2> {
+        match self {
+            Domain::Periodic(_) => None,
+            Domain::Convex(c) => Some(nearest_on_ring(c.vertices(), p)),
+            Domain::HexPattern(h) => Some(h.nearest_boundary_point(p)),
+            Domain::Polygon(poly) => {
+                let mut best = nearest_on_ring(poly.ring(0), p);
+                for r in 1..poly.ring_count() {
+                    let q = nearest_on_ring(poly.ring(r), p);
+                    if (q - p).length_squared() < (best - p).length_squared() {
+                        best = q;
+                    }
+                }
+                Some(best)
+            }
+        }
+    }
+
     /// A length scale of the domain (the larger side of its bounding box).
     pub fn extent(&self) -> f64 {
         let s = self.bounding_box().size();
@@ -445,6 +465,50 @@ impl HexPattern {
             (0.0, -1.0),
         ]
         .map(|(x, y)| c + DVec2::new(x, y))
+    }
+
+    /// The nearest point of the pattern's boundary (edges between a pattern hexagon and a
+    /// missing one) to `p`: rings of lattice hexagons around `p` are searched outward until
+    /// no closer boundary edge can exist.
+    fn nearest_boundary_point(&self, p: DVec2) -> DVec2 {
+        let mut best = p;
+        let mut best_d2 = f64::INFINITY;
+        let mut reach = 2.0;
+        loop {
+            let search = Aabb::new(p - DVec2::splat(reach), p + DVec2::splat(reach));
+            self.for_each_lattice_hex(&search, |c, r| {
+                if !self.exists(c, r) {
+                    return true;
+                }
+                let corners = self.corners(c, r);
+                let odd = r & 1;
+                let across = [
+                    (c + 1, r),
+                    (c + odd, r + 1),
+                    (c + odd - 1, r + 1),
+                    (c - 1, r),
+                    (c + odd - 1, r - 1),
+                    (c + odd, r - 1),
+                ];
+                for k in 0..6 {
+                    if self.exists(across[k].0, across[k].1) {
+                        continue;
+                    }
+                    let q = nearest_on_ring(&[corners[k], corners[(k + 1) % 6]], p);
+                    let d2 = (q - p).length_squared();
+                    if d2 < best_d2 {
+                        best_d2 = d2;
+                        best = q;
+                    }
+                }
+                true
+            });
+            // Every edge within `reach` of p was seen: a point found that close is the nearest.
+            if best_d2 <= reach * reach {
+                return best;
+            }
+            reach *= 2.0;
+        }
     }
 
     /// The nearest point of the pattern to a point outside it.

@@ -44,6 +44,7 @@ pub mod energy;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod hierarchy;
 pub mod lbfgs;
 pub mod lloyd;
 pub mod objective;

@@ -132,8 +132,8 @@ impl LocalBench {
     }
 }
 
-/// Runs `method` on `n` uniform random sites in `unit` (seed 1) to ε ≤ `tol`, at most
-/// `max_iterations` iterations.
+/// Runs `method` (`None`: multilevel, coarse to fine from seed 1) on `n` uniform random sites
+/// in `unit` (seed 1) to ε ≤ `tol`, at most `max_iterations` iterations.
 ///
 /// # Errors
 /// The core's error.

@@ -130,3 +130,74 @@ fn run<D: Density, B: Observer>(
         wall_s,
     })
 }
+
+/// Builds a CVT of `n` sites coarse to fine ([`gersho_core::hierarchy`]) from
+/// `Xoshiro256PlusPlus::seed_from_u64(seed)`; returns the sites and the outcome.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn multilevel_sites<B: Observer>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    seed: u64,
+    tolerances: Tolerances,
+    observer: &mut B,
+) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    match density {
+        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, tolerances, observer),
+        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, tolerances, observer),
+        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, tolerances, observer),
+    }
+}
+
+fn multilevel<D: Density + Copy, B: Observer>(
+    domain: &Domain<'_>,
+    density: D,
+    kind: DensityKind,
+    n: usize,
+    seed: u64,
+    tol: Tolerances,
+    observer: &mut B,
+) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    use gersho_core::hierarchy::{hierarchical, HierarchyBuffers, HierarchyConfig};
+    use rand_core::SeedableRng;
+    let mut config = HierarchyConfig::new();
+    config.finest.tol_eps = tol.eps;
+    config.finest.tol_grad_rel = tol.grad_rel;
+    config.finest.max_iterations = tol.max_iterations;
+    config.finest.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
+    let mut lbfgs = vec![0.0; LbfgsMemory::f64_len(2 * n, config.finest.memory)];
+    let mut sites = vec![0.0; 2 * n];
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let buffers = HierarchyBuffers {
+        workspace_f64: &mut f,
+        workspace_u32: &mut u,
+        scratch: &mut scratch,
+        lbfgs: &mut lbfgs,
+    };
+    let start = Instant::now();
+    let report = hierarchical(
+        domain,
+        density,
+        &QuadratureRule::default(),
+        &config,
+        &mut rng,
+        buffers,
+        &mut sites,
+        observer,
+    )?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, &sites)?;
+    Ok((
+        sites,
+        LocalOutcome {
+            report,
+            evaluation,
+            wall_s,
+        },
+    ))
+}

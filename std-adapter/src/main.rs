@@ -28,7 +28,8 @@ enum Command {
         /// Density: uniform, rho1, rho2.
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Local method: lbfgs or lloyd.
+        /// Local method: lbfgs, lloyd, or multilevel (coarse to fine from ~n/4^k sites,
+        /// refined at Delaunay-edge midpoints; its own start from the seed).
         #[arg(long, default_value = "lbfgs")]
         method: String,
         /// Seed of the random start: Xoshiro256PlusPlus::seed_from_u64(SEED), each site drawn
@@ -109,8 +110,9 @@ enum ExperimentCommand {
 
 #[derive(Subcommand)]
 enum BenchCommand {
-    /// L-BFGS and Lloyd from uniform random sites in `unit` to ε ≤ 1e-4 and 1e-6: iterations,
-    /// evaluations, wall time and R (Lloyd is capped at --lloyd-max-iter iterations).
+    /// L-BFGS and Lloyd from uniform random sites in `unit`, and the multilevel method, to
+    /// ε ≤ 1e-4 and 1e-6: iterations, evaluations, wall time and R (Lloyd is capped at
+    /// --lloyd-max-iter iterations).
     Lbfgs {
         /// Site counts (default 1000, 4000, 16000).
         #[arg(long, value_delimiter = ',')]
@@ -313,10 +315,18 @@ fn run_local(
     let spec = DomainSpec::parse(domain)?;
     let density = DensityKind::parse(density)?;
     let method = match method {
-        "lbfgs" => gersho::LocalMethod::Lbfgs,
-        "lloyd" => gersho::LocalMethod::Lloyd,
-        other => return Err(format!("unknown method '{other}' (expected lbfgs or lloyd)").into()),
+        "lbfgs" => Some(gersho::LocalMethod::Lbfgs),
+        "lloyd" => Some(gersho::LocalMethod::Lloyd),
+        "multilevel" => None,
+        other => {
+            return Err(
+                format!("unknown method '{other}' (expected lbfgs, lloyd or multilevel)").into(),
+            )
+        }
     };
+    if method.is_none() && init.is_some() {
+        return Err("--method multilevel builds its own start: it takes no --init".into());
+    }
     if !(tol >= 0.0 && tol_grad >= 0.0) {
         return Err("--tol and --tol-grad must be non-negative numbers".into());
     }
@@ -356,14 +366,29 @@ fn run_local(
         grad_rel: tol_grad,
         max_iterations: max_iter,
     };
-    let result = gersho::minimize_sites(
-        &spec.domain(),
-        density,
-        method,
-        tolerances,
-        &mut sites,
-        &mut (),
-    )?;
+    let result = match method {
+        Some(method) => gersho::minimize_sites(
+            &spec.domain(),
+            density,
+            method,
+            tolerances,
+            &mut sites,
+            &mut (),
+        )?,
+        None => {
+            let (built, outcome) = gersho::local::multilevel_sites(
+                &spec.domain(),
+                density,
+                n,
+                seed,
+                tolerances,
+                &mut (),
+            )?;
+            sites = built;
+            outcome
+        }
+    };
+    let method_name = method.map_or("multilevel", |m| m.name());
     let e = result.evaluation;
     let ratio = if density == DensityKind::Uniform {
         serde_json::json!(e.ratio())
@@ -371,7 +396,7 @@ fn run_local(
         serde_json::Value::Null
     };
     let report = serde_json::json!({
-        "method": method.name(),
+        "method": method_name,
         "domain": spec.name(),
         "density": density.name(),
         "n": n,
@@ -408,7 +433,7 @@ fn run_local(
     };
     println!(
         "{} on {} ({}), n = {n}: F = {:.10e}{r}, eps = {:.2e}, {} iterations, {} evaluations, {} in {:.3} s -> {}",
-        method.name(),
+        method_name,
         spec.name(),
         density.name(),
         e.energy,
