@@ -3,7 +3,10 @@
 
 use core::panic::PanicInfo;
 
-use gersho_core::{evaluate, Domain, QuadratureRule, Rho1, Uniform, Workspace};
+use gersho_core::{
+    evaluate, minimize, CvtObjective, Domain, LbfgsConfig, LbfgsMemory, QuadratureRule, Rho1,
+    Uniform, Workspace,
+};
 
 const N: usize = 4;
 
@@ -23,6 +26,41 @@ pub extern "C" fn gersho_nostd_energy() -> f64 {
     };
     match evaluate(&Domain::unit(), &Rho1, &rule, &sites, &mut ws, &mut grad) {
         Ok(e) => a + e.energy,
+        Err(_) => -1.0,
+    }
+}
+
+/// Minimises the energy of four sites with L-BFGS on static-sized stack buffers; returns the
+/// final energy, or a negative value on error.
+#[no_mangle]
+pub extern "C" fn gersho_nostd_lbfgs() -> f64 {
+    let mut f = [0.0f64; Workspace::f64_len(N)];
+    let mut u = [0u32; Workspace::u32_len(N)];
+    let mut scratch = [0.0f64; CvtObjective::<Uniform>::scratch_len(N)];
+    let mut memory = [0.0f64; LbfgsMemory::f64_len(2 * N, 7)];
+    let mut sites = [0.2, 0.3, 0.7, 0.2, 0.4, 0.8, 0.9, 0.6];
+    let ws = Workspace::new(&mut f, &mut u);
+    let Ok(mut objective) = CvtObjective::new(
+        Domain::unit(),
+        Uniform,
+        QuadratureRule::default(),
+        ws,
+        &mut scratch,
+        N,
+    ) else {
+        return -1.0;
+    };
+    let Ok(mut memory) = LbfgsMemory::new(&mut memory, 2 * N, 7) else {
+        return -1.0;
+    };
+    match minimize(
+        &mut objective,
+        &mut sites,
+        &LbfgsConfig::new(),
+        &mut memory,
+        &mut (),
+    ) {
+        Ok(r) => r.energy,
         Err(_) => -1.0,
     }
 }
