@@ -431,7 +431,10 @@ fn workspace_recovers_after_errors() {
 fn workspace_stays_within_300_bytes_per_site() {
     for n in [1usize, 10, 1000, 100_000, 10_000_000] {
         let per_site = gersho_core::Workspace::bytes(n) as f64 / n as f64;
-        assert!(n < 10 || per_site <= 300.0, "n = {n}: {per_site} bytes per site");
+        assert!(
+            n < 10 || per_site <= 300.0,
+            "n = {n}: {per_site} bytes per site"
+        );
     }
     // The figure itself, for the record: about 106 bytes per site.
     let per_site = gersho_core::Workspace::bytes(1_000_000) as f64 / 1e6;
