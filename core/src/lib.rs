@@ -8,7 +8,7 @@
 //! The data flows one way through the modules:
 //! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
 //! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
-//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`lloyd`], all in
+//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`mod@lloyd`], all in
 //! caller storage ([`workspace`]), watched through [`observer`].
 //!
 //! Every buffer comes from the caller, every random number from the caller's RNG
