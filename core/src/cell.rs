@@ -124,8 +124,9 @@ pub struct Cell<'b> {
 }
 
 impl Cell<'_> {
-    /// The distinct sites sharing an edge with this cell, in edge order. Edges shorter than
-    /// `1e-10` of the cell's radius are rounding debris of a degenerate vertex, not neighbours.
+    /// The distinct sites sharing an edge with this cell, in edge order. Edges no longer than
+    /// `1e-10` of the domain's extent are rounding debris of a degenerate vertex (or slivers far
+    /// below any meshing scale), not neighbours; the cell's moments still include them.
     pub fn neighbours(&self) -> &[u32] {
         self.neighbours
     }
@@ -225,7 +226,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let cell = &self.bufs[self.cur];
 
         let period = self.domain.period();
-        self.outline.reset(cell.max_norm_squared());
+        self.outline.reset(self.domain.extent());
         if convex_domain || self.inside_domain(p) {
             let moments = match period {
                 Some(period) if !D::UNIFORM => {
@@ -688,9 +689,12 @@ impl Outline {
         }
     }
 
-    fn reset(&mut self, cell_radius2: f64) {
+    /// Starts a cell. Edges up to `1e-10` of the domain's extent are not neighbour relations:
+    /// one threshold for every cell, so both cells of a short edge decide alike (a threshold
+    /// relative to each cell's own size made the relation asymmetric at slivers).
+    fn reset(&mut self, domain_extent: f64) {
         self.count = 0;
-        self.min_edge2 = 1e-20 * cell_radius2;
+        self.min_edge2 = 1e-20 * domain_extent * domain_extent;
         self.spoke_sum = 0.0;
         self.spokes = 0;
         self.touches_boundary = false;

@@ -210,6 +210,7 @@ pub fn evaluate_with<D: Density>(
         grad[2 * i] = -2.0 * first[2 * i];
         grad[2 * i + 1] = -2.0 * first[2 * i + 1];
     }
+    symmetrize_neighbours(order, slot_of_site, nbr_start, pool);
 
     let mut e = Evaluation {
         n,
@@ -293,4 +294,44 @@ impl CompensatedSum {
     fn value(&self) -> f64 {
         self.sum + self.compensation
     }
+}
+
+/// Keeps a neighbour `j` of `i` only if `i` is a neighbour of `j` too, compacting the lists
+/// (by slot) in place.
+///
+/// Each cell decides its edges on its own, and at slivers a rounding error wide (nearly
+/// coincident or co-circular sites) one side can keep an edge that the other snapped away:
+/// the relation reported is the one both cells agree on. Checking against a list compacted
+/// earlier gives the same answer as against the original: `i` was dropped from `j`'s list
+/// only if `j` was not in `i`'s.
+fn symmetrize_neighbours(
+    order: &[u32],
+    slot_of_site: &[u32],
+    starts: &mut [u32],
+    pool: &mut [u32],
+) {
+    let n = order.len();
+    let mut write = 0u32;
+    let mut read = starts[0];
+    for s in 0..n {
+        let end = starts[s + 1];
+        let i = order[s];
+        starts[s] = write;
+        for k in read..end {
+            let j = pool[k as usize];
+            let sj = slot_of_site[j as usize] as usize;
+            let mutual = sj == s || {
+                // Slots before `s` are compacted already, later ones not yet: either way
+                // `starts` delimits the list.
+                let (a, b) = (starts[sj] as usize, starts[sj + 1] as usize);
+                pool[a..b].contains(&i)
+            };
+            if mutual {
+                pool[write as usize] = j;
+                write += 1;
+            }
+        }
+        read = end;
+    }
+    starts[n] = write;
 }

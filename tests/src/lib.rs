@@ -7,6 +7,8 @@
 //! triangle fan rather than the core's Green's-theorem sums. The named domains are rebuilt
 //! here from SPEC §2, not read from the core.
 
+pub mod fuzzing;
+
 use std::collections::BTreeMap;
 
 use gersho_core::sampling::uniform_sites;

@@ -1,0 +1,461 @@
+//! Fuzz harnesses: each takes arbitrary bytes, builds an input from them, runs the library and
+//! checks invariants (not just "no panic"); a violated invariant panics, which is what the
+//! fuzzer reports. `fuzz/fuzz_targets/*.rs` are one-line calls of these, and
+//! `tests/tests/replay.rs` runs every committed corpus and regression file through them on
+//! stable Rust, so `cargo test` guards every past crash.
+
+use std::ops::ControlFlow;
+
+use arbitrary::{Result as ArbResult, Unstructured};
+use gersho_core::{
+    evaluate_with, minimize, CvtObjective, DVec2, Density, Domain, Error, Event, HexPattern,
+    LbfgsConfig, LbfgsMemory, PeriodicDomain, PolygonDomain, QuadratureRule, Uniform, Workspace,
+};
+
+use crate::{compare_with_reference, named_domains, NeighbourCheck};
+
+/// A coordinate as a fuzzer likes to make it: raw bits, a small integer (lattice snapping), a
+/// dyadic fraction, or a value near a given scale.
+fn coordinate(u: &mut Unstructured<'_>, lo: f64, hi: f64) -> ArbResult<f64> {
+    let span = hi - lo;
+    Ok(match u.int_in_range(0u8..=5)? {
+        0 => f64::from_bits(u.arbitrary()?),
+        1 => lo + span * (u.int_in_range(0u8..=16)? as f64 / 16.0),
+        2 => lo + span * (u.arbitrary::<u16>()? as f64 / 65535.0),
+        3 => lo + span * 0.5 + (u.arbitrary::<i8>()? as f64) * 1e-12 * span,
+        4 => lo + span * (u.arbitrary::<u32>()? as f64 / u32::MAX as f64),
+        _ => [lo, hi, 0.0, -0.0, f64::NAN, f64::INFINITY, 1e300, -1e-300]
+            [u.int_in_range(0usize..=7)?],
+    })
+}
+
+/// Sites for a domain with box `[lo, hi]`: independent points, duplicates, collinear runs,
+/// near-coincident pairs.
+fn sites(u: &mut Unstructured<'_>, lo: DVec2, hi: DVec2, max: usize) -> ArbResult<Vec<f64>> {
+    let n = u.int_in_range(1..=max)?;
+    let mut s: Vec<f64> = Vec::with_capacity(2 * n);
+    while s.len() < 2 * n {
+        match u.int_in_range(0u8..=3)? {
+            0 if s.len() >= 2 => {
+                // A copy of an earlier site, maybe nudged by an ulp-scale amount.
+                let k = u.int_in_range(0..=s.len() / 2 - 1)?;
+                let (x, y) = (s[2 * k], s[2 * k + 1]);
+                let nudge = u.arbitrary::<i8>()? as f64 * 1e-13 * (hi.x - lo.x);
+                s.extend([x + nudge, y]);
+            }
+            1 => {
+                // A point on the line through two corners of the box (collinear runs).
+                let t = u.arbitrary::<u16>()? as f64 / 65535.0;
+                s.extend([lo.x + t * (hi.x - lo.x), lo.y + t * (hi.y - lo.y)]);
+            }
+            _ => {
+                let x = coordinate(u, lo.x, hi.x)?;
+                let y = coordinate(u, lo.y, hi.y)?;
+                s.extend([x, y]);
+            }
+        }
+    }
+    s.truncate(2 * n);
+    Ok(s)
+}
+
+/// Evaluates under ρ ≡ 1 and checks what every successful evaluation must satisfy: Σ masses
+/// = |Ω| to 1e-12 relative, every cell vertex in Ω, the neighbour relation symmetric, finite
+/// figures. Returns the core's result.
+fn check_evaluation(domain: &Domain<'_>, sites: &[f64]) -> Result<(), Error> {
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut uu = vec![0; Workspace::u32_len(n)];
+    let mut grad = vec![0.0; 2 * n];
+    let mut ws = Workspace::new(&mut f, &mut uu);
+    let scale = domain.extent();
+    let mut outside = None;
+    let e = evaluate_with(
+        domain,
+        &Uniform,
+        &QuadratureRule::default(),
+        sites,
+        &mut ws,
+        &mut grad,
+        |cell| {
+            if domain.period().is_some() {
+                return;
+            }
+            for k in 0..cell.fragment_count() {
+                for v in cell.fragment(k).0 {
+                    let p = *v + cell.position;
+                    let q = domain.project(p);
+                    if (q - p).length() > 1e-9 * scale {
+                        outside = Some((cell.site, p));
+                    }
+                }
+            }
+        },
+    )?;
+    assert!(
+        outside.is_none(),
+        "cell vertex outside the domain: {outside:?}"
+    );
+    let area = domain.area();
+    let mass: f64 = ws.masses().iter().sum();
+    assert!(
+        (mass - area).abs() <= 1e-12 * area,
+        "Σm = {mass} but |Ω| = {area}"
+    );
+    assert!(
+        e.energy.is_finite() && e.energy >= 0.0 && e.eps.is_finite(),
+        "{e:?}"
+    );
+    assert!(grad.iter().all(|g| g.is_finite()));
+    for i in 0..n {
+        for &j in ws.neighbours(i) {
+            if j as usize != i {
+                assert!(
+                    ws.neighbours(j as usize).contains(&(i as u32)),
+                    "{j} is a neighbour of {i} but not the reverse"
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Fuzz target `cells`: arbitrary sites in each named domain.
+pub fn cells(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok(which) = u.int_in_range(0usize..=7) else {
+        return;
+    };
+    let domains = named_domains();
+    let (_, domain, reference) = &domains[which];
+    let b = domain.bounding_box();
+    let Ok(s) = sites(&mut u, b.min, b.max, 40) else {
+        return;
+    };
+    match check_evaluation(domain, &s) {
+        Ok(()) => {
+            // Small inputs: equal to the brute-force reference. Neighbour lists are compared
+            // only where they are well-posed: sites within 1e-6 of the extent of each other
+            // make cells thinner than a rounding error's lever arm, whose short edges meet at
+            // grazing angles (no floating-point computation, the reference's included, fixes
+            // their ends); their moments are still compared.
+            if s.len() <= 2 * 12 {
+                let check = if min_distance(&s) >= 1e-6 * domain.extent() {
+                    NeighbourCheck::Sandwich
+                } else {
+                    NeighbourCheck::None
+                };
+                let bad = compare_with_reference(domain, reference, &s, check)
+                    .expect("evaluated once already");
+                assert!(bad.is_empty(), "{bad:?}");
+            }
+        }
+        Err(e) => expected_site_error(&e, &s, domain),
+    }
+}
+
+/// Smallest distance between two sites.
+fn min_distance(s: &[f64]) -> f64 {
+    let n = s.len() / 2;
+    let mut best = f64::INFINITY;
+    for i in 0..n {
+        for j in i + 1..n {
+            best = best.min(DVec2::new(s[2 * i] - s[2 * j], s[2 * i + 1] - s[2 * j + 1]).length());
+        }
+    }
+    best
+}
+
+/// The errors arbitrary sites may legitimately cause, and that they are right.
+fn expected_site_error(e: &Error, s: &[f64], domain: &Domain<'_>) {
+    match *e {
+        Error::NonFiniteSite { index } => {
+            let (x, y) = (s[2 * index], s[2 * index + 1]);
+            assert!(
+                !gersho_core::geometry::coordinate_ok(x)
+                    || !gersho_core::geometry::coordinate_ok(y)
+            );
+        }
+        Error::SiteOutsideDomain { index } => {
+            assert!(!domain.contains(DVec2::new(s[2 * index], s[2 * index + 1])));
+        }
+        Error::DuplicateSites { a, b } => {
+            let d = DVec2::new(s[2 * a] - s[2 * b], s[2 * a + 1] - s[2 * b + 1]);
+            assert!(
+                a != b && d.length() <= 1e-9 * domain.extent(),
+                "{a} {b} are {d:?} apart"
+            );
+        }
+        Error::CellTooComplex { .. } => {}
+        ref other => panic!("unexpected error {other:?}"),
+    }
+}
+
+/// Fuzz target `polygon`: arbitrary vertex lists as a domain.
+pub fn polygon(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok(rings) = (|| -> ArbResult<Vec<Vec<DVec2>>> {
+        let count = u.int_in_range(1usize..=3)?;
+        let mut rings = Vec::new();
+        for _ in 0..count {
+            let len = u.int_in_range(0usize..=12)?;
+            let mut ring = Vec::new();
+            for _ in 0..len {
+                let x = coordinate(&mut u, -4.0, 4.0)?;
+                let y = coordinate(&mut u, -4.0, 4.0)?;
+                ring.push(DVec2::new(x, y));
+            }
+            rings.push(ring);
+        }
+        Ok(rings)
+    })() else {
+        return;
+    };
+    let total: usize = rings.iter().map(|r| r.len()).sum();
+    let mut vb = vec![DVec2::ZERO; PolygonDomain::vertex_len(total)];
+    let mut ub = vec![0; PolygonDomain::u32_len(total, rings.len() - 1)];
+    let refs: Vec<&[DVec2]> = rings.iter().map(|r| r.as_slice()).collect();
+    let Ok(poly) = PolygonDomain::new(&refs, &mut vb, &mut ub) else {
+        return;
+    };
+    // A valid domain: its area is the shoelace formula's (outer minus holes).
+    let shoelace = |r: &[DVec2]| gersho_core::geometry::signed_area(r).abs();
+    let expected = shoelace(&rings[0]) - rings[1..].iter().map(|r| shoelace(r)).sum::<f64>();
+    assert!(
+        (poly.area() - expected).abs() <= 1e-12 * expected.abs().max(1e-300),
+        "{} vs {expected}",
+        poly.area()
+    );
+    // Its cells tile it.
+    let domain = Domain::Polygon(poly);
+    let seed = u.arbitrary::<u64>().unwrap_or(0);
+    let n = u.int_in_range(1usize..=30).unwrap_or(5);
+    let s = crate::random_sites(&domain, n, seed);
+    match check_evaluation(&domain, &s) {
+        Ok(()) => {}
+        Err(e) => expected_site_error(&e, &s, &domain),
+    }
+}
+
+/// Fuzz target `periodic`: cells on arbitrary tori tile them, and the energy is invariant
+/// under translating every site (wrapped) by any vector.
+pub fn periodic(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok((w, h)) = (|| -> ArbResult<(f64, f64)> {
+        Ok((
+            0.05 + u.arbitrary::<u16>()? as f64 / 4000.0,
+            0.05 + u.arbitrary::<u16>()? as f64 / 4000.0,
+        ))
+    })() else {
+        return;
+    };
+    let domain = Domain::Periodic(PeriodicDomain::new(w, h).expect("positive sizes"));
+    let b = domain.bounding_box();
+    let Ok(s) = sites(&mut u, b.min, b.max, 40) else {
+        return;
+    };
+    match check_evaluation(&domain, &s) {
+        Ok(()) => {
+            let t = DVec2::new(
+                u.arbitrary::<u16>().unwrap_or(7) as f64 / 65535.0 * 3.0 * w,
+                u.arbitrary::<u16>().unwrap_or(9) as f64 / 65535.0 * 3.0 * h,
+            );
+            let moved: Vec<f64> = s
+                .chunks_exact(2)
+                .flat_map(|p| {
+                    let q = domain.project(DVec2::new(p[0], p[1]) + t);
+                    [q.x, q.y]
+                })
+                .collect();
+            let a = crate::try_eval_rule(&domain, &Uniform, &QuadratureRule::default(), &s)
+                .expect("valid");
+            match crate::try_eval_rule(&domain, &Uniform, &QuadratureRule::default(), &moved) {
+                Ok(b) => assert!(
+                    (a.e.energy - b.e.energy).abs() <= 1e-9 * a.e.energy,
+                    "translation by {t:?} changed F: {} -> {}",
+                    a.e.energy,
+                    b.e.energy
+                ),
+                // Wrapping can merge two sites a rounding error apart across the seam.
+                Err(Error::DuplicateSites { .. }) => {}
+                Err(e) => panic!("translated sites failed: {e:?}"),
+            }
+        }
+        Err(e) => expected_site_error(&e, &s, &domain),
+    }
+}
+
+/// A polynomial density of degree ≤ 4 with non-negative values on `[-4, 4]²` (a positive
+/// constant plus squares).
+#[derive(Debug, Clone, Copy)]
+struct Poly {
+    c: [f64; 5],
+}
+
+impl Density for Poly {
+    fn value(&self, p: DVec2) -> f64 {
+        let a = self.c[1] * p.x + self.c[2] * p.y;
+        let b = self.c[3] * p.x * p.y + self.c[4];
+        self.c[0] + a * a + b * b
+    }
+}
+
+/// Fuzz target `quadrature`: arbitrary triangles and polynomial densities; the default rule
+/// (exact to degree 10) must match a high-order rule to 1e-11 relative, and never give NaN.
+pub fn quadrature(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok((tri, poly)) = (|| -> ArbResult<([DVec2; 3], Poly)> {
+        let mut t = [DVec2::ZERO; 3];
+        for v in &mut t {
+            *v = DVec2::new(
+                u.arbitrary::<i16>()? as f64 / 8192.0,
+                u.arbitrary::<i16>()? as f64 / 8192.0,
+            );
+        }
+        let mut c = [0.0; 5];
+        for k in &mut c {
+            *k = u.arbitrary::<u8>()? as f64 / 64.0;
+        }
+        c[0] += 0.01;
+        Ok((t, Poly { c }))
+    })() else {
+        return;
+    };
+    let rule = QuadratureRule::default();
+    let reference = QuadratureRule::new(16, 1).expect("fits");
+    let origin = DVec2::new(0.1, -0.2);
+    let a = rule
+        .polygon_moments(&poly, origin, &tri)
+        .expect("finite density");
+    let b = reference
+        .polygon_moments(&poly, origin, &tri)
+        .expect("finite density");
+    for (x, y) in [
+        (a.mass, b.mass),
+        (a.second, b.second),
+        (a.first.x, b.first.x),
+        (a.first.y, b.first.y),
+    ] {
+        assert!(x.is_finite());
+        let scale = b.mass.abs().max(b.second.abs()).max(1e-300);
+        assert!(
+            (x - y).abs() <= 1e-11 * scale,
+            "{x} vs {y} (triangle {tri:?}, {poly:?})"
+        );
+    }
+}
+
+/// Fuzz target `lbfgs`: arbitrary starts and tiny budgets; the energy never rises (beyond its
+/// own rounding), never becomes NaN, sites stay in Ω, and a termination reason is returned.
+pub fn lbfgs(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok(which) = u.int_in_range(0usize..=2) else {
+        return;
+    };
+    let domain = match which {
+        0 => Domain::unit(),
+        1 => Domain::HexPattern(HexPattern::new(4, 3).expect("valid")),
+        _ => Domain::Periodic(PeriodicDomain::new(1.0, 0.7).expect("valid")),
+    };
+    let b = domain.bounding_box();
+    let Ok(mut s) = sites(&mut u, b.min, b.max, 24) else {
+        return;
+    };
+    let max_iterations = u.int_in_range(0usize..=40).unwrap_or(5);
+    let max_evaluations = u.int_in_range(1usize..=80).unwrap_or(10);
+    let n = s.len() / 2;
+    if gersho_core::validate_sites(&domain, &s).is_err() {
+        return;
+    }
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut uu = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let mut mem = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let ws = Workspace::new(&mut f, &mut uu);
+    let mut objective = CvtObjective::new(
+        domain,
+        Uniform,
+        QuadratureRule::default(),
+        ws,
+        &mut scratch,
+        n,
+    )
+    .expect("sized");
+    let mut memory = LbfgsMemory::new(&mut mem, 2 * n, 7).expect("sized");
+    let mut config = LbfgsConfig::new();
+    config.max_iterations = max_iterations;
+    config.max_evaluations = max_evaluations;
+    let mut energies = Vec::new();
+    let mut observer = |e: &Event| {
+        let Event::Iteration { energy, .. } = *e else {
+            return ControlFlow::Continue(());
+        };
+        energies.push(energy);
+        ControlFlow::Continue(())
+    };
+    let start = crate::try_eval_rule(&domain, &Uniform, &QuadratureRule::default(), &s);
+    match minimize(&mut objective, &mut s, &config, &mut memory, &mut observer) {
+        Ok(report) => {
+            let mut prev = start.expect("valid start").e.energy;
+            for &e in &energies {
+                assert!(
+                    e.is_finite() && e <= prev + gersho_core::lbfgs::ROUNDING * prev,
+                    "{prev} -> {e}"
+                );
+                prev = e;
+            }
+            assert!(report.energy.is_finite());
+            objective.canonical(&mut s);
+            gersho_core::validate_sites(&domain, &s).expect("final sites in the domain");
+        }
+        // Duplicates (also after projection onto one boundary point) and overflowing cells
+        // are typed errors.
+        Err(Error::DuplicateSites { .. } | Error::CellTooComplex { .. }) => {}
+        Err(e) => panic!("unexpected error {e:?}"),
+    }
+}
+
+/// Fuzz target `parsers`: the adapter's site and polygon files and domain names: typed errors
+/// only, and parsed sites written back read as the same bits.
+pub fn parsers(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    if let Ok(s) = gersho::sites_io::parse_sites(text) {
+        let back = gersho::sites_io::parse_sites(&gersho::sites_io::format_sites(&s))
+            .expect("own output parses");
+        assert!(
+            s.iter().zip(&back).all(|(a, b)| a.to_bits() == b.to_bits()) && s.len() == back.len()
+        );
+    }
+    if let Ok(rings) = gersho::problem::parse_polygon(text) {
+        let _ = gersho::DomainSpec::from_rings("fuzz", &rings);
+    }
+    if !text.contains('/') && text.len() < 64 {
+        let _ = gersho::DomainSpec::parse(text);
+        let _ = gersho::DensityKind::parse(text);
+    }
+}
+
+/// Runs a harness on `data`; used by the replay test.
+pub fn run(target: &str, data: &[u8]) {
+    match target {
+        "cells" => cells(data),
+        "polygon" => polygon(data),
+        "periodic" => periodic(data),
+        "quadrature" => quadrature(data),
+        "lbfgs" => lbfgs(data),
+        "parsers" => parsers(data),
+        other => panic!("no harness named {other}"),
+    }
+}
+
+/// The harness names.
+pub const TARGETS: [&str; 6] = [
+    "cells",
+    "polygon",
+    "periodic",
+    "quadrature",
+    "lbfgs",
+    "parsers",
+];
