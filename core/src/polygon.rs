@@ -292,6 +292,11 @@ impl<'a> PolygonDomain<'a> {
         self.triangles.len() / 3
     }
 
+    /// The corners of triangle `t` of the triangulation, counter-clockwise.
+    pub fn triangle(&self, t: usize) -> [DVec2; 3] {
+        [0, 1, 2].map(|k| self.vertices[self.triangles[3 * t + k] as usize])
+    }
+
     /// Number of rings.
     pub fn ring_count(&self) -> usize {
         self.ring_ends.len()

@@ -96,10 +96,13 @@ fn check_evaluation(domain: &Domain<'_>, sites: &[f64]) -> Result<(), Error> {
         outside.is_none(),
         "cell vertex outside the domain: {outside:?}"
     );
+    // Relative to the area, or — for slivers, whose area is itself only known to rounding of
+    // the coordinates' squares — to the bounding box's.
     let area = domain.area();
+    let bbox = domain.bounding_box().size();
     let mass: f64 = ws.masses().iter().sum();
     assert!(
-        (mass - area).abs() <= 1e-12 * area,
+        (mass - area).abs() <= 1e-12 * area.max(bbox.x * bbox.y),
         "Σm = {mass} but |Ω| = {area}"
     );
     assert!(
@@ -221,8 +224,9 @@ pub fn polygon(data: &[u8]) {
     // A valid domain: its area is the shoelace formula's (outer minus holes).
     let shoelace = |r: &[DVec2]| gersho_core::geometry::signed_area(r).abs();
     let expected = shoelace(&rings[0]) - rings[1..].iter().map(|r| shoelace(r)).sum::<f64>();
+    let bbox = poly.bounding_box().size();
     assert!(
-        (poly.area() - expected).abs() <= 1e-12 * expected.abs().max(1e-300),
+        (poly.area() - expected).abs() <= 1e-12 * expected.abs().max(bbox.x * bbox.y),
         "{} vs {expected}",
         poly.area()
     );
