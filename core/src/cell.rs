@@ -259,29 +259,31 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let (bufs, frags, outline) = (&mut self.piece_bufs, &mut self.fragments, &mut self.outline);
         let mut complete = true;
         let intersect = |piece: &Polygon| -> Result<(), Error> {
-            bufs[0].copy_from(cell);
+            // The piece is clipped by the cell's edges, not the cell by the piece's: the
+            // fragment's vertices are then the piece's own corners (exact) or crossings of a
+            // piece edge with a cell edge. Clipping the cell by a sliver piece's two long,
+            // nearly parallel edges instead found its apex as their intersection, off by
+            // rounding over the angle between them (found by fuzzing).
+            bufs[0].copy_from(piece);
             let mut cur = 0;
-            let verts = piece.vertices();
+            let verts = cell.vertices();
             let n = verts.len();
             for k in 0..n {
-                // Edge k runs v_k → v_{k+1}; the piece lies on its left.
+                // Cell edge k runs v_k → v_{k+1}; the cell lies on its left.
                 let a = verts[k];
                 let e = verts[(k + 1) % n] - a;
                 let normal = DVec2::new(e.y, -e.x);
                 let tol = SNAP_TOLERANCE * e.length() * (a.length() + e.length());
-                let outcome = clip_step(
-                    bufs,
-                    &mut cur,
-                    normal,
-                    normal.dot(a),
-                    tol,
-                    piece.labels()[k],
-                )
-                .map_err(too_complex)?;
+                let outcome =
+                    clip_step(bufs, &mut cur, normal, normal.dot(a), tol, cell.labels()[k])
+                        .map_err(too_complex)?;
                 if outcome == ClipOutcome::Empty {
                     return Ok(());
                 }
             }
+            // A seam of the piece lying on a cell edge is that Voronoi edge: it takes the cell
+            // edge's label (so a cell that coincides with a piece keeps its neighbours).
+            relabel_seams(&mut bufs[cur], cell);
             let fragment = &bufs[cur];
             let m = polygon_moments(density, rule, p, fragment.vertices())
                 .ok_or(Error::BadDensity { site })?;
@@ -829,6 +831,30 @@ fn seamed_moments<D: Density>(
         }
     }
     Some(total)
+}
+
+/// Gives every [`INTERNAL`] edge of `fragment` that lies on an edge line of `cell` (both
+/// ends within the snapping tolerance) that edge's label.
+fn relabel_seams(fragment: &mut Polygon, cell: &Polygon) {
+    let (cv, cl) = (cell.vertices(), cell.labels());
+    let m = cv.len();
+    for k in 0..fragment.len() {
+        if fragment.labels()[k] != INTERNAL {
+            continue;
+        }
+        let v = fragment.vertices();
+        let (a, b) = (v[k], v[(k + 1) % v.len()]);
+        for e in 0..m {
+            let (p, q) = (cv[e], cv[(e + 1) % m]);
+            let d = q - p;
+            let tol = SNAP_TOLERANCE * d.length() * (p.length() + d.length());
+            let off = |x: DVec2| libm::fabs(crate::geometry::cross(d, x - p));
+            if off(a) <= tol && off(b) <= tol {
+                fragment.set_label(k, cl[e]);
+                break;
+            }
+        }
+    }
 }
 
 /// Moments of one convex polygon (relative to the site at `origin`): exact for ρ ≡ 1.

@@ -109,6 +109,14 @@ impl Polygon {
         &self.labels[..self.len]
     }
 
+    /// Sets the label of edge `k` (no-op past the end).
+    #[inline]
+    pub fn set_label(&mut self, k: usize, label: u32) {
+        if k < self.len {
+            self.labels[k] = label;
+        }
+    }
+
     /// Removes all vertices.
     #[inline]
     pub fn clear(&mut self) {
