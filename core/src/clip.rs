@@ -8,7 +8,7 @@
 //! **Degenerate input is exact.** A vertex whose signed distance to the clipping line is within
 //! a rounding tolerance counts as *on* the line: it is kept, and no sliver edge is made through
 //! it. So four co-circular sites (square lattice) give a single Voronoi vertex, not two vertices
-//! `1e-17` apart with a spurious diagonal neighbour. The tolerance is a few hundred ulps of the
+//! `1e-17` apart with a spurious diagonal neighbour. The tolerance is 32 ulps of the
 //! cell's coordinates, far below any real geometric feature (sites `1e-12` apart, relative,
 //! still get their own edge).
 
@@ -27,7 +27,7 @@ pub const POLYGON_CAPACITY: usize = 128;
 const _: () = assert!(POLYGON_CAPACITY.is_power_of_two());
 
 /// Relative rounding tolerance used to snap vertices onto clipping lines.
-pub const SNAP_TOLERANCE: f64 = 256.0 * f64::EPSILON;
+pub const SNAP_TOLERANCE: f64 = 32.0 * f64::EPSILON;
 
 /// A convex polygon (counter-clockwise) with one label per edge; edge `k` runs from vertex `k`
 /// to vertex `k + 1`.

@@ -277,7 +277,11 @@ impl ConvexDomain {
         let mut vertices = [DVec2::ZERO; CONVEX_CAPACITY];
         vertices[..n].copy_from_slice(points);
         let area = crate::geometry::signed_area(&vertices[..n]);
-        if area == 0.0 || !area.is_finite() {
+        let mut bbox = Aabb::EMPTY;
+        for v in &vertices[..n] {
+            bbox.include(*v);
+        }
+        if !crate::geometry::area_resolvable(libm::fabs(area), bbox) {
             return Err(DomainError::ZeroArea);
         }
         if area < 0.0 {

@@ -16,6 +16,19 @@ pub fn coordinate_ok(v: f64) -> bool {
     v.is_finite() && libm::fabs(v) <= MAX_COORDINATE
 }
 
+/// Thinnest accepted domain, as area over its extent squared (its mean width relative to its
+/// extent). Thinner domains are reported as [`crate::DomainError::ZeroArea`]: their width
+/// would drown in the clipper's snapping tolerance (about 1e-13 of the extent), so their cells
+/// could not be resolved in double precision.
+pub const MIN_AREA_RATIO: f64 = 1e-10;
+
+/// True if a domain of this area and bounding box is wide enough to be resolved
+/// ([`MIN_AREA_RATIO`]).
+pub fn area_resolvable(area: f64, bbox: Aabb) -> bool {
+    let extent = bbox.size().max_element();
+    area.is_finite() && area > 0.0 && area >= MIN_AREA_RATIO * extent * extent
+}
+
 /// 2D cross product `a.x·b.y − a.y·b.x`.
 #[inline(always)]
 pub fn cross(a: DVec2, b: DVec2) -> f64 {

@@ -191,7 +191,7 @@ impl<'a> PolygonDomain<'a> {
         for v in &vertices[ring_range(0)] {
             bbox.include(*v);
         }
-        if area <= 0.0 {
+        if !crate::geometry::area_resolvable(area, bbox) {
             return Err(DomainError::ZeroArea);
         }
 
