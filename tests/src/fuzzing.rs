@@ -70,6 +70,9 @@ fn check_evaluation(domain: &Domain<'_>, sites: &[f64]) -> Result<(), Error> {
     let mut ws = Workspace::new(&mut f, &mut uu);
     let scale = domain.extent();
     let mut outside = None;
+    // How far the clipper's snapping may move the cells' edges, integrated along them: each
+    // vertex within SNAP_TOLERANCE·(r + |x_i|)·√2 of a clipping line counts as on it.
+    let mut snapping = 0.0;
     let e = evaluate_with(
         domain,
         &Uniform,
@@ -78,6 +81,17 @@ fn check_evaluation(domain: &Domain<'_>, sites: &[f64]) -> Result<(), Error> {
         &mut ws,
         &mut grad,
         |cell| {
+            let mut r = 0.0f64;
+            let mut perimeter = 0.0;
+            for k in 0..cell.fragment_count() {
+                let v = cell.fragment(k).0;
+                for e in 0..v.len() {
+                    r = r.max(v[e].length());
+                    perimeter += (v[(e + 1) % v.len()] - v[e]).length();
+                }
+            }
+            let x = cell.position.x.abs().max(cell.position.y.abs());
+            snapping += perimeter * 2.0 * gersho_core::clip::SNAP_TOLERANCE * (r + x);
             if domain.period().is_some() {
                 return;
             }
@@ -97,12 +111,13 @@ fn check_evaluation(domain: &Domain<'_>, sites: &[f64]) -> Result<(), Error> {
         "cell vertex outside the domain: {outside:?}"
     );
     // Relative to the area, or — for slivers, whose area is itself only known to rounding of
-    // the coordinates' squares — to the bounding box's.
+    // the coordinates' squares — to the bounding box's; plus what snapping may move (only
+    // near-degenerate inputs get near that bound).
     let area = domain.area();
     let bbox = domain.bounding_box().size();
     let mass: f64 = ws.masses().iter().sum();
     assert!(
-        (mass - area).abs() <= 1e-12 * area.max(bbox.x * bbox.y),
+        (mass - area).abs() <= 1e-12 * area.max(bbox.x * bbox.y) + snapping,
         "Σm = {mass} but |Ω| = {area}"
     );
     assert!(
