@@ -478,8 +478,13 @@ impl HexPattern {
         let mut best = p;
         let mut best_d2 = f64::INFINITY;
         let mut reach = 2.0;
+        let bb = self.bounding_box();
         loop {
-            let search = Aabb::new(p - DVec2::splat(reach), p + DVec2::splat(reach));
+            // Cut to the pattern's box: every boundary edge lies in it.
+            let search = Aabb::new(
+                (p - DVec2::splat(reach)).max(bb.min),
+                (p + DVec2::splat(reach)).min(bb.max),
+            );
             self.for_each_lattice_hex(&search, |c, r| {
                 if !self.exists(c, r) {
                     return true;
@@ -525,7 +530,13 @@ impl HexPattern {
         let col = libm::round((q.x - shift) / SQRT3).clamp(0.0, self.cols as f64 - 1.0) as i64;
         let mut best = nearest_on_ring(&self.corners(col, row), p);
         let reach = (best - p).length();
-        let search = Aabb::new(p - DVec2::splat(reach), p + DVec2::splat(reach));
+        // Only pattern hexagons matter: the search box is cut to the pattern's box, so a point
+        // far away (a long trial step) costs no more than the pattern has hexagons.
+        let bb = self.bounding_box();
+        let search = Aabb::new(
+            (p - DVec2::splat(reach)).max(bb.min),
+            (p + DVec2::splat(reach)).min(bb.max),
+        );
         self.for_each_lattice_hex(&search, |c, r| {
             if self.exists(c, r) {
                 let cand = nearest_on_ring(&self.corners(c, r), p);
