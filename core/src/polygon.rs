@@ -128,6 +128,12 @@ impl<'a> PolygonDomain<'a> {
                     i + 1
                 }
             };
+            let mut extent_box = Aabb::EMPTY;
+            for v in vertices {
+                extent_box.include(*v);
+            }
+            let extent = extent_box.size().max_element();
+            let touch2 = (1e-12 * extent) * (1e-12 * extent);
             for i in 0..total {
                 let (a, b) = (vertices[i], vertices[next(i)]);
                 for j in (i + 1)..total {
@@ -147,7 +153,10 @@ impl<'a> PolygonDomain<'a> {
                         }
                         continue;
                     }
-                    if segments_intersect(a, b, c, d) {
+                    // Non-adjacent edges must keep a resolvable distance: edges a rounding
+                    // error apart (a ring through one point twice, to 1e-294) triangulate into
+                    // overlapping triangles.
+                    if segments_intersect(a, b, c, d) || segment_distance2(a, b, c, d) <= touch2 {
                         return Err(DomainError::SelfIntersection {
                             edge_a: i,
                             edge_b: j,
@@ -226,6 +235,26 @@ impl<'a> PolygonDomain<'a> {
             triangles,
             labels,
         )?;
+        // The triangulation must tile the polygon with positive triangles; anything else means
+        // the ring was not simple in floating point after all: an error, not a wrong domain.
+        let mut tiled = 0.0;
+        for t in 0..count {
+            let tri = [0, 1, 2].map(|k| vertices[triangles[3 * t + k] as usize]);
+            let a = signed_area(&tri);
+            if a.is_nan() || a < 0.0 {
+                return Err(DomainError::SelfIntersection {
+                    edge_a: triangles[3 * t] as usize,
+                    edge_b: triangles[3 * t + 1] as usize,
+                });
+            }
+            tiled += a;
+        }
+        if libm::fabs(tiled - area) > 1e-9 * area {
+            return Err(DomainError::SelfIntersection {
+                edge_a: 0,
+                edge_b: 0,
+            });
+        }
         Ok(PolygonDomain {
             vertices,
             ring_ends,
@@ -714,4 +743,22 @@ mod tests {
             Err(DomainError::BufferTooSmall { .. })
         ));
     }
+}
+
+/// Squared distance between the closed segments `a–b` and `c–d` (assumed not crossing).
+fn segment_distance2(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
+    let point_segment = |p: DVec2, s: DVec2, t: DVec2| {
+        let e = t - s;
+        let len2 = e.length_squared();
+        let u = if len2 > 0.0 {
+            ((p - s).dot(e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (s + e * u - p).length_squared()
+    };
+    point_segment(a, c, d)
+        .min(point_segment(b, c, d))
+        .min(point_segment(c, a, b))
+        .min(point_segment(d, a, b))
 }
