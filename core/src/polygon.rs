@@ -624,6 +624,24 @@ fn ear_clip(
     Ok(count)
 }
 
+/// Squared distance between the closed segments `a–b` and `c–d` (assumed not crossing).
+fn segment_distance2(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
+    let point_segment = |p: DVec2, s: DVec2, t: DVec2| {
+        let e = t - s;
+        let len2 = e.length_squared();
+        let u = if len2 > 0.0 {
+            ((p - s).dot(e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (s + e * u - p).length_squared()
+    };
+    point_segment(a, c, d)
+        .min(point_segment(b, c, d))
+        .min(point_segment(c, a, b))
+        .min(point_segment(d, a, b))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -743,22 +761,4 @@ mod tests {
             Err(DomainError::BufferTooSmall { .. })
         ));
     }
-}
-
-/// Squared distance between the closed segments `a–b` and `c–d` (assumed not crossing).
-fn segment_distance2(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
-    let point_segment = |p: DVec2, s: DVec2, t: DVec2| {
-        let e = t - s;
-        let len2 = e.length_squared();
-        let u = if len2 > 0.0 {
-            ((p - s).dot(e) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (s + e * u - p).length_squared()
-    };
-    point_segment(a, c, d)
-        .min(point_segment(b, c, d))
-        .min(point_segment(c, a, b))
-        .min(point_segment(d, a, b))
 }
