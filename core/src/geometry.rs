@@ -141,11 +141,18 @@ pub fn polygon_moments_exact(vertices: impl Iterator<Item = DVec2> + Clone) -> M
 }
 
 /// Signed area of a polygon (positive when counter-clockwise).
+///
+/// Computed relative to the first vertex: a small polygon far from the origin would otherwise
+/// lose its area to the cancellation of products of large coordinates.
 pub fn signed_area(vertices: &[DVec2]) -> f64 {
     let n = vertices.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let o = vertices[0];
     let mut a2 = 0.0;
-    for k in 0..n {
-        a2 += cross(vertices[k], vertices[(k + 1) % n]);
+    for k in 1..n - 1 {
+        a2 += cross(vertices[k] - o, vertices[k + 1] - o);
     }
     a2 * 0.5
 }
