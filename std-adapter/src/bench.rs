@@ -138,28 +138,35 @@ impl LocalBench {
 /// # Errors
 /// The core's error.
 pub fn bench_local(
-    method: crate::local::LocalMethod,
+    method: Option<crate::local::LocalMethod>,
     n: usize,
     tol: f64,
     max_iterations: usize,
 ) -> Result<LocalBench, gersho_core::Error> {
     let domain = Domain::unit();
-    let mut sites = random_sites(&domain, n, 1);
     let tol_s = crate::local::Tolerances {
         eps: tol,
         grad_rel: 0.0,
         max_iterations,
     };
-    let out = crate::local::minimize_sites(
-        &domain,
-        DensityKind::Uniform,
-        method,
-        tol_s,
-        &mut sites,
-        &mut (),
-    )?;
+    let out = match method {
+        Some(method) => {
+            let mut sites = random_sites(&domain, n, 1);
+            crate::local::minimize_sites(
+                &domain,
+                DensityKind::Uniform,
+                method,
+                tol_s,
+                &mut sites,
+                &mut (),
+            )?
+        }
+        None => {
+            crate::local::multilevel_sites(&domain, DensityKind::Uniform, n, 1, tol_s, &mut ())?.1
+        }
+    };
     Ok(LocalBench {
-        method: method.name(),
+        method: method.map_or("multilevel", |m| m.name()),
         n,
         tol,
         iterations: out.report.iterations,

@@ -251,13 +251,15 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     for &t in &tols {
                         println!(
                             "{}",
-                            bench::bench_local(gersho::LocalMethod::Lbfgs, n, t, 100_000)?.json()
+                            bench::bench_local(Some(gersho::LocalMethod::Lbfgs), n, t, 100_000)?
+                                .json()
                         );
+                        println!("{}", bench::bench_local(None, n, t, 100_000)?.json());
                         if !no_lloyd {
                             println!(
                                 "{}",
                                 bench::bench_local(
-                                    gersho::LocalMethod::Lloyd,
+                                    Some(gersho::LocalMethod::Lloyd),
                                     n,
                                     t,
                                     lloyd_max_iter
