@@ -178,6 +178,20 @@ impl<'a> Domain<'a> {
     }
 }
 
+/// The hexagon across each edge of hexagon `(c, r)` (edge k from corner k to k + 1): E, NE,
+/// NW, W, SW, SE in odd-r offset coordinates.
+fn across_edges(c: i64, r: i64) -> [(i64, i64); 6] {
+    let odd = r & 1;
+    [
+        (c + 1, r),
+        (c + odd, r + 1),
+        (c + odd - 1, r + 1),
+        (c - 1, r),
+        (c + odd - 1, r - 1),
+        (c + odd, r - 1),
+    ]
+}
+
 /// `x` wrapped into `[0, w)`.
 pub(crate) fn wrap(x: f64, w: f64) -> f64 {
     let r = x - libm::floor(x / w) * w;
@@ -490,15 +504,7 @@ impl HexPattern {
                     return true;
                 }
                 let corners = self.corners(c, r);
-                let odd = r & 1;
-                let across = [
-                    (c + 1, r),
-                    (c + odd, r + 1),
-                    (c + odd - 1, r + 1),
-                    (c - 1, r),
-                    (c + odd - 1, r - 1),
-                    (c + odd, r - 1),
-                ];
+                let across = across_edges(c, r);
                 for k in 0..6 {
                     if self.exists(across[k].0, across[k].1) {
                         continue;
@@ -574,16 +580,7 @@ impl HexPattern {
             }
             // Edge k runs from corner k to corner k + 1; the neighbour hexagon across it.
             let corners = self.corners(c, r);
-            let odd = r & 1;
-            // Neighbour across each edge: E, NE, NW, W, SW, SE in odd-r offset coordinates.
-            let neighbours = [
-                (c + 1, r),
-                (c + odd, r + 1),
-                (c + odd - 1, r + 1),
-                (c - 1, r),
-                (c + odd - 1, r - 1),
-                (c + odd, r - 1),
-            ];
+            let neighbours = across_edges(c, r);
             scratch.clear();
             for k in 0..6 {
                 let (nc, nr) = neighbours[k];
