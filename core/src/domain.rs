@@ -134,20 +134,10 @@ impl<'a> Domain<'a> {
         if self.contains(p) {
             return p;
         }
+        // From outside, the nearest point of Ω is the nearest point of its boundary.
         match self {
-            Domain::Convex(c) => nearest_on_ring(c.vertices(), p),
             Domain::HexPattern(h) => h.nearest(p),
-            Domain::Polygon(poly) => {
-                let mut best = nearest_on_ring(poly.ring(0), p);
-                for r in 1..poly.ring_count() {
-                    let q = nearest_on_ring(poly.ring(r), p);
-                    if (q - p).length_squared() < (best - p).length_squared() {
-                        best = q;
-                    }
-                }
-                best
-            }
-            Domain::Periodic(_) => p,
+            _ => self.nearest_boundary_point(p).unwrap_or(p),
         }
     }
 
