@@ -148,7 +148,8 @@ impl Cell<'_> {
         }
     }
 
-    /// Calls `f(vertex, label)` for every vertex of every fragment (label of its outgoing edge).
+    /// Calls `f(a, b, label)` for every edge `a → b` of every fragment (vertices relative to
+    /// the site).
     pub fn for_each_edge(&self, mut f: impl FnMut(DVec2, DVec2, u32)) {
         for k in 0..self.fragment_count() {
             let (v, l) = self.fragment(k);
@@ -231,7 +232,14 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             let moments = match period {
                 Some(period) if !D::UNIFORM => {
                     let seamed = Periodized { density, period };
-                    seamed_moments(&seamed, rule, p, cell, &mut self.piece_bufs)
+                    seamed_moments(
+                        &seamed,
+                        rule,
+                        p,
+                        cell,
+                        &mut self.piece_bufs,
+                        &mut self.piece,
+                    )
                 }
                 _ => polygon_moments(density, rule, p, cell.vertices()),
             }
@@ -777,6 +785,7 @@ fn seamed_moments<D: Density>(
     origin: DVec2,
     cell: &Polygon,
     halves: &mut [Polygon; 2],
+    quarter: &mut Polygon,
 ) -> Option<Moments> {
     let period = density.period;
     // Seam positions relative to the site (the one of −x, W − x inside the cell, if any).
@@ -796,19 +805,15 @@ fn seamed_moments<D: Density>(
     };
     let (first, second) = halves.split_at_mut(1);
     let (left, right) = (&mut first[0], &mut second[0]);
-    let mut quarter = Polygon::new();
     let mut split_y =
         |piece: &Polygon, integrate: &mut dyn FnMut(&Polygon) -> Option<()>| -> Option<()> {
             match sy {
                 None => integrate(piece),
                 Some(s) => {
                     for (normal, offset) in [(DVec2::Y, s), (DVec2::NEG_Y, -s)] {
-                        match piece
-                            .clip(&mut quarter, normal, offset, 0.0, INTERNAL)
-                            .ok()?
-                        {
+                        match piece.clip(quarter, normal, offset, 0.0, INTERNAL).ok()? {
                             ClipOutcome::Unchanged => integrate(piece)?,
-                            ClipOutcome::Cut => integrate(&quarter)?,
+                            ClipOutcome::Cut => integrate(quarter)?,
                             ClipOutcome::Empty => {}
                         }
                     }
@@ -872,7 +877,7 @@ fn polygon_moments<D: Density>(
     }
 }
 
-/// Site labels of the edges of `labels`, skipping boundary and seam labels.
+/// True if `label` names a site (not the domain boundary or a seam between pieces).
 pub fn is_site_label(label: u32) -> bool {
     label != BOUNDARY && label != INTERNAL
 }

@@ -339,8 +339,7 @@ pub fn minimize<O: Objective, B: Observer>(
                 Termination::LineSearchFailed
             };
             // The objective's last evaluation may be a rejected trial: re-evaluate the best.
-            f = objective.evaluate(x, g)?;
-            let _ = f;
+            objective.evaluate(x, g)?;
             return Ok(report(t, iterations, evaluations + 1, objective));
         };
         steepest_retry = false;
