@@ -135,6 +135,11 @@ pub enum Error {
     },
     /// The domain is invalid.
     InvalidDomain(DomainError),
+    /// A setting of an optimiser is out of its range (negative, NaN, infinite, …).
+    InvalidParameter {
+        /// The setting's name.
+        name: &'static str,
+    },
 }
 
 impl fmt::Display for Error {
@@ -169,6 +174,7 @@ impl fmt::Display for Error {
                 )
             }
             Self::InvalidDomain(e) => write!(f, "invalid domain: {e}"),
+            Self::InvalidParameter { name } => write!(f, "invalid setting: {name}"),
         }
     }
 }

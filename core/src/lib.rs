@@ -8,7 +8,8 @@
 //! The data flows one way through the modules:
 //! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
 //! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
-//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`mod@lloyd`], all in
+//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`mod@lloyd`] → the
+//! global search [`mod@mcm`], all in
 //! caller storage ([`workspace`]), watched through [`observer`].
 //!
 //! Every buffer comes from the caller, every random number from the caller's RNG
@@ -47,6 +48,7 @@ pub mod grid;
 pub mod hierarchy;
 pub mod lbfgs;
 pub mod lloyd;
+pub mod mcm;
 pub mod objective;
 pub mod observer;
 pub mod polygon;
@@ -62,6 +64,7 @@ pub use error::{DomainError, Error};
 pub use geometry::{Aabb, Moments};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};
+pub use mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport, Perturbable};
 pub use objective::{CvtObjective, Objective};
 pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};

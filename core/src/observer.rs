@@ -22,6 +22,21 @@ pub enum Event {
         /// The step length taken along the search direction.
         step: f64,
     },
+    /// One update of a global method ([`mod@crate::mcm`]): a proposal minimised and judged.
+    Update {
+        /// Update number, from 1.
+        update: usize,
+        /// Temperature `T_k` of the update (0 for descent and multistart).
+        temperature: f64,
+        /// Energy of the proposal's local minimiser (+∞ if it could not be evaluated).
+        energy: f64,
+        /// True if the proposal replaced the current minimiser.
+        accepted: bool,
+        /// Energy of the current minimiser after the update.
+        current: f64,
+        /// Lowest energy seen so far.
+        best: f64,
+    },
 }
 
 /// Sees every event; returning `ControlFlow::Break(())` stops the run (reported as

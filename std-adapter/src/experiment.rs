@@ -2,6 +2,7 @@
 
 use std::time::Instant;
 
+use crate::global::{global_sites, GlobalSettings};
 use crate::local::{minimize_sites, LocalMethod, Tolerances};
 use crate::problem::{density_sites, random_sites, DensityKind, DomainSpec};
 
@@ -18,9 +19,19 @@ pub struct LuRow {
     pub f_local: f64,
     /// Lu's mean time of one local minimisation, seconds (2012, one core).
     pub t_local: f64,
+    /// Lu's perturbation magnitude h.
+    pub h: f64,
+    /// Lu's mean MCM energy, K = 200, every update fully minimised (F_MCM200).
+    pub f_mcm: f64,
+    /// Its time, seconds.
+    pub t_mcm: f64,
+    /// Lu's mean MCM energy, K = 200, updates stopped at ‖∇F‖/‖X‖ ≤ 1e-7 (F_MCM200Fast).
+    pub f_fast: f64,
+    /// Its time, seconds.
+    pub t_fast: f64,
 }
 
-/// The seven rows of Lu Table 3.
+/// The seven rows of Lu Table 3 (SPEC §3).
 pub const LU_TABLE3: [LuRow; 7] = [
     LuRow {
         n: 100,
@@ -28,6 +39,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Uniform,
         f_local: 2.6282e-2,
         t_local: 0.20,
+        h: 0.8,
+        f_mcm: 2.6178e-02,
+        t_mcm: 33.27,
+        f_fast: 2.6180e-02,
+        t_fast: 19.27,
     },
     LuRow {
         n: 500,
@@ -35,6 +51,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Uniform,
         f_local: 5.2076e-3,
         t_local: 1.14,
+        h: 0.8,
+        f_mcm: 5.1773e-03,
+        t_mcm: 180.81,
+        f_fast: 5.1777e-03,
+        t_fast: 76.48,
     },
     LuRow {
         n: 2000,
@@ -42,6 +63,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Uniform,
         f_local: 1.0365e-2,
         t_local: 5.10,
+        h: 0.8,
+        f_mcm: 1.0321e-02,
+        t_mcm: 781.58,
+        f_fast: 1.0322e-02,
+        t_fast: 202.79,
     },
     LuRow {
         n: 444,
@@ -49,6 +75,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Rho1,
         f_local: 4.0242e-4,
         t_local: 5.95,
+        h: 1.2,
+        f_mcm: 3.3833e-04,
+        t_mcm: 1123.42,
+        f_fast: 3.3843e-04,
+        t_fast: 280.86,
     },
     LuRow {
         n: 2000,
@@ -56,6 +87,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Rho1,
         f_local: 1.4536e-4,
         t_local: 63.29,
+        h: 1.2,
+        f_mcm: 1.2113e-04,
+        t_mcm: 9198.97,
+        f_fast: 1.2147e-04,
+        t_fast: 380.06,
     },
     LuRow {
         n: 256,
@@ -63,6 +99,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Rho2,
         f_local: 2.4242e-4,
         t_local: 1.14,
+        h: 0.6,
+        f_mcm: 2.4160e-04,
+        t_mcm: 133.86,
+        f_fast: 2.4162e-04,
+        t_fast: 104.01,
     },
     LuRow {
         n: 1024,
@@ -70,6 +111,11 @@ pub const LU_TABLE3: [LuRow; 7] = [
         density: DensityKind::Rho2,
         f_local: 6.1509e-5,
         t_local: 8.89,
+        h: 0.6,
+        f_mcm: 6.1319e-05,
+        t_mcm: 939.59,
+        f_fast: 6.1361e-05,
+        t_fast: 139.25,
     },
 ];
 
@@ -101,6 +147,40 @@ pub struct LocalRun {
     pub wall_s: f64,
 }
 
+/// Applies `f` to every item on `threads` worker threads, taking items in order from a shared
+/// counter; the results come back in item order, so they do not depend on the thread count.
+///
+/// # Errors
+/// The first error of `f` (in item order), or a message if a worker panicked.
+pub fn parallel_map<T: Sync, U: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> Result<U, String> + Sync,
+) -> Result<Vec<U>, String> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    let slots: Mutex<Vec<Option<Result<U, String>>>> =
+        Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                let r = f(item);
+                if let Ok(mut slots) = slots.lock() {
+                    slots[i] = Some(r);
+                }
+            });
+        }
+    });
+    let slots = slots.into_inner().map_err(|_| "a worker panicked")?;
+    slots
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err("a worker panicked".into())))
+        .collect()
+}
+
 /// Runs `runs` local minimisations of `row` (seeds `1..=runs`) to Lu's polish
 /// ‖∇F‖/‖X‖ ≤ 1e-12, on `threads` threads (each run is independent and seeded by its index,
 /// so the results do not depend on the thread count).
@@ -115,58 +195,225 @@ pub fn lu_local_row(
 ) -> Result<Vec<LocalRun>, String> {
     let spec = DomainSpec::parse(row.domain).map_err(|e| e.to_string())?;
     let seeds: Vec<u64> = (1..=runs as u64).collect();
-    let chunks: Vec<&[u64]> = seeds.chunks(runs.div_ceil(threads.max(1)).max(1)).collect();
-    let results: Vec<Result<Vec<LocalRun>, String>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = chunks
-            .iter()
-            .map(|chunk| {
-                let spec = &spec;
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .map(|&seed| {
-                            let domain = spec.domain();
-                            let mut sites = match start {
-                                Start::Uniform => random_sites(&domain, row.n, seed),
-                                Start::Density => density_sites(&domain, row.density, row.n, seed),
-                            };
-                            let tol = Tolerances {
-                                eps: 0.0,
-                                grad_rel: 1e-12,
-                                max_iterations: 100_000,
-                            };
-                            let t = Instant::now();
-                            let out = minimize_sites(
-                                &domain,
-                                row.density,
-                                LocalMethod::Lbfgs,
-                                tol,
-                                &mut sites,
-                                &mut (),
-                            )
-                            .map_err(|e| format!("{} n={} seed {seed}: {e}", row.domain, row.n))?;
-                            Ok(LocalRun {
-                                seed,
-                                energy: out.evaluation.energy,
-                                grad_rel: out.evaluation.grad_rel,
-                                eps: out.evaluation.eps,
-                                iterations: out.report.iterations,
-                                termination: out.report.termination.name(),
-                                wall_s: t.elapsed().as_secs_f64(),
-                            })
-                        })
-                        .collect()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err("a worker panicked".into())))
-            .collect()
-    });
-    let mut all = Vec::with_capacity(runs);
-    for r in results {
-        all.extend(r?);
-    }
-    Ok(all)
+    parallel_map(&seeds, threads, |&seed| {
+        let domain = spec.domain();
+        let mut sites = start_sites(&domain, row.density, row.n, seed, start);
+        let tol = Tolerances {
+            eps: 0.0,
+            grad_rel: 1e-12,
+            max_iterations: 100_000,
+        };
+        let t = Instant::now();
+        let out = minimize_sites(
+            &domain,
+            row.density,
+            LocalMethod::Lbfgs,
+            tol,
+            &mut sites,
+            &mut (),
+        )
+        .map_err(|e| format!("{} n={} seed {seed}: {e}", row.domain, row.n))?;
+        Ok(LocalRun {
+            seed,
+            energy: out.evaluation.energy,
+            grad_rel: out.evaluation.grad_rel,
+            eps: out.evaluation.eps,
+            iterations: out.report.iterations,
+            termination: out.report.termination.name(),
+            wall_s: t.elapsed().as_secs_f64(),
+        })
+    })
 }
+
+/// A random start of `n` sites from `seed`.
+pub fn start_sites(
+    domain: &gersho_core::Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    seed: u64,
+    start: Start,
+) -> Vec<f64> {
+    match start {
+        Start::Uniform => random_sites(domain, n, seed),
+        Start::Density => density_sites(domain, density, n, seed),
+    }
+}
+
+/// One global run of an experiment.
+#[derive(Debug, Clone)]
+pub struct GlobalRun {
+    /// Seed of the start and of the method's stream.
+    pub seed: u64,
+    /// Energy of the start's local minimiser.
+    pub start_energy: f64,
+    /// Final (polished) energy.
+    pub energy: f64,
+    /// Final ‖∇F‖/‖X‖.
+    pub grad_rel: f64,
+    /// Accepted proposals.
+    pub accepted: usize,
+    /// Update that found the best.
+    pub best_update: usize,
+    /// Initial temperature.
+    pub initial_temperature: f64,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+    /// Interior sites (cells off ∂Ω) of valence ≠ 6 at the end.
+    pub interior_irregular: usize,
+    /// The best energy after each update.
+    pub best_trace: Vec<f64>,
+    /// The final sites.
+    pub sites: Vec<f64>,
+}
+
+impl GlobalRun {
+    /// The run as JSON (with its sites, so that any energy can be re-checked).
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "seed": self.seed,
+            "start_energy": self.start_energy,
+            "energy": self.energy,
+            "grad_rel": self.grad_rel,
+            "accepted": self.accepted,
+            "best_update": self.best_update,
+            "initial_temperature": self.initial_temperature,
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "interior_irregular": self.interior_irregular,
+            "best_trace": self.best_trace,
+            "sites": self.sites,
+        })
+    }
+}
+
+/// Where the runs of a global experiment start.
+#[derive(Debug, Clone, Copy)]
+pub enum GlobalStart<'a> {
+    /// A random start per seed (minimised first).
+    Random(Start),
+    /// The same sites for every seed (Lu Fig. 11: one local minimiser).
+    Given(&'a [f64]),
+}
+
+/// Runs a global method once per seed on `threads` threads; each run's start and stream are
+/// set by its seed alone, so the results do not depend on the thread count.
+///
+/// # Errors
+/// A message naming the failed run.
+#[allow(clippy::too_many_arguments)]
+pub fn global_runs(
+    domain: &str,
+    density: DensityKind,
+    n: usize,
+    settings: &GlobalSettings,
+    start: GlobalStart<'_>,
+    seeds: &[u64],
+    threads: usize,
+) -> Result<Vec<GlobalRun>, String> {
+    let spec = DomainSpec::parse(domain).map_err(|e| e.to_string())?;
+    parallel_map(seeds, threads, |&seed| {
+        let domain_ref = spec.domain();
+        let mut sites = match start {
+            GlobalStart::Random(s) => start_sites(&domain_ref, density, n, seed, s),
+            GlobalStart::Given(x) => x.to_vec(),
+        };
+        let mut run_settings = *settings;
+        run_settings.seed = seed;
+        let t = Instant::now();
+        let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut ())
+            .map_err(|e| format!("{domain} n={n} seed {seed}: {e}"))?;
+        Ok(GlobalRun {
+            seed,
+            start_energy: out.report.start_energy,
+            energy: out.evaluation.energy,
+            grad_rel: out.evaluation.grad_rel,
+            accepted: out.report.accepted,
+            best_update: out.report.best_update,
+            initial_temperature: out.report.initial_temperature,
+            evaluations: out.report.evaluations,
+            wall_s: t.elapsed().as_secs_f64(),
+            interior_irregular: out.evaluation.interior_irregular,
+            best_trace: out.trace.iter().map(|r| r.best).collect(),
+            sites,
+        })
+    })
+}
+
+/// Mean, best and mean wall time of a set of runs.
+pub fn summary(runs: &[GlobalRun]) -> (f64, f64, f64) {
+    let k = runs.len().max(1) as f64;
+    let mean = runs.iter().map(|r| r.energy).sum::<f64>() / k;
+    let best = runs.iter().map(|r| r.energy).fold(f64::INFINITY, f64::min);
+    let t = runs.iter().map(|r| r.wall_s).sum::<f64>() / k;
+    (mean, best, t)
+}
+
+/// One example of Lu Table 2 (K sweep) and Figs. 11–13 (methods compared), SPEC §3.
+#[derive(Debug, Clone, Copy)]
+pub struct LuCase {
+    /// Short name used on the command line.
+    pub name: &'static str,
+    /// Sites.
+    pub n: usize,
+    /// Domain name.
+    pub domain: &'static str,
+    /// Density.
+    pub density: DensityKind,
+    /// Lu's h.
+    pub h: f64,
+    /// Lu Table 2: mean energy at K = 100, 200, 1000, 3000 (0 where the case is not in it).
+    pub table2: [f64; 4],
+    /// Lu Figs. 11–13: mean energy of multistart, descent, MCM at K = 200.
+    pub methods: [f64; 3],
+    /// Lu's figure number for the methods comparison.
+    pub figure: u32,
+}
+
+/// The K values of Lu Table 2.
+pub const LU_TABLE2_K: [usize; 4] = [100, 200, 1000, 3000];
+
+/// Lu's cases of Table 2 and Figs. 11–13.
+pub const LU_CASES: [LuCase; 4] = [
+    LuCase {
+        name: "sq1",
+        n: 100,
+        domain: "sq1",
+        density: DensityKind::Uniform,
+        h: 0.8,
+        table2: [2.6182e-2, 2.6178e-2, 2.6172e-2, 2.6171e-2],
+        methods: [0.0; 3],
+        figure: 0,
+    },
+    LuCase {
+        name: "oct",
+        n: 2000,
+        domain: "oct",
+        density: DensityKind::Uniform,
+        h: 0.8,
+        table2: [0.0; 4],
+        methods: [1.0348e-2, 1.0322e-2, 1.0320e-2],
+        figure: 11,
+    },
+    LuCase {
+        name: "sq2rho1",
+        n: 444,
+        domain: "sq2",
+        density: DensityKind::Rho1,
+        h: 1.2,
+        table2: [3.3850e-4, 3.3833e-4, 3.3811e-4, 3.3804e-4],
+        methods: [3.7168e-4, 3.3845e-4, 3.3833e-4],
+        figure: 12,
+    },
+    LuCase {
+        name: "sq1rho2",
+        n: 256,
+        domain: "sq1",
+        density: DensityKind::Rho2,
+        h: 0.6,
+        table2: [2.4169e-4, 2.4160e-4, 2.4151e-4, 2.4145e-4],
+        methods: [2.4190e-4, 2.4166e-4, 2.4160e-4],
+        figure: 13,
+    },
+];

@@ -28,23 +28,48 @@ enum Command {
         /// Density: uniform, rho1, rho2.
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Local method: lbfgs, lloyd, or multilevel (coarse to fine from ~n/4^k sites,
-        /// refined at Delaunay-edge midpoints; its own start from the seed).
+        /// Method: lbfgs, lloyd, multilevel (coarse to fine from ~n/4^k sites, refined at
+        /// Delaunay-edge midpoints; its own start from the seed), or a global method from the
+        /// random start's local minimiser: mcm (Lu 2012), descent or multistart.
         #[arg(long, default_value = "lbfgs")]
         method: String,
-        /// Seed of the random start: Xoshiro256PlusPlus::seed_from_u64(SEED), each site drawn
-        /// as (x, y) uniform in the bounding box, rejected until inside the domain.
+        /// Seed: the random start is drawn from Xoshiro256PlusPlus::seed_from_u64(SEED), each
+        /// site (x, y) uniform in the bounding box, rejected until inside the domain; the
+        /// global methods draw from the same generator after one jump().
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Stop when the scale-free residual ε ≤ EPS (0 disables).
-        #[arg(long, default_value_t = 1e-6)]
-        tol: f64,
-        /// Stop when Lu's ‖∇F‖/‖X‖ ≤ G (0 disables).
-        #[arg(long, default_value_t = 0.0)]
-        tol_grad: f64,
-        /// Most iterations.
+        /// Stop when the scale-free residual ε ≤ EPS (0 disables; default 1e-6 for the local
+        /// methods, 0 for the final polish of the global ones).
+        #[arg(long)]
+        tol: Option<f64>,
+        /// Stop when Lu's ‖∇F‖/‖X‖ ≤ G (0 disables; default 0 for the local methods, Lu's 1e-12
+        /// for the final polish of the global ones).
+        #[arg(long)]
+        tol_grad: Option<f64>,
+        /// Most iterations (of each local minimisation).
         #[arg(long, default_value_t = 100_000)]
         max_iter: usize,
+        /// Global methods: updates K (local minimisations after the start).
+        #[arg(long, default_value_t = 200)]
+        k: usize,
+        /// Global methods: perturbation magnitude h (default Lu's: 0.8 for uniform, 1.2 for
+        /// rho1, 0.6 for rho2).
+        #[arg(long)]
+        h: Option<f64>,
+        /// MCM cooling: power6 (T_k = T0 (1 - k/K)^6; any powerR) or geometric:ALPHA.
+        #[arg(long, default_value = "power6")]
+        cooling: String,
+        /// Global methods: minimise every update to the final tolerances (Lu's F_MCM200
+        /// columns) instead of stopping updates early (the default, Lu's "Fast").
+        #[arg(long)]
+        full: bool,
+        /// Global methods, "Fast": stop each update at ‖∇F‖/‖X‖ ≤ G (default Lu's 1e-7).
+        #[arg(long)]
+        update_tol_grad: Option<f64>,
+        /// Global methods, "Fast": stop each update at ε ≤ EPS, the scale-free alternative for
+        /// large n (default 0: off).
+        #[arg(long)]
+        update_tol: Option<f64>,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
@@ -106,6 +131,79 @@ enum ExperimentCommand {
         #[arg(long, default_value = "lu-local.json")]
         json: PathBuf,
     },
+    /// Lu 2012 Table 3, MCM columns: K = 200 from random starts (seeds 1..=R), Lu's h and
+    /// cooling, "Fast" (updates to ‖∇F‖/‖X‖ ≤ 1e-7, polish to 1e-12) or --full.
+    LuTable3 {
+        #[command(flatten)]
+        common: GlobalCommon,
+        /// Rows to run (1-based, comma-separated; default all 7).
+        #[arg(long, value_delimiter = ',')]
+        rows: Vec<usize>,
+        /// Fully minimise every update (Lu's F_MCM200 column).
+        #[arg(long)]
+        full: bool,
+        /// JSON file of every run (with its sites).
+        #[arg(long, default_value = "lu-table3.json")]
+        json: PathBuf,
+    },
+    /// Lu 2012 Table 2: MCM energy against K for 100/sq1, 444/sq2/rho1, 256/sq1/rho2.
+    LuTable2 {
+        #[command(flatten)]
+        common: GlobalCommon,
+        /// Cases (sq1, sq2rho1, sq1rho2; default all three).
+        #[arg(long, value_delimiter = ',')]
+        cases: Vec<String>,
+        /// K values (default Lu's 100, 200, 1000, 3000).
+        #[arg(long, value_delimiter = ',')]
+        k: Vec<usize>,
+        /// JSON file of every run.
+        #[arg(long, default_value = "lu-table2.json")]
+        json: PathBuf,
+    },
+    /// Lu 2012 Figs. 11–13: multistart, descent and MCM with K = 200 from one local minimiser
+    /// (Fig. 11's protocol; --random-starts for Figs. 12–13's, a new one per run).
+    LuFig11 {
+        #[command(flatten)]
+        common: GlobalCommon,
+        /// Case: oct (Fig. 11), sq2rho1 (Fig. 12), sq1rho2 (Fig. 13).
+        #[arg(long, default_value = "oct")]
+        case: String,
+        /// Start every run from its own random local minimiser.
+        #[arg(long)]
+        random_starts: bool,
+        /// Updates K of every method.
+        #[arg(long, default_value_t = 200)]
+        k: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "lu-fig11.json")]
+        json: PathBuf,
+    },
+    /// Lu 2012 Figs. 9–10: MCM on hexpat:MxR from random starts against the known optimum
+    /// F* = n·5√3/8.
+    Hexpat {
+        #[command(flatten)]
+        common: GlobalCommon,
+        /// Pattern size MxR.
+        #[arg(long, default_value = "20x20")]
+        size: String,
+        /// Updates K.
+        #[arg(long, default_value_t = 200)]
+        k: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "hexpat.json")]
+        json: PathBuf,
+    },
+}
+
+/// Options every global experiment takes.
+#[derive(clap::Args)]
+struct GlobalCommon {
+    /// Runs (seeds 1..=R).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Worker threads for independent runs (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
 }
 
 #[derive(Subcommand)]
@@ -166,12 +264,29 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             tol,
             tol_grad,
             max_iter,
+            k,
+            h,
+            cooling,
+            full,
+            update_tol_grad,
+            update_tol,
             start,
             init,
             out,
-        } => run_local(
-            &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &start, init, &out,
-        ),
+        } => {
+            let global = GlobalArgs {
+                k,
+                h,
+                cooling,
+                full,
+                update_tol_grad,
+                update_tol,
+            };
+            run_method(
+                &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
+                init, &out,
+            )
+        }
         Command::Eval {
             domain,
             density,
@@ -226,6 +341,31 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 threads,
                 json,
             } => lu_local(runs, &rows, &start, threads, &json),
+            ExperimentCommand::LuTable3 {
+                common,
+                rows,
+                full,
+                json,
+            } => lu_table3(&common, &rows, full, &json),
+            ExperimentCommand::LuTable2 {
+                common,
+                cases,
+                k,
+                json,
+            } => lu_table2(&common, &cases, &k, &json),
+            ExperimentCommand::LuFig11 {
+                common,
+                case,
+                random_starts,
+                k,
+                json,
+            } => lu_fig11(&common, &case, random_starts, k, &json),
+            ExperimentCommand::Hexpat {
+                common,
+                size,
+                k,
+                json,
+            } => hexpat(&common, &size, k, &json),
         },
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
@@ -299,16 +439,43 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     }
 }
 
+/// The options of `gersho run` that only the global methods use.
+struct GlobalArgs {
+    k: usize,
+    h: Option<f64>,
+    cooling: String,
+    full: bool,
+    update_tol_grad: Option<f64>,
+    update_tol: Option<f64>,
+}
+
+/// The method `gersho run` was asked for.
+enum Method {
+    Local(gersho::LocalMethod),
+    Multilevel,
+    Global(Box<gersho::GlobalSettings>),
+}
+
+fn non_negative(name: &str, v: Option<f64>) -> Result<(), String> {
+    match v {
+        Some(x) if !(x >= 0.0 && x.is_finite()) => {
+            Err(format!("{name} must be a non-negative number"))
+        }
+        _ => Ok(()),
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
-fn run_local(
+fn run_method(
     domain: &str,
     n: usize,
     density: &str,
     method: &str,
     seed: u64,
-    tol: f64,
-    tol_grad: f64,
+    tol: Option<f64>,
+    tol_grad: Option<f64>,
     max_iter: usize,
+    global: &GlobalArgs,
     start: &str,
     init: Option<PathBuf>,
     out: &std::path::Path,
@@ -316,22 +483,58 @@ fn run_local(
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
     let density = DensityKind::parse(density)?;
+    non_negative("--tol", tol)?;
+    non_negative("--tol-grad", tol_grad)?;
+    non_negative("--update-tol", global.update_tol)?;
+    non_negative("--update-tol-grad", global.update_tol_grad)?;
+    non_negative("--h", global.h)?;
     let method = match method {
-        "lbfgs" => Some(gersho::LocalMethod::Lbfgs),
-        "lloyd" => Some(gersho::LocalMethod::Lloyd),
-        "multilevel" => None,
-        other => {
-            return Err(
-                format!("unknown method '{other}' (expected lbfgs, lloyd or multilevel)").into(),
+        "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
+        "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
+        "multilevel" => Method::Multilevel,
+        other => match gersho::GlobalMethod::parse(other) {
+            Some(g) => {
+                let mut settings = gersho::GlobalSettings::lu(g, density, seed);
+                let c = &mut settings.config;
+                c.updates = global.k;
+                if let Some(h) = global.h {
+                    c.h = h;
+                }
+                c.cooling = gersho::global::parse_cooling(&global.cooling)?;
+                let polish = (tol.unwrap_or(0.0), tol_grad.unwrap_or(1e-12));
+                let updates = if global.full {
+                    polish
+                } else {
+                    (
+                        global.update_tol.unwrap_or(0.0),
+                        global.update_tol_grad.unwrap_or(1e-7),
+                    )
+                };
+                if polish == (0.0, 0.0) || updates == (0.0, 0.0) {
+                    return Err("nothing would stop the local searches: give a tolerance".into());
+                }
+                gersho::global::set_tolerances(c, updates, polish);
+                for stage in [&mut c.intermediate, &mut c.polish] {
+                    stage.max_iterations = max_iter;
+                    stage.max_evaluations = max_iter.saturating_mul(4).max(16);
+                }
+                Method::Global(Box::new(settings))
+            }
+            None => return Err(format!(
+                "unknown method '{other}' (expected lbfgs, lloyd, multilevel, mcm, descent or multistart)"
             )
-        }
+            .into()),
+        },
     };
-    if method.is_none() && init.is_some() {
+    if matches!(method, Method::Multilevel) && init.is_some() {
         return Err("--method multilevel builds its own start: it takes no --init".into());
     }
-    if !(tol >= 0.0 && tol_grad >= 0.0) {
-        return Err("--tol and --tol-grad must be non-negative numbers".into());
-    }
+    let tol = tol.unwrap_or(if matches!(method, Method::Global(_)) {
+        0.0
+    } else {
+        1e-6
+    });
+    let tol_grad = tol_grad.unwrap_or(0.0);
     if tol == 0.0 && tol_grad == 0.0 && max_iter == 0 {
         return Err("nothing would stop the run: give --tol, --tol-grad or --max-iter".into());
     }
@@ -368,17 +571,29 @@ fn run_local(
         grad_rel: tol_grad,
         max_iterations: max_iter,
     };
-    let result = match method {
-        Some(method) => gersho::minimize_sites(
-            &spec.domain(),
-            density,
-            method,
-            tolerances,
-            &mut sites,
-            &mut (),
-        )?,
-        None => {
-            let (built, outcome) = gersho::local::multilevel_sites(
+    let mut extra = serde_json::Map::new();
+    let mut trace = None;
+    let (method_name, e, iterations, evaluations, termination, wall_s) = match &method {
+        Method::Local(m) => {
+            let r = gersho::minimize_sites(
+                &spec.domain(),
+                density,
+                *m,
+                tolerances,
+                &mut sites,
+                &mut (),
+            )?;
+            (
+                m.name(),
+                r.evaluation,
+                r.report.iterations,
+                r.report.evaluations,
+                r.report.termination.name(),
+                r.wall_s,
+            )
+        }
+        Method::Multilevel => {
+            let (built, r) = gersho::local::multilevel_sites(
                 &spec.domain(),
                 density,
                 n,
@@ -387,22 +602,61 @@ fn run_local(
                 &mut (),
             )?;
             sites = built;
-            outcome
+            (
+                "multilevel",
+                r.evaluation,
+                r.report.iterations,
+                r.report.evaluations,
+                r.report.termination.name(),
+                r.wall_s,
+            )
+        }
+        Method::Global(settings) => {
+            let r = gersho::global_sites(&spec.domain(), density, settings, &mut sites, &mut ())?;
+            let c = &settings.config;
+            let rep = &r.report;
+            let fields = serde_json::json!({
+                "k": c.updates,
+                "h": c.h,
+                "cooling": global.cooling,
+                "variant": if global.full { "full" } else { "fast" },
+                "update_tol": c.intermediate.tol_eps,
+                "update_tol_grad": c.intermediate.tol_grad_rel,
+                "updates": rep.updates,
+                "accepted": rep.accepted,
+                "best_update": rep.best_update,
+                "start_energy": rep.start_energy,
+                "best_energy_before_polish": rep.best_energy,
+                "initial_temperature": rep.initial_temperature,
+                "failed_proposals": rep.failed,
+                "interrupted": rep.interrupted,
+                "trace": "energy.csv",
+            });
+            if let serde_json::Value::Object(m) = fields {
+                extra = m;
+            }
+            trace = Some(gersho::global::format_trace(&r.trace));
+            (
+                settings.method.name(),
+                r.evaluation,
+                rep.iterations,
+                rep.evaluations,
+                rep.polish.termination.name(),
+                r.wall_s,
+            )
         }
     };
-    let method_name = method.map_or("multilevel", |m| m.name());
-    let e = result.evaluation;
     let ratio = if density == DensityKind::Uniform {
         serde_json::json!(e.ratio())
     } else {
         serde_json::Value::Null
     };
-    let report = serde_json::json!({
+    let mut report = serde_json::json!({
         "method": method_name,
         "domain": spec.name(),
         "density": density.name(),
         "n": n,
-        "seed": if init.is_some() { serde_json::Value::Null } else { serde_json::json!(seed) },
+        "seed": if init.is_some() && !matches!(method, Method::Global(_)) { serde_json::Value::Null } else { serde_json::json!(seed) },
         "init": init.as_ref().map(|p| p.display().to_string()),
         "start": if init.is_some() { "file" } else { start },
         "energy": e.energy,
@@ -410,21 +664,27 @@ fn run_local(
         "mass": e.mass,
         "eps": e.eps,
         "grad_rel": e.grad_rel,
-        "iterations": result.report.iterations,
-        "evaluations": result.report.evaluations,
-        "termination": result.report.termination.name(),
+        "iterations": iterations,
+        "evaluations": evaluations,
+        "termination": termination,
         "interior_irregular": e.interior_irregular,
         "boundary_sites": e.boundary_sites,
-        "wall_s": result.wall_s,
+        "wall_s": wall_s,
         "threads": 1,
         "tol": tol,
         "tol_grad": tol_grad,
     });
+    if let serde_json::Value::Object(m) = &mut report {
+        m.extend(extra);
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     gersho::output::write_atomic(
         &out.join("sites.csv"),
         sites_io::format_sites(&sites).as_bytes(),
     )?;
+    if let Some(trace) = &trace {
+        gersho::output::write_atomic(&out.join("energy.csv"), trace.as_bytes())?;
+    }
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
     gersho::output::write_atomic(&out.join("report.json"), text.as_bytes())?;
@@ -440,10 +700,10 @@ fn run_local(
         density.name(),
         e.energy,
         e.eps,
-        result.report.iterations,
-        result.report.evaluations,
-        result.report.termination.name(),
-        result.wall_s,
+        iterations,
+        evaluations,
+        termination,
+        wall_s,
         out.display()
     );
     Ok(())
@@ -521,4 +781,336 @@ fn lu_local(
     gersho::output::write_atomic(json, text.as_bytes())?;
     println!("every run: {}", json.display());
     Ok(())
+}
+
+fn seeds(common: &GlobalCommon) -> Result<Vec<u64>, String> {
+    if common.runs == 0 {
+        return Err("--runs must be at least 1".into());
+    }
+    Ok((1..=common.runs as u64).collect())
+}
+
+fn write_json(
+    path: &std::path::Path,
+    value: &serde_json::Value,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut text = serde_json::to_string(value)?;
+    text.push('\n');
+    gersho::output::write_atomic(path, text.as_bytes())?;
+    println!("every run: {}", path.display());
+    Ok(())
+}
+
+fn lu_table3(
+    common: &GlobalCommon,
+    rows: &[usize],
+    full: bool,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
+    let seeds = seeds(common)?;
+    let chosen: Vec<usize> = if rows.is_empty() {
+        (1..=7).collect()
+    } else {
+        rows.to_vec()
+    };
+    if let Some(bad) = chosen.iter().find(|&&r| r == 0 || r > 7) {
+        return Err(format!("--rows: row {bad} does not exist (1..=7)").into());
+    }
+    let variant = if full { "full" } else { "Fast" };
+    println!(
+        "Lu 2012 Table 3, MCM K = 200 ({variant}): {} runs per row from random starts (sampled by rho)",
+        seeds.len()
+    );
+    println!(
+        "{:>5} {:>4} {:>8} | {:>11} {:>11} {:>8} {:>11} | {:>8} {:>8} {:>7}",
+        "n",
+        "dom",
+        "rho",
+        "ours mean",
+        "Lu F_MCM",
+        "ratio",
+        "ours best",
+        "ours t s",
+        "Lu t s",
+        "Lu/ours"
+    );
+    let mut out = Vec::new();
+    for &r in &chosen {
+        let row = &LU_TABLE3[r - 1];
+        let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density, 0);
+        settings.config.h = row.h;
+        if full {
+            settings.config.intermediate = settings.config.polish;
+        }
+        let runs = global_runs(
+            row.domain,
+            row.density,
+            row.n,
+            &settings,
+            GlobalStart::Random(Start::Density),
+            &seeds,
+            common.threads,
+        )?;
+        let (mean, best, t) = summary(&runs);
+        let (lu_f, lu_t) = if full {
+            (row.f_mcm, row.t_mcm)
+        } else {
+            (row.f_fast, row.t_fast)
+        };
+        println!(
+            "{:>5} {:>4} {:>8} | {:>11.4e} {:>11.4e} {:>8.5} {:>11.4e} | {:>8.2} {:>8.2} {:>7.1}",
+            row.n,
+            row.domain,
+            row.density.name(),
+            mean,
+            lu_f,
+            mean / lu_f,
+            best,
+            t,
+            lu_t,
+            lu_t / t
+        );
+        out.push(serde_json::json!({
+            "row": r, "n": row.n, "domain": row.domain, "density": row.density.name(), "h": row.h,
+            "lu_f": lu_f, "lu_t": lu_t, "mean": mean, "best": best, "mean_wall_s": t,
+            "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
+        }));
+    }
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
+    )
+}
+
+fn find_case(name: &str) -> Result<&'static gersho::experiment::LuCase, String> {
+    gersho::experiment::LU_CASES
+        .iter()
+        .find(|c| c.name == name)
+        .ok_or_else(|| format!("unknown case '{name}' (expected sq1, oct, sq2rho1 or sq1rho2)"))
+}
+
+fn lu_table2(
+    common: &GlobalCommon,
+    cases: &[String],
+    ks: &[usize],
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE2_K};
+    let seeds = seeds(common)?;
+    let names: Vec<String> = if cases.is_empty() {
+        vec!["sq1".into(), "sq2rho1".into(), "sq1rho2".into()]
+    } else {
+        cases.to_vec()
+    };
+    let ks: Vec<usize> = if ks.is_empty() {
+        LU_TABLE2_K.to_vec()
+    } else {
+        ks.to_vec()
+    };
+    if ks.contains(&0) {
+        return Err("--k values must be positive".into());
+    }
+    println!(
+        "Lu 2012 Table 2: MCM (Fast) energy against K, {} runs each from random starts",
+        seeds.len()
+    );
+    println!(
+        "{:>8} {:>5} | {:>11} {:>11} {:>8} {:>11} | {:>8}",
+        "case", "K", "ours mean", "Lu", "ratio", "ours best", "ours t s"
+    );
+    let mut out = Vec::new();
+    for name in &names {
+        let case = find_case(name)?;
+        if case.table2[0] == 0.0 {
+            return Err(format!("case '{name}' is not in Lu Table 2").into());
+        }
+        for &k in &ks {
+            let mut settings =
+                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density, 0);
+            settings.config.h = case.h;
+            settings.config.updates = k;
+            let runs = global_runs(
+                case.domain,
+                case.density,
+                case.n,
+                &settings,
+                GlobalStart::Random(Start::Density),
+                &seeds,
+                common.threads,
+            )?;
+            let (mean, best, t) = summary(&runs);
+            let lu = LU_TABLE2_K
+                .iter()
+                .position(|&x| x == k)
+                .map(|i| case.table2[i]);
+            let (lu_s, ratio_s) = match lu {
+                Some(v) => (format!("{v:.4e}"), format!("{:.5}", mean / v)),
+                None => ("-".into(), "-".into()),
+            };
+            println!(
+                "{:>8} {:>5} | {:>11.4e} {:>11} {:>8} {:>11.4e} | {:>8.2}",
+                name, k, mean, lu_s, ratio_s, best, t
+            );
+            out.push(serde_json::json!({
+                "case": name, "k": k, "lu": lu, "mean": mean, "best": best, "mean_wall_s": t,
+                "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
+            }));
+        }
+    }
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "lu-table2", "rows": out}),
+    )
+}
+
+fn lu_fig11(
+    common: &GlobalCommon,
+    case: &str,
+    random_starts: bool,
+    k: usize,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{global_runs, start_sites, summary, GlobalStart, Start};
+    let seeds = seeds(common)?;
+    let case = find_case(case)?;
+    if case.figure == 0 {
+        return Err(format!("case '{}' is not in Lu Figs. 11–13", case.name).into());
+    }
+    let spec = DomainSpec::parse(case.domain)?;
+    // Fig. 11's protocol: every run starts from one local minimiser (of the seed-0 start).
+    let fixed = if random_starts {
+        None
+    } else {
+        let mut sites = start_sites(&spec.domain(), case.density, case.n, 0, Start::Density);
+        let tol = gersho::Tolerances {
+            eps: 0.0,
+            grad_rel: 1e-7,
+            max_iterations: 100_000,
+        };
+        gersho::minimize_sites(
+            &spec.domain(),
+            case.density,
+            gersho::LocalMethod::Lbfgs,
+            tol,
+            &mut sites,
+            &mut (),
+        )?;
+        Some(sites)
+    };
+    let start = match &fixed {
+        Some(x) => GlobalStart::Given(x),
+        None => GlobalStart::Random(Start::Density),
+    };
+    println!(
+        "Lu 2012 Fig. {}: {} sites, {}, {}, K = {k}, {} runs {}",
+        case.figure,
+        case.n,
+        case.domain,
+        case.density.name(),
+        seeds.len(),
+        if random_starts {
+            "each from its own random local minimiser"
+        } else {
+            "from one local minimiser"
+        }
+    );
+    println!(
+        "{:>10} | {:>11} {:>11} {:>8} {:>11} | {:>8}",
+        "method", "ours mean", "Lu mean", "ratio", "ours best", "ours t s"
+    );
+    let mut out = Vec::new();
+    for (i, method) in [
+        gersho::GlobalMethod::Multistart,
+        gersho::GlobalMethod::Descent,
+        gersho::GlobalMethod::Mcm,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut settings = gersho::GlobalSettings::lu(method, case.density, 0);
+        settings.config.h = case.h;
+        settings.config.updates = k;
+        let runs = global_runs(
+            case.domain,
+            case.density,
+            case.n,
+            &settings,
+            start,
+            &seeds,
+            common.threads,
+        )?;
+        let (mean, best, t) = summary(&runs);
+        let lu = case.methods[i];
+        println!(
+            "{:>10} | {:>11.4e} {:>11.4e} {:>8.5} {:>11.4e} | {:>8.2}",
+            method.name(),
+            mean,
+            lu,
+            mean / lu,
+            best,
+            t
+        );
+        out.push(serde_json::json!({
+            "method": method.name(), "lu": lu, "mean": mean, "best": best, "mean_wall_s": t,
+            "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
+        }));
+    }
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+    )
+}
+
+fn hexpat(
+    common: &GlobalCommon,
+    size: &str,
+    k: usize,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{global_runs, summary, GlobalStart, Start};
+    let seeds = seeds(common)?;
+    let name = format!("hexpat:{size}");
+    let spec = DomainSpec::parse(&name)?;
+    let area = spec.domain().area();
+    // Every hexagon has area 3√3/2, so the pattern's area gives the site count.
+    let n = (area / (1.5 * 3f64.sqrt())).round() as usize;
+    let optimum = n as f64 * 5.0 * 3f64.sqrt() / 8.0;
+    let mut settings =
+        gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, DensityKind::Uniform, 0);
+    settings.config.updates = k;
+    let runs = global_runs(
+        &name,
+        DensityKind::Uniform,
+        n,
+        &settings,
+        GlobalStart::Random(Start::Uniform),
+        &seeds,
+        common.threads,
+    )?;
+    let (mean, best, t) = summary(&runs);
+    println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
+    println!(
+        "{:>5} | {:>12} {:>12} {:>10} {:>8} | {:>8}",
+        "seed", "start F", "final F", "(F-F*)/F*", "at F*", "t s"
+    );
+    let mut reached = 0;
+    for r in &runs {
+        let gap = (r.energy - optimum) / optimum;
+        let hit = gap <= 1e-9;
+        reached += hit as usize;
+        println!(
+            "{:>5} | {:>12.6} {:>12.6} {:>10.2e} {:>8} | {:>8.2}",
+            r.seed, r.start_energy, r.energy, gap, hit, r.wall_s
+        );
+    }
+    println!("reached F* (to 1e-9 relative) in {reached} of {} runs; mean F = {mean:.6}, best {best:.6}, mean time {t:.2} s", runs.len());
+    write_json(
+        json,
+        &serde_json::json!({
+            "experiment": "hexpat", "domain": name, "n": n, "k": k, "optimum": optimum,
+            "reached": reached, "mean": mean, "best": best,
+            "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
+        }),
+    )
 }

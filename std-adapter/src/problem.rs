@@ -240,22 +240,26 @@ impl DensityKind {
 pub fn density_sites(domain: &Domain<'_>, density: DensityKind, n: usize, seed: u64) -> Vec<f64> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut out = vec![0.0; 2 * n];
+    sample_by_density(domain, density, &mut rng, &mut out);
+    out
+}
+
+/// Fills `out` with sites distributed by the density (as [`density_sites`]) from `rng`.
+pub fn sample_by_density<R: rand_core::Rng + ?Sized>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    rng: &mut R,
+    out: &mut [f64],
+) {
     let drawn = match density {
-        DensityKind::Uniform => Some(gersho_core::sampling::uniform_sites(
-            domain, &mut rng, &mut out,
-        )),
-        DensityKind::Rho1 => {
-            gersho_core::sampling::density_sites(domain, &Rho1, 1.05, &mut rng, &mut out)
-        }
-        DensityKind::Rho2 => {
-            gersho_core::sampling::density_sites(domain, &Rho2, 1.0, &mut rng, &mut out)
-        }
+        DensityKind::Uniform => Some(gersho_core::sampling::uniform_sites(domain, rng, out)),
+        DensityKind::Rho1 => gersho_core::sampling::density_sites(domain, &Rho1, 1.05, rng, out),
+        DensityKind::Rho2 => gersho_core::sampling::density_sites(domain, &Rho2, 1.0, rng, out),
     };
     debug_assert!(
         drawn.is_some(),
         "the built-in densities are finite with these bounds"
     );
-    out
 }
 
 /// Uniform random sites in `domain` from `Xoshiro256PlusPlus::seed_from_u64(seed)`.

@@ -94,6 +94,57 @@ fn run_writes_sites_and_a_report_that_a_fresh_evaluation_confirms() {
 }
 
 #[test]
+fn mcm_run_reports_its_updates_and_never_ends_above_its_start() {
+    let dir = temp("mcm");
+    let out = dir.join("out");
+    let o = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "6", "--seed", "3",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+    for key in ["k", "accepted", "best_update", "start_energy", "trace", "h"] {
+        assert!(report.get(key).is_some(), "report.json lacks {key}");
+    }
+    assert_eq!(report["k"], 6);
+    assert_eq!(report["h"], 0.8);
+    assert!(report["energy"].as_f64().unwrap() <= report["start_energy"].as_f64().unwrap());
+    assert!(report["grad_rel"].as_f64().unwrap() <= 1e-11);
+    let trace = std::fs::read_to_string(out.join("energy.csv")).unwrap();
+    let lines: Vec<&str> = trace.lines().collect();
+    assert_eq!(lines[0], "update,temperature,energy,accepted,current,best");
+    assert_eq!(lines.len(), 7);
+    let accepted: usize = lines[1..]
+        .iter()
+        .map(|l| l.split(',').nth(3).unwrap().parse::<usize>().unwrap())
+        .sum();
+    assert_eq!(report["accepted"].as_u64().unwrap() as usize, accepted);
+    // The same command again gives the same bytes.
+    let again = dir.join("again");
+    let o = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "6", "--seed", "3",
+            "--out",
+        ])
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    for f in ["sites.csv", "energy.csv"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f} differs between identical runs"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn bad_arguments_fail_cleanly_without_output() {
     let dir = temp("bad");
     let outside = dir.join("outside.csv");
@@ -122,6 +173,28 @@ fn bad_arguments_fail_cleanly_without_output() {
             "line 3",
         ),
         (vec!["--tol=-1".into()], "non-negative"),
+        (
+            vec![
+                "--method".into(),
+                "mcm".into(),
+                "--cooling".into(),
+                "slow".into(),
+            ],
+            "unknown cooling",
+        ),
+        (
+            vec!["--method".into(), "mcm".into(), "--h".into(), "nan".into()],
+            "--h must be",
+        ),
+        (
+            vec![
+                "--method".into(),
+                "descent".into(),
+                "--tol-grad".into(),
+                "0".into(),
+            ],
+            "nothing would stop",
+        ),
     ];
     for (k, (args, message)) in cases.iter().enumerate() {
         let out = dir.join(format!("out{k}"));
@@ -177,6 +250,10 @@ fn every_command_has_help() {
         vec!["bench", "lbfgs", "--help"],
         vec!["experiment", "--help"],
         vec!["experiment", "lu-local", "--help"],
+        vec!["experiment", "lu-table3", "--help"],
+        vec!["experiment", "lu-table2", "--help"],
+        vec!["experiment", "lu-fig11", "--help"],
+        vec!["experiment", "hexpat", "--help"],
     ] {
         let o = gersho().args(&args).output().unwrap();
         assert!(o.status.success(), "{args:?}");

@@ -1,0 +1,586 @@
+//! Monte Carlo with Minimization (Lu, Sun, Pan, Wang 2012, §4) and its two baselines.
+//!
+//! MCM hops between local minimisers: perturb the current minimiser `X` to
+//! `x_i + h·w_i·r_i` (`r_i` uniform in `[−1,1]²`, `w_i` the mean length of the segments from
+//! site `i` to its Voronoi vertices, §4.4), minimise locally to `X*`, accept `X*` by the
+//! Metropolis rule at temperature `T_k` (§4, the update), and keep the best minimiser seen.
+//! `T_0 = −ΔF̄ / ln P_0` with `ΔF̄` the mean increase over a few neighbouring minimisers of
+//! the start and `P_0 = 0.8` (§4.2); cooling `T_k = T_0 (1 − k/K)^6` or `T_{k+1} = α T_k`
+//! (§4.3). The intermediate minimisations may stop early (Lu: ‖∇F‖/‖X‖ ≤ 1e-7) and the best
+//! minimiser is polished at the end (1e-12) — Lu's "Fast" variant; giving both stages the
+//! same tolerance is the full variant.
+//!
+//! The baselines of Lu §5.5 share the budget of `K` local minimisations: *descent* is MCM
+//! that accepts only decreases ([`Acceptance::Descent`]), *multistart* ([`multistart`])
+//! minimises `K` fresh random starts and keeps the best.
+//!
+//! A perturbed site that would leave Ω is redrawn (up to [`MAX_REDRAWS`] times, then left
+//! where it was), so a proposal never stacks sites on the boundary by projection.
+//! Every random number comes from the caller's RNG, in a fixed order: same seed, same bits.
+
+use core::ops::ControlFlow;
+
+use glam::DVec2;
+use rand_core::Rng;
+
+use crate::density::Density;
+use crate::error::Error;
+use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
+use crate::objective::{CvtObjective, Objective};
+use crate::observer::{Event, Observer};
+use crate::sampling::unit_f64;
+
+/// Draws of `r_i` for one site before it is left unperturbed (its box mostly outside Ω).
+pub const MAX_REDRAWS: usize = 32;
+
+/// How the temperature falls over the `K` updates (Lu §4.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cooling {
+    /// `T_k = T_0 (1 − k/K)^r`; Lu's best is `r = 6`.
+    Power(f64),
+    /// `T_{k+1} = α T_k`, α in (0, 1) (Lu: empirically 0.8–0.9).
+    Geometric(f64),
+}
+
+impl Cooling {
+    /// The temperature of update `k` (from 0) of `total`.
+    pub fn temperature(&self, t0: f64, k: usize, total: usize) -> f64 {
+        match *self {
+            Cooling::Power(r) => {
+                let frac = 1.0 - k as f64 / total.max(1) as f64;
+                t0 * libm::pow(frac.max(0.0), r)
+            }
+            Cooling::Geometric(alpha) => t0 * libm::pow(alpha, k as f64),
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        match *self {
+            Cooling::Power(r) => r.is_finite() && r >= 0.0,
+            Cooling::Geometric(a) => a.is_finite() && a > 0.0 && a <= 1.0,
+        }
+    }
+}
+
+/// Which proposals replace the current minimiser.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Acceptance {
+    /// Decreases always, increases with probability `exp(−ΔF/T_k)` (MCM).
+    Metropolis,
+    /// Decreases only (Lu's descent baseline).
+    Descent,
+}
+
+/// Settings of [`mcm`] and [`multistart`].
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McmConfig {
+    /// Updates `K` (local minimisations after the start).
+    pub updates: usize,
+    /// Perturbation magnitude `h` (Lu: 0.8 for ρ ≡ 1, 1.2 for ρ1, 0.6 for ρ2).
+    pub h: f64,
+    /// Cooling schedule.
+    pub cooling: Cooling,
+    /// Metropolis (MCM) or descent.
+    pub acceptance: Acceptance,
+    /// Probability `P_0` of accepting the mean increase at `T_0`.
+    pub p0: f64,
+    /// Neighbouring minimisers of the start sampled to calibrate `T_0`.
+    pub calibration_samples: usize,
+    /// A given `T_0` instead of the calibration.
+    pub initial_temperature: Option<f64>,
+    /// Local search of the start and of every update.
+    pub intermediate: LbfgsConfig,
+    /// Local search polishing the best minimiser at the end.
+    pub polish: LbfgsConfig,
+}
+
+impl Default for McmConfig {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl McmConfig {
+    /// Lu's settings for ρ ≡ 1: `K = 200`, `h = 0.8`, `T_k = T_0(1 − k/K)^6`, `P_0 = 0.8`,
+    /// `T_0` from 10 neighbouring minimisers, L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-7 per update and 1e-12
+    /// for the final polish (the "Fast" columns of Lu Table 3).
+    pub const fn new() -> Self {
+        let mut intermediate = LbfgsConfig::new();
+        intermediate.tol_eps = 0.0;
+        intermediate.tol_grad_rel = 1e-7;
+        let mut polish = intermediate;
+        polish.tol_grad_rel = 1e-12;
+        McmConfig {
+            updates: 200,
+            h: 0.8,
+            cooling: Cooling::Power(6.0),
+            acceptance: Acceptance::Metropolis,
+            p0: 0.8,
+            calibration_samples: 10,
+            initial_temperature: None,
+            intermediate,
+            polish,
+        }
+    }
+
+    fn validate(&self) -> Result<(), Error> {
+        let bad = |name| Err(Error::InvalidParameter { name });
+        if !(self.h.is_finite() && self.h >= 0.0) {
+            return bad("h");
+        }
+        if !self.cooling.is_valid() {
+            return bad("cooling");
+        }
+        if !(self.p0 > 0.0 && self.p0 < 1.0) {
+            return bad("p0");
+        }
+        if let Some(t) = self.initial_temperature {
+            if !(t.is_finite() && t >= 0.0) {
+                return bad("initial_temperature");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An objective whose variables are sites that MCM can perturb.
+pub trait Perturbable: Objective {
+    /// Coordinates per site (2 in the plane).
+    fn site_dim(&self) -> usize {
+        2
+    }
+
+    /// Writes each site's perturbation scale `w_i` at the last evaluated point.
+    fn perturbation_scales(&self, w: &mut [f64]);
+
+    /// True if a perturbed site may stand at `p` (inside Ω).
+    fn admits(&self, p: &[f64]) -> bool;
+}
+
+impl<D: Density> Perturbable for CvtObjective<'_, '_, D> {
+    /// Lu §4.4: the mean length of the segments from the site to its cell's vertices.
+    fn perturbation_scales(&self, w: &mut [f64]) {
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi = self.workspace().mean_spoke(i);
+        }
+    }
+
+    /// Any point on a periodic domain (sites are wrapped), else a point of Ω.
+    fn admits(&self, p: &[f64]) -> bool {
+        self.domain().period().is_some() || self.domain().contains(DVec2::new(p[0], p[1]))
+    }
+}
+
+/// Storage of [`mcm`] and [`multistart`]: the current and best minimisers and the current
+/// perturbation scales, from a caller slice.
+pub struct McmMemory<'a> {
+    buf: &'a mut [f64],
+    dim: usize,
+}
+
+impl<'a> McmMemory<'a> {
+    /// `f64` elements needed for `dim` variables (`dim / 2` sites in the plane).
+    pub const fn f64_len(dim: usize) -> usize {
+        2 * dim + dim / 2
+    }
+
+    /// Storage over `buf`.
+    ///
+    /// # Errors
+    /// [`Error::BufferTooSmall`] if `buf` is shorter than [`McmMemory::f64_len`].
+    pub fn new(buf: &'a mut [f64], dim: usize) -> Result<Self, Error> {
+        let needed = Self::f64_len(dim);
+        if buf.len() < needed {
+            return Err(Error::BufferTooSmall {
+                needed,
+                got: buf.len(),
+            });
+        }
+        Ok(McmMemory { buf, dim })
+    }
+
+    fn split(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        let (current, rest) = self.buf.split_at_mut(self.dim);
+        let (best, rest) = rest.split_at_mut(self.dim);
+        (current, best, &mut rest[..self.dim / 2])
+    }
+}
+
+/// What a run of [`mcm`] or [`multistart`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McmReport {
+    /// Updates done (`K`, fewer if interrupted).
+    pub updates: usize,
+    /// Proposals that replaced the current minimiser.
+    pub accepted: usize,
+    /// The update (from 1) that found the best minimiser; 0 if it is the start's.
+    pub best_update: usize,
+    /// Energy of the start's local minimiser.
+    pub start_energy: f64,
+    /// Best energy before the polish.
+    pub best_energy: f64,
+    /// Initial temperature `T_0` (0 for descent and multistart).
+    pub initial_temperature: f64,
+    /// Proposals whose minimisation could not be evaluated (two sites met) and were rejected.
+    pub failed: usize,
+    /// L-BFGS iterations in all.
+    pub iterations: usize,
+    /// Objective evaluations in all (calibration included).
+    pub evaluations: usize,
+    /// The polish of the best minimiser: the final energy, ε and ‖∇F‖/‖X‖.
+    pub polish: Report,
+    /// True if the observer stopped the run (the best so far was still polished).
+    pub interrupted: bool,
+}
+
+/// Running totals shared by the drivers.
+struct Tally {
+    iterations: usize,
+    evaluations: usize,
+    failed: usize,
+}
+
+impl Tally {
+    fn add(&mut self, r: &Report) {
+        self.iterations += r.iterations;
+        self.evaluations += r.evaluations;
+    }
+}
+
+/// One local minimisation of a proposal; `None` if two sites met (a rejected proposal).
+fn local<O: Objective, B: Observer>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &LbfgsConfig,
+    lbfgs: &mut LbfgsMemory<'_>,
+    observer: &mut B,
+    tally: &mut Tally,
+) -> Result<Option<Report>, Error> {
+    match minimize(objective, x, config, lbfgs, observer) {
+        Ok(r) => {
+            tally.add(&r);
+            Ok(Some(r))
+        }
+        Err(Error::DuplicateSites { .. }) => {
+            tally.failed += 1;
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Writes `current` perturbed by `h·w_i·r_i` into `x` (Lu §4.4), redrawing sites that leave Ω.
+fn perturb<O: Perturbable, R: Rng + ?Sized>(
+    objective: &O,
+    current: &[f64],
+    scales: &[f64],
+    h: f64,
+    rng: &mut R,
+    x: &mut [f64],
+) {
+    let sd = objective.site_dim();
+    let mut trial = [0.0f64; 3];
+    for (i, (site, out)) in current
+        .chunks_exact(sd)
+        .zip(x.chunks_exact_mut(sd))
+        .enumerate()
+    {
+        out.copy_from_slice(site);
+        let radius = h * scales[i];
+        if !(radius > 0.0 && radius.is_finite()) {
+            continue;
+        }
+        for _ in 0..MAX_REDRAWS {
+            for c in 0..sd {
+                trial[c] = site[c] + radius * (2.0 * unit_f64(rng) - 1.0);
+            }
+            if objective.admits(&trial[..sd]) {
+                out.copy_from_slice(&trial[..sd]);
+                break;
+            }
+        }
+    }
+}
+
+/// Minimises `x` (the start) with `config.intermediate`, then runs Lu's MCM (or descent) for
+/// `config.updates` updates; `x` ends as the best minimiser seen, polished with
+/// `config.polish`. The observer sees every L-BFGS iteration and an [`Event::Update`] after
+/// every update; breaking stops the run (the best so far is still polished and returned).
+///
+/// # Errors
+/// Invalid settings ([`Error::InvalidParameter`]), buffers too small, or an evaluation error
+/// of the start (a proposal that cannot be evaluated is only rejected).
+pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    rng: &mut R,
+    lbfgs: &mut LbfgsMemory<'_>,
+    memory: &mut McmMemory<'_>,
+    observer: &mut B,
+) -> Result<McmReport, Error> {
+    config.validate()?;
+    check_sizes(objective, x, memory)?;
+    let (current, best, scales) = memory.split();
+    let mut tally = Tally {
+        iterations: 0,
+        evaluations: 0,
+        failed: 0,
+    };
+    let start = minimize(objective, x, &config.intermediate, lbfgs, observer)?;
+    tally.add(&start);
+    let interrupted_early = start.termination == Termination::Interrupted;
+    current.copy_from_slice(x);
+    best.copy_from_slice(x);
+    objective.perturbation_scales(scales);
+    let mut f_current = start.energy;
+    let mut f_best = start.energy;
+    let mut best_update = 0;
+
+    let t0 = match (config.acceptance, config.initial_temperature) {
+        (Acceptance::Descent, _) => 0.0,
+        (Acceptance::Metropolis, Some(t)) => t,
+        (Acceptance::Metropolis, None) if interrupted_early => 0.0,
+        (Acceptance::Metropolis, None) => {
+            // Lu §4.2: the mean increase over neighbouring minimisers of the start. Those that
+            // happen to be lower still count as minimisers seen.
+            let (mut rise, mut rises, mut change) = (0.0, 0usize, 0.0);
+            for _ in 0..config.calibration_samples {
+                perturb(objective, current, scales, config.h, rng, x);
+                let Some(r) = local(
+                    objective,
+                    x,
+                    &config.intermediate,
+                    lbfgs,
+                    observer,
+                    &mut tally,
+                )?
+                else {
+                    continue;
+                };
+                let df = r.energy - f_current;
+                change += libm::fabs(df);
+                if df > 0.0 {
+                    rise += df;
+                    rises += 1;
+                }
+                if r.energy < f_best {
+                    f_best = r.energy;
+                    best.copy_from_slice(x);
+                }
+            }
+            let mean = if rises > 0 {
+                rise / rises as f64
+            } else {
+                change / config.calibration_samples.max(1) as f64
+            };
+            -mean / libm::log(config.p0)
+        }
+    };
+
+    let mut accepted = 0;
+    let mut updates = 0;
+    let mut interrupted = interrupted_early;
+    while updates < config.updates && !interrupted {
+        let temperature = config.cooling.temperature(t0, updates, config.updates);
+        perturb(objective, current, scales, config.h, rng, x);
+        let outcome = local(
+            objective,
+            x,
+            &config.intermediate,
+            lbfgs,
+            observer,
+            &mut tally,
+        )?;
+        updates += 1;
+        let (energy, take) = match outcome {
+            Some(r) => {
+                interrupted = r.termination == Termination::Interrupted;
+                let df = r.energy - f_current;
+                let take = df < 0.0
+                    || (config.acceptance == Acceptance::Metropolis
+                        && temperature > 0.0
+                        && libm::exp(-df / temperature) > unit_f64(rng));
+                (r.energy, take && !interrupted)
+            }
+            None => (f64::INFINITY, false),
+        };
+        if take {
+            accepted += 1;
+            current.copy_from_slice(x);
+            f_current = energy;
+            objective.perturbation_scales(scales);
+        }
+        if energy < f_best && !interrupted {
+            f_best = energy;
+            best.copy_from_slice(x);
+            best_update = updates;
+        }
+        let event = Event::Update {
+            update: updates,
+            temperature,
+            energy,
+            accepted: take,
+            current: f_current,
+            best: f_best,
+        };
+        if observer.observe(&event).is_break() {
+            interrupted = true;
+        }
+    }
+    x.copy_from_slice(best);
+    finish(
+        objective,
+        x,
+        config,
+        lbfgs,
+        &mut tally,
+        McmReport {
+            updates,
+            accepted,
+            best_update,
+            start_energy: start.energy,
+            best_energy: f_best,
+            initial_temperature: t0,
+            failed: 0,
+            iterations: 0,
+            evaluations: 0,
+            polish: start,
+            interrupted,
+        },
+    )
+}
+
+/// Lu's multistart baseline: minimises `x` (the start) and `config.updates` fresh starts
+/// drawn by `sample(rng, x)`, each with `config.intermediate`, and returns the best in `x`,
+/// polished with `config.polish`. The observer sees the same events as in [`mcm`]
+/// (`accepted` = the start improved the best; temperature 0).
+///
+/// # Errors
+/// As [`mcm`]; a start that cannot be evaluated is skipped.
+#[allow(clippy::too_many_arguments)]
+pub fn multistart<O: Objective, R: Rng + ?Sized, S, B: Observer>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    rng: &mut R,
+    mut sample: S,
+    lbfgs: &mut LbfgsMemory<'_>,
+    memory: &mut McmMemory<'_>,
+    observer: &mut B,
+) -> Result<McmReport, Error>
+where
+    S: FnMut(&mut R, &mut [f64]),
+{
+    config.validate()?;
+    check_sizes(objective, x, memory)?;
+    let (_, best, _) = memory.split();
+    let mut tally = Tally {
+        iterations: 0,
+        evaluations: 0,
+        failed: 0,
+    };
+    let start = minimize(objective, x, &config.intermediate, lbfgs, observer)?;
+    tally.add(&start);
+    best.copy_from_slice(x);
+    let mut f_best = start.energy;
+    let mut best_update = 0;
+    let mut updates = 0;
+    let mut improved = 0;
+    let mut interrupted = start.termination == Termination::Interrupted;
+    while updates < config.updates && !interrupted {
+        sample(rng, x);
+        let outcome = local(
+            objective,
+            x,
+            &config.intermediate,
+            lbfgs,
+            observer,
+            &mut tally,
+        )?;
+        updates += 1;
+        let energy = match outcome {
+            Some(r) => {
+                interrupted = r.termination == Termination::Interrupted;
+                r.energy
+            }
+            None => f64::INFINITY,
+        };
+        let take = energy < f_best && !interrupted;
+        if take {
+            improved += 1;
+            f_best = energy;
+            best.copy_from_slice(x);
+            best_update = updates;
+        }
+        let event = Event::Update {
+            update: updates,
+            temperature: 0.0,
+            energy,
+            accepted: take,
+            current: f_best,
+            best: f_best,
+        };
+        if observer.observe(&event).is_break() {
+            interrupted = true;
+        }
+    }
+    x.copy_from_slice(best);
+    finish(
+        objective,
+        x,
+        config,
+        lbfgs,
+        &mut tally,
+        McmReport {
+            updates,
+            accepted: improved,
+            best_update,
+            start_energy: start.energy,
+            best_energy: f_best,
+            initial_temperature: 0.0,
+            failed: 0,
+            iterations: 0,
+            evaluations: 0,
+            polish: start,
+            interrupted,
+        },
+    )
+}
+
+fn check_sizes<O: Objective>(
+    objective: &O,
+    x: &[f64],
+    memory: &McmMemory<'_>,
+) -> Result<(), Error> {
+    let dim = objective.dim();
+    if x.len() != dim || memory.dim != dim {
+        return Err(Error::BufferTooSmall {
+            needed: dim,
+            got: x.len().min(memory.dim),
+        });
+    }
+    Ok(())
+}
+
+/// Polishes the best minimiser (in `x`) and completes the report. The polish is not watched
+/// (it is short, and must run even after an interruption).
+fn finish<O: Objective>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    lbfgs: &mut LbfgsMemory<'_>,
+    tally: &mut Tally,
+    mut report: McmReport,
+) -> Result<McmReport, Error> {
+    let polish = minimize(objective, x, &config.polish, lbfgs, &mut |_: &Event| {
+        ControlFlow::Continue(())
+    })?;
+    tally.add(&polish);
+    report.polish = polish;
+    report.failed = tally.failed;
+    report.iterations = tally.iterations;
+    report.evaluations = tally.evaluations;
+    Ok(report)
+}

@@ -1,0 +1,273 @@
+//! Global minimisation with owned buffers: Lu's MCM, descent and multistart
+//! ([`gersho_core::mcm`]).
+//!
+//! Random streams: the start is drawn from `Xoshiro256PlusPlus::seed_from_u64(seed)` (as in
+//! `gersho run`); the global method draws from the same generator after one `jump()` (2^128
+//! draws further on), so the two streams never overlap and the start does not depend on the
+//! method.
+
+use std::time::Instant;
+
+use gersho_core::mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport};
+use gersho_core::{
+    CvtObjective, Density, Domain, Error, Evaluation, Event, LbfgsConfig, LbfgsMemory, Observer,
+    QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::problem::DensityKind;
+
+/// The global methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GlobalMethod {
+    /// Monte Carlo with Minimization (Lu 2012 §4).
+    Mcm,
+    /// MCM accepting only decreases.
+    Descent,
+    /// `K` random restarts (sampled by the density, as `--start density`), keep the best.
+    Multistart,
+}
+
+impl GlobalMethod {
+    /// The name used on the command line and in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Mcm => "mcm",
+            Self::Descent => "descent",
+            Self::Multistart => "multistart",
+        }
+    }
+
+    /// Parses a command-line name; `None` if it is not a global method.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "mcm" => Some(Self::Mcm),
+            "descent" => Some(Self::Descent),
+            "multistart" => Some(Self::Multistart),
+            _ => None,
+        }
+    }
+}
+
+/// Lu's perturbation magnitude for each density (SPEC §3): 0.8 for ρ ≡ 1, 1.2 for ρ1, 0.6
+/// for ρ2.
+pub fn lu_h(density: DensityKind) -> f64 {
+    match density {
+        DensityKind::Uniform => 0.8,
+        DensityKind::Rho1 => 1.2,
+        DensityKind::Rho2 => 0.6,
+    }
+}
+
+/// Parses a cooling schedule: `power6` (`powerR` for any R ≥ 0) or `geometric:α`.
+///
+/// # Errors
+/// A message naming the accepted forms.
+pub fn parse_cooling(s: &str) -> Result<Cooling, String> {
+    let bad = || {
+        format!("unknown cooling '{s}' (expected powerR such as power6, or geometric:ALPHA with 0 < ALPHA ≤ 1)")
+    };
+    if let Some(r) = s.strip_prefix("power") {
+        let r: f64 = r.parse().map_err(|_| bad())?;
+        if r.is_finite() && r >= 0.0 {
+            return Ok(Cooling::Power(r));
+        }
+    } else if let Some(a) = s.strip_prefix("geometric:") {
+        let a: f64 = a.parse().map_err(|_| bad())?;
+        if a.is_finite() && a > 0.0 && a <= 1.0 {
+            return Ok(Cooling::Geometric(a));
+        }
+    }
+    Err(bad())
+}
+
+/// Settings of a global run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlobalSettings {
+    /// The method.
+    pub method: GlobalMethod,
+    /// The core's settings (K, h, cooling, tolerances…); `acceptance` is set from `method`.
+    pub config: McmConfig,
+    /// Seed of the method's stream (see the module documentation).
+    pub seed: u64,
+}
+
+impl GlobalSettings {
+    /// Lu's settings for `density` (K = 200, Lu's h, power-6 cooling, "Fast" tolerances).
+    pub fn lu(method: GlobalMethod, density: DensityKind, seed: u64) -> Self {
+        let mut config = McmConfig::new();
+        config.h = lu_h(density);
+        GlobalSettings {
+            method,
+            config,
+            seed,
+        }
+    }
+}
+
+/// One update as the trace records it (Lu Figs. 11–13 plot `energy` and `best`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateRecord {
+    /// Update number, from 1.
+    pub update: usize,
+    /// Temperature.
+    pub temperature: f64,
+    /// Energy of the proposal's local minimiser.
+    pub energy: f64,
+    /// Whether it was accepted.
+    pub accepted: bool,
+    /// Current energy after the update.
+    pub current: f64,
+    /// Best energy so far.
+    pub best: f64,
+}
+
+/// The outcome of [`global_sites`].
+#[derive(Debug, Clone)]
+pub struct GlobalOutcome {
+    /// What the core reported.
+    pub report: McmReport,
+    /// A fresh evaluation of the final sites.
+    pub evaluation: Evaluation,
+    /// Every update.
+    pub trace: Vec<UpdateRecord>,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+}
+
+/// Writes a trace as CSV: `update,temperature,energy,accepted,current,best`.
+pub fn format_trace(trace: &[UpdateRecord]) -> String {
+    let mut s = String::from("update,temperature,energy,accepted,current,best\n");
+    for r in trace {
+        s.push_str(&format!(
+            "{},{:e},{:e},{},{:e},{:e}\n",
+            r.update, r.temperature, r.energy, r.accepted as u8, r.current, r.best
+        ));
+    }
+    s
+}
+
+/// Runs a global method from `sites` (overwritten with the best minimiser found, each site in
+/// Ω); `observer` sees every L-BFGS iteration and every update.
+///
+/// # Errors
+/// The core's [`Error`] (invalid sites or settings, a failed evaluation).
+pub fn global_sites<B: Observer>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    settings: &GlobalSettings,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<GlobalOutcome, Error> {
+    gersho_core::validate_sites(domain, sites)?;
+    match density {
+        DensityKind::Uniform => run(domain, Uniform, density, settings, sites, observer),
+        DensityKind::Rho1 => run(domain, Rho1, density, settings, sites, observer),
+        DensityKind::Rho2 => run(domain, Rho2, density, settings, sites, observer),
+    }
+}
+
+fn run<D: Density, B: Observer>(
+    domain: &Domain<'_>,
+    density: D,
+    kind: DensityKind,
+    settings: &GlobalSettings,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<GlobalOutcome, Error> {
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
+    let ws = Workspace::new(&mut f, &mut u);
+    let mut objective = CvtObjective::new(
+        *domain,
+        density,
+        QuadratureRule::default(),
+        ws,
+        &mut scratch,
+        n,
+    )?;
+    let mut config = settings.config;
+    config.acceptance = match settings.method {
+        GlobalMethod::Descent => Acceptance::Descent,
+        _ => Acceptance::Metropolis,
+    };
+    let m = config.intermediate.memory.max(config.polish.memory);
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, m)];
+    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, m)?;
+    let mut mcm_buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut memory = McmMemory::new(&mut mcm_buf, 2 * n)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(settings.seed);
+    rng.jump();
+    let mut trace = Vec::with_capacity(config.updates);
+    let mut watch = |event: &Event| {
+        if let Event::Update {
+            update,
+            temperature,
+            energy,
+            accepted,
+            current,
+            best,
+        } = *event
+        {
+            trace.push(UpdateRecord {
+                update,
+                temperature,
+                energy,
+                accepted,
+                current,
+                best,
+            });
+        }
+        observer.observe(event)
+    };
+    let start = Instant::now();
+    let report = match settings.method {
+        GlobalMethod::Mcm | GlobalMethod::Descent => mcm(
+            &mut objective,
+            sites,
+            &config,
+            &mut rng,
+            &mut lbfgs,
+            &mut memory,
+            &mut watch,
+        )?,
+        GlobalMethod::Multistart => {
+            let domain = *domain;
+            multistart(
+                &mut objective,
+                sites,
+                &config,
+                &mut rng,
+                |rng: &mut Xoshiro256PlusPlus, x: &mut [f64]| {
+                    crate::problem::sample_by_density(&domain, kind, rng, x)
+                },
+                &mut lbfgs,
+                &mut memory,
+                &mut watch,
+            )?
+        }
+    };
+    let wall_s = start.elapsed().as_secs_f64();
+    objective.canonical(sites);
+    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, sites)?;
+    Ok(GlobalOutcome {
+        report,
+        evaluation,
+        trace,
+        wall_s,
+    })
+}
+
+/// Intermediate and polish tolerances: `updates` for every update (Lu "Fast": ‖∇F‖/‖X‖ ≤
+/// 1e-7), `polish` for the best minimiser.
+pub fn set_tolerances(config: &mut McmConfig, updates: (f64, f64), polish: (f64, f64)) {
+    fn apply(c: &mut LbfgsConfig, (eps, grad_rel): (f64, f64)) {
+        c.tol_eps = eps;
+        c.tol_grad_rel = grad_rel;
+    }
+    apply(&mut config.intermediate, updates);
+    apply(&mut config.polish, polish);
+}

@@ -1,0 +1,385 @@
+//! Monte Carlo with Minimization and its baselines: the best never gets worse, descent only
+//! accepts decreases, the cooling follows Lu's formulas, proposals stay in Ω, runs repeat bit
+//! for bit, bad settings are typed errors, and MCM finds the known optimum of a small
+//! hexagon pattern.
+
+use std::ops::ControlFlow;
+
+use gersho_core::mcm::{
+    mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport, Perturbable,
+};
+use gersho_core::{
+    CvtObjective, DVec2, Domain, Error, Evaluation, Event, HexPattern, LbfgsMemory, Objective,
+    PeriodicDomain, QuadratureRule, Rho2, Uniform, Workspace,
+};
+use gersho_tests::random_sites;
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Checks that every evaluated point has its sites in Ω (non-periodic domains).
+struct InDomain<O> {
+    inner: O,
+    domain: Domain<'static>,
+}
+
+impl<O: Objective> Objective for InDomain<O> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn project(&self, x: &mut [f64]) {
+        self.inner.project(x)
+    }
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        if self.domain.period().is_none() {
+            for (i, p) in x.chunks_exact(2).enumerate() {
+                assert!(
+                    self.domain.contains(DVec2::new(p[0], p[1])),
+                    "site {i} at {p:?} left the domain"
+                );
+            }
+        }
+        self.inner.evaluate(x, grad)
+    }
+    fn last(&self) -> Evaluation {
+        self.inner.last()
+    }
+    fn precondition(&self, v: &mut [f64]) {
+        self.inner.precondition(v)
+    }
+}
+
+impl<O: Perturbable> Perturbable for InDomain<O> {
+    fn perturbation_scales(&self, w: &mut [f64]) {
+        self.inner.perturbation_scales(w)
+    }
+    fn admits(&self, p: &[f64]) -> bool {
+        self.inner.admits(p)
+    }
+}
+
+/// Everything a run produces, for comparisons.
+struct Outcome {
+    report: McmReport,
+    sites: Vec<f64>,
+    updates: Vec<(usize, f64, f64, bool, f64, f64)>,
+}
+
+enum Driver {
+    Mcm,
+    Multistart,
+}
+
+fn run_with(
+    domain: Domain<'static>,
+    sites: &[f64],
+    config: &McmConfig,
+    seed: u64,
+    driver: Driver,
+    stop_after: Option<usize>,
+) -> Result<Outcome, Error> {
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let ws = Workspace::new(&mut f, &mut u);
+    let inner = CvtObjective::new(
+        domain,
+        Uniform,
+        QuadratureRule::default(),
+        ws,
+        &mut scratch,
+        n,
+    )?;
+    let mut objective = InDomain { inner, domain };
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, 7)?;
+    let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut memory = McmMemory::new(&mut buf, 2 * n)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut x = sites.to_vec();
+    let mut updates = Vec::new();
+    let mut observer = |e: &Event| {
+        if let Event::Update {
+            update,
+            temperature,
+            energy,
+            accepted,
+            current,
+            best,
+        } = *e
+        {
+            updates.push((update, temperature, energy, accepted, current, best));
+            if Some(update) == stop_after {
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    };
+    let report = match driver {
+        Driver::Mcm => mcm(
+            &mut objective,
+            &mut x,
+            config,
+            &mut rng,
+            &mut lbfgs,
+            &mut memory,
+            &mut observer,
+        )?,
+        Driver::Multistart => multistart(
+            &mut objective,
+            &mut x,
+            config,
+            &mut rng,
+            |rng: &mut Xoshiro256PlusPlus, out: &mut [f64]| {
+                gersho_core::sampling::uniform_sites(&domain, rng, out);
+            },
+            &mut lbfgs,
+            &mut memory,
+            &mut observer,
+        )?,
+    };
+    objective.inner.canonical(&mut x);
+    Ok(Outcome {
+        report,
+        sites: x,
+        updates,
+    })
+}
+
+fn small_config(updates: usize) -> McmConfig {
+    let mut c = McmConfig::new();
+    c.updates = updates;
+    c.calibration_samples = 4;
+    c
+}
+
+fn energy_of(domain: &Domain<'_>, sites: &[f64]) -> f64 {
+    gersho_tests::eval(domain, &Uniform, sites).e.energy
+}
+
+#[test]
+fn mcm_keeps_the_best_and_follows_the_metropolis_bookkeeping() {
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 40, 3);
+    let out = run_with(domain, &start, &small_config(30), 11, Driver::Mcm, None).unwrap();
+    let r = &out.report;
+    assert_eq!(r.updates, 30);
+    assert_eq!(out.updates.len(), 30);
+    assert!(r.initial_temperature > 0.0);
+    assert!(r.best_energy <= r.start_energy);
+    assert!(r.polish.energy <= r.best_energy * (1.0 + 1e-12));
+    assert!(r.polish.grad_rel <= 1e-12, "polished to Lu's 1e-12");
+    let accepted = out.updates.iter().filter(|u| u.3).count();
+    assert_eq!(accepted, r.accepted);
+    // The best is the running minimum of the start and every proposal.
+    let mut best = r.start_energy;
+    let mut current = r.start_energy;
+    for (k, &(update, temperature, energy, take, cur, b)) in out.updates.iter().enumerate() {
+        assert_eq!(update, k + 1);
+        let expected_t = r.initial_temperature * (1.0 - k as f64 / 30.0).powi(6);
+        assert!((temperature - expected_t).abs() <= 1e-12 * expected_t.max(1e-300));
+        if energy < current {
+            assert!(take, "a decrease is always accepted");
+        }
+        if take {
+            current = energy;
+        }
+        assert_eq!(cur.to_bits(), current.to_bits());
+        best = best.min(energy);
+        assert!(b <= best, "best {b} above the running minimum {best}");
+    }
+    // The returned sites are the reported minimiser.
+    let e = energy_of(&domain, &out.sites);
+    assert!((e - r.polish.energy).abs() <= 1e-12 * e);
+}
+
+#[test]
+fn descent_accepts_only_decreases() {
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 40, 4);
+    let mut config = small_config(25);
+    config.acceptance = Acceptance::Descent;
+    let out = run_with(domain, &start, &config, 5, Driver::Mcm, None).unwrap();
+    assert_eq!(out.report.initial_temperature, 0.0);
+    let mut current = out.report.start_energy;
+    for &(_, t, energy, take, cur, _) in &out.updates {
+        assert_eq!(t, 0.0);
+        assert_eq!(take, energy < current);
+        if take {
+            current = energy;
+        }
+        assert_eq!(cur.to_bits(), current.to_bits());
+        assert!(cur <= out.report.start_energy);
+    }
+}
+
+#[test]
+fn multistart_keeps_the_best_of_the_restarts() {
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 30, 5);
+    let out = run_with(
+        domain,
+        &start,
+        &small_config(8),
+        6,
+        Driver::Multistart,
+        None,
+    )
+    .unwrap();
+    let min = out
+        .updates
+        .iter()
+        .map(|u| u.2)
+        .fold(out.report.start_energy, f64::min);
+    assert_eq!(out.report.best_energy.to_bits(), min.to_bits());
+    assert!(out.report.polish.energy <= min * (1.0 + 1e-12));
+}
+
+#[test]
+fn same_seed_same_bits_other_seed_other_path() {
+    let domain = Domain::oct();
+    let start = random_sites(&domain, 60, 8);
+    let config = small_config(12);
+    let a = run_with(domain, &start, &config, 42, Driver::Mcm, None).unwrap();
+    let b = run_with(domain, &start, &config, 42, Driver::Mcm, None).unwrap();
+    let c = run_with(domain, &start, &config, 43, Driver::Mcm, None).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a.sites), bits(&b.sites));
+    assert_eq!(a.report, b.report);
+    assert_ne!(
+        a.updates.iter().map(|u| u.2.to_bits()).collect::<Vec<_>>(),
+        c.updates.iter().map(|u| u.2.to_bits()).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn proposals_stay_inside_a_non_convex_domain_and_on_the_torus() {
+    let pattern = Domain::HexPattern(HexPattern::new(4, 4).unwrap());
+    let start = random_sites(&pattern, 16, 9);
+    let out = run_with(pattern, &start, &small_config(10), 1, Driver::Mcm, None).unwrap();
+    for p in out.sites.chunks_exact(2) {
+        assert!(pattern.contains(DVec2::new(p[0], p[1])));
+    }
+    let torus = Domain::Periodic(PeriodicDomain::new(1.0, 1.0).unwrap());
+    let start = random_sites(&torus, 30, 2);
+    let out = run_with(torus, &start, &small_config(10), 1, Driver::Mcm, None).unwrap();
+    for p in out.sites.chunks_exact(2) {
+        assert!((0.0..1.0).contains(&p[0]) && (0.0..1.0).contains(&p[1]));
+    }
+    assert!(out.report.polish.energy <= out.report.start_energy);
+}
+
+#[test]
+fn mcm_finds_the_optimum_of_a_hexagon_pattern() {
+    // Lu Figs. 9–10: one site per hexagon is the global minimum, F* = n·5√3/8. Small
+    // patterns often fall into it from a random start, so take the first start that does not.
+    let pattern = Domain::HexPattern(HexPattern::new(10, 10).unwrap());
+    let n = 100;
+    let optimum = n as f64 * 5.0 * 3f64.sqrt() / 8.0;
+    let mut tried = 0;
+    for seed in 1..=20 {
+        let start = random_sites(&pattern, n, seed);
+        let local = run_with(pattern, &start, &small_config(0), 7, Driver::Mcm, None).unwrap();
+        if local.report.start_energy <= optimum * (1.0 + 1e-6) {
+            continue;
+        }
+        let out = run_with(pattern, &start, &small_config(100), 7, Driver::Mcm, None).unwrap();
+        tried += 1;
+        let gap = (out.report.polish.energy - optimum) / optimum;
+        assert!(
+            gap.abs() <= 1e-9,
+            "seed {seed}: gap {gap:e} (start {})",
+            out.report.start_energy
+        );
+        if tried == 2 {
+            return;
+        }
+    }
+    panic!("fewer than two of 20 random starts missed the optimum");
+}
+
+#[test]
+fn an_interrupted_run_returns_its_best_polished() {
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 30, 6);
+    let out = run_with(domain, &start, &small_config(50), 3, Driver::Mcm, Some(5)).unwrap();
+    assert!(out.report.interrupted);
+    assert_eq!(out.report.updates, 5);
+    assert!(out.report.polish.grad_rel <= 1e-12);
+    let e = energy_of(&domain, &out.sites);
+    assert!(e <= out.report.start_energy * (1.0 + 1e-12));
+}
+
+#[test]
+fn bad_settings_and_buffers_are_typed_errors() {
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 10, 1);
+    for (name, change) in [
+        (
+            "h",
+            (|c: &mut McmConfig| c.h = f64::NAN) as fn(&mut McmConfig),
+        ),
+        ("h", |c| c.h = -1.0),
+        ("p0", |c| c.p0 = 1.0),
+        ("cooling", |c| c.cooling = Cooling::Geometric(1.5)),
+        ("cooling", |c| c.cooling = Cooling::Power(f64::INFINITY)),
+        ("initial_temperature", |c| {
+            c.initial_temperature = Some(-1.0)
+        }),
+    ] {
+        let mut c = small_config(3);
+        change(&mut c);
+        let err = run_with(domain, &start, &c, 1, Driver::Mcm, None)
+            .err()
+            .unwrap();
+        assert_eq!(err, Error::InvalidParameter { name });
+    }
+    let mut buf = vec![0.0; McmMemory::f64_len(20) - 1];
+    assert!(matches!(
+        McmMemory::new(&mut buf, 20),
+        Err(Error::BufferTooSmall { .. })
+    ));
+}
+
+#[test]
+fn cooling_schedules_follow_lu() {
+    let p = Cooling::Power(6.0);
+    assert_eq!(p.temperature(2.0, 0, 10), 2.0);
+    assert!((p.temperature(2.0, 5, 10) - 2.0 * 0.5f64.powi(6)).abs() < 1e-15);
+    assert_eq!(p.temperature(2.0, 10, 10), 0.0);
+    let g = Cooling::Geometric(0.9);
+    assert!((g.temperature(1.0, 3, 10) - 0.729).abs() < 1e-15);
+}
+
+#[test]
+fn densities_run_through_the_same_driver() {
+    // ρ2 with Lu's h = 0.6: the start's minimiser is improved or kept, never worsened.
+    let domain = Domain::sq1();
+    let n = 30;
+    let start = random_sites(&domain, n, 12);
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let ws = Workspace::new(&mut f, &mut u);
+    let mut objective =
+        CvtObjective::new(domain, Rho2, QuadratureRule::default(), ws, &mut scratch, n).unwrap();
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, 7).unwrap();
+    let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut memory = McmMemory::new(&mut buf, 2 * n).unwrap();
+    let mut config = small_config(10);
+    config.h = 0.6;
+    let mut x = start.clone();
+    let r = mcm(
+        &mut objective,
+        &mut x,
+        &config,
+        &mut Xoshiro256PlusPlus::seed_from_u64(1),
+        &mut lbfgs,
+        &mut memory,
+        &mut (),
+    )
+    .unwrap();
+    assert!(r.polish.energy <= r.start_energy * (1.0 + 1e-12));
+    assert!(r.polish.grad_rel <= 1e-12);
+}
