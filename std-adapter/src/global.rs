@@ -1,5 +1,5 @@
 //! Global minimisation with owned buffers: Lu's MCM, descent and multistart
-//! ([`gersho_core::mcm`]).
+//! ([`mod@gersho_core::mcm`]).
 //!
 //! Random streams: the start is drawn from `Xoshiro256PlusPlus::seed_from_u64(seed)` (as in
 //! `gersho run`); the global method draws from the same generator after one `jump()` (2^128
