@@ -320,6 +320,82 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error> {
+    let h = config.h;
+    drive(
+        objective,
+        x,
+        config,
+        config.acceptance,
+        rng,
+        |o: &O, current: &[f64], scales: &[f64], rng: &mut R, x: &mut [f64]| {
+            perturb(o, current, scales, h, rng, x)
+        },
+        |o: &O, scales: &mut [f64]| o.perturbation_scales(scales),
+        lbfgs,
+        memory,
+        observer,
+    )
+}
+
+/// Lu's multistart baseline: minimises `x` (the start) and `config.updates` fresh starts
+/// drawn by `sample(rng, x)`, each with `config.intermediate`, and returns the best in `x`,
+/// polished with `config.polish`. The observer sees the same events as in [`mcm`]
+/// (`accepted` = the start improved the best; temperature 0). It is descent whose proposals
+/// ignore the current minimiser.
+///
+/// # Errors
+/// As [`mcm`]; a start that cannot be evaluated is skipped.
+#[allow(clippy::too_many_arguments)]
+pub fn multistart<O: Objective, R: Rng + ?Sized, S, B: Observer>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    rng: &mut R,
+    mut sample: S,
+    lbfgs: &mut LbfgsMemory<'_>,
+    memory: &mut McmMemory<'_>,
+    observer: &mut B,
+) -> Result<McmReport, Error>
+where
+    S: FnMut(&mut R, &mut [f64]),
+{
+    drive(
+        objective,
+        x,
+        config,
+        Acceptance::Descent,
+        rng,
+        |_: &O, _: &[f64], _: &[f64], rng: &mut R, x: &mut [f64]| sample(rng, x),
+        |_: &O, _: &mut [f64]| {},
+        lbfgs,
+        memory,
+        observer,
+    )
+}
+
+/// The update loop shared by MCM, descent and multistart: `propose(objective, current,
+/// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
+/// minimiser (the objective's last evaluation is at it).
+#[allow(clippy::too_many_arguments)]
+fn drive<O, R, P, S, B>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    acceptance: Acceptance,
+    rng: &mut R,
+    mut propose: P,
+    rescale: S,
+    lbfgs: &mut LbfgsMemory<'_>,
+    memory: &mut McmMemory<'_>,
+    observer: &mut B,
+) -> Result<McmReport, Error>
+where
+    O: Objective,
+    R: Rng + ?Sized,
+    P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
+    S: Fn(&O, &mut [f64]),
+    B: Observer,
+{
     config.validate()?;
     check_sizes(objective, x, memory)?;
     let (current, best, scales) = memory.split();
@@ -330,35 +406,37 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
     };
     let start = minimize(objective, x, &config.intermediate, lbfgs, observer)?;
     tally.add(&start);
-    let interrupted_early = start.termination == Termination::Interrupted;
+    let mut interrupted = start.termination == Termination::Interrupted;
     current.copy_from_slice(x);
     best.copy_from_slice(x);
-    objective.perturbation_scales(scales);
+    rescale(objective, scales);
     let mut f_current = start.energy;
     let mut f_best = start.energy;
     let mut best_update = 0;
 
-    let t0 = match (config.acceptance, config.initial_temperature) {
+    let t0 = match (acceptance, config.initial_temperature) {
         (Acceptance::Descent, _) => 0.0,
         (Acceptance::Metropolis, Some(t)) => t,
-        (Acceptance::Metropolis, None) if interrupted_early => 0.0,
+        (Acceptance::Metropolis, None) if interrupted => 0.0,
         (Acceptance::Metropolis, None) => {
             // Lu §4.2: the mean increase over neighbouring minimisers of the start. Those that
             // happen to be lower still count as minimisers seen.
             let (mut rise, mut rises, mut change) = (0.0, 0usize, 0.0);
             for _ in 0..config.calibration_samples {
-                perturb(objective, current, scales, config.h, rng, x);
-                let Some(r) = local(
+                propose(objective, current, scales, rng, x);
+                let outcome = local(
                     objective,
                     x,
                     &config.intermediate,
                     lbfgs,
                     observer,
                     &mut tally,
-                )?
-                else {
-                    continue;
-                };
+                )?;
+                let Some(r) = outcome else { continue };
+                if r.termination == Termination::Interrupted {
+                    interrupted = true;
+                    break;
+                }
                 let df = r.energy - f_current;
                 change += libm::fabs(df);
                 if df > 0.0 {
@@ -381,10 +459,9 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
 
     let mut accepted = 0;
     let mut updates = 0;
-    let mut interrupted = interrupted_early;
     while updates < config.updates && !interrupted {
         let temperature = config.cooling.temperature(t0, updates, config.updates);
-        perturb(objective, current, scales, config.h, rng, x);
+        propose(objective, current, scales, rng, x);
         let outcome = local(
             objective,
             x,
@@ -394,25 +471,28 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
             &mut tally,
         )?;
         updates += 1;
-        let (energy, take) = match outcome {
-            Some(r) => {
-                interrupted = r.termination == Termination::Interrupted;
-                let df = r.energy - f_current;
-                let take = df < 0.0
-                    || (config.acceptance == Acceptance::Metropolis
-                        && temperature > 0.0
-                        && libm::exp(-df / temperature) > unit_f64(rng));
-                (r.energy, take && !interrupted)
+        let energy = match outcome {
+            Some(r) if r.termination == Termination::Interrupted => {
+                interrupted = true;
+                f64::INFINITY
             }
-            None => (f64::INFINITY, false),
+            Some(r) => r.energy,
+            None => f64::INFINITY,
         };
+        // Lu §4: decreases always; increases with probability exp(−ΔF/T_k).
+        let df = energy - f_current;
+        let take = df < 0.0
+            || (acceptance == Acceptance::Metropolis
+                && energy.is_finite()
+                && temperature > 0.0
+                && libm::exp(-df / temperature) > unit_f64(rng));
         if take {
             accepted += 1;
             current.copy_from_slice(x);
             f_current = energy;
-            objective.perturbation_scales(scales);
+            rescale(objective, scales);
         }
-        if energy < f_best && !interrupted {
+        if energy < f_best {
             f_best = energy;
             best.copy_from_slice(x);
             best_update = updates;
@@ -443,103 +523,6 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
             start_energy: start.energy,
             best_energy: f_best,
             initial_temperature: t0,
-            failed: 0,
-            iterations: 0,
-            evaluations: 0,
-            polish: start,
-            interrupted,
-        },
-    )
-}
-
-/// Lu's multistart baseline: minimises `x` (the start) and `config.updates` fresh starts
-/// drawn by `sample(rng, x)`, each with `config.intermediate`, and returns the best in `x`,
-/// polished with `config.polish`. The observer sees the same events as in [`mcm`]
-/// (`accepted` = the start improved the best; temperature 0).
-///
-/// # Errors
-/// As [`mcm`]; a start that cannot be evaluated is skipped.
-#[allow(clippy::too_many_arguments)]
-pub fn multistart<O: Objective, R: Rng + ?Sized, S, B: Observer>(
-    objective: &mut O,
-    x: &mut [f64],
-    config: &McmConfig,
-    rng: &mut R,
-    mut sample: S,
-    lbfgs: &mut LbfgsMemory<'_>,
-    memory: &mut McmMemory<'_>,
-    observer: &mut B,
-) -> Result<McmReport, Error>
-where
-    S: FnMut(&mut R, &mut [f64]),
-{
-    config.validate()?;
-    check_sizes(objective, x, memory)?;
-    let (_, best, _) = memory.split();
-    let mut tally = Tally {
-        iterations: 0,
-        evaluations: 0,
-        failed: 0,
-    };
-    let start = minimize(objective, x, &config.intermediate, lbfgs, observer)?;
-    tally.add(&start);
-    best.copy_from_slice(x);
-    let mut f_best = start.energy;
-    let mut best_update = 0;
-    let mut updates = 0;
-    let mut improved = 0;
-    let mut interrupted = start.termination == Termination::Interrupted;
-    while updates < config.updates && !interrupted {
-        sample(rng, x);
-        let outcome = local(
-            objective,
-            x,
-            &config.intermediate,
-            lbfgs,
-            observer,
-            &mut tally,
-        )?;
-        updates += 1;
-        let energy = match outcome {
-            Some(r) => {
-                interrupted = r.termination == Termination::Interrupted;
-                r.energy
-            }
-            None => f64::INFINITY,
-        };
-        let take = energy < f_best && !interrupted;
-        if take {
-            improved += 1;
-            f_best = energy;
-            best.copy_from_slice(x);
-            best_update = updates;
-        }
-        let event = Event::Update {
-            update: updates,
-            temperature: 0.0,
-            energy,
-            accepted: take,
-            current: f_best,
-            best: f_best,
-        };
-        if observer.observe(&event).is_break() {
-            interrupted = true;
-        }
-    }
-    x.copy_from_slice(best);
-    finish(
-        objective,
-        x,
-        config,
-        lbfgs,
-        &mut tally,
-        McmReport {
-            updates,
-            accepted: improved,
-            best_update,
-            start_energy: start.energy,
-            best_energy: f_best,
-            initial_temperature: 0.0,
             failed: 0,
             iterations: 0,
             evaluations: 0,
