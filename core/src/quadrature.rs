@@ -11,9 +11,15 @@
 //! Error: for a smooth ρ the error on a triangle of diameter `h` is `O(h^{2q})` times the
 //! `2q − 1`-st derivatives of `ρ·|x − x_i|²`. To keep `h` small against ρ's own length scale
 //! whatever the cell size, every fan triangle is split into `4^L` congruent pieces no longer
-//! than [`Density::length_scale`] (see [`QuadratureRule::polygon_moments`]). The default rule
-//! (`q = 6`, exact to degree 10) meets the foundation target: energy and mass of 444 random
-//! sites in `sq2` under ρ1 within 1e-8 relative of a high-order reference (tested in `tests/`).
+//! than [`Density::length_scale`] (see [`QuadratureRule::polygon_moments`]). Pieces much
+//! smaller than the length scale take a coarser rule ([`COARSE_ORDERS`]) whose error bound
+//! `r^{2q−1}/(2q−1)!` (`r` = size / length scale) is no worse than the full rule's at `r = 1`,
+//! the largest piece the split leaves: this halves the density evaluations of Lu's examples
+//! at no loss of the bound. The default rule (`q = 5`, exact to degree 8) meets the foundation
+//! target with a margin of 50: energy and mass of 444 random sites in `sq2` under ρ1 within
+//! 2e-10 relative of a high-order reference (the target is 1e-8; tested in `tests/`).
+//! Densities of infinite length scale (the trait's default, e.g. polynomials) always get the
+//! full rule.
 
 use glam::DVec2;
 
@@ -41,10 +47,22 @@ pub struct RulePoint {
 /// A fixed triangle quadrature rule.
 #[derive(Clone, Debug)]
 pub struct QuadratureRule {
+    /// The rule's points, then (unsubdivided rules only) the coarser rules of
+    /// [`COARSE_ORDERS`] below its order.
     points: heapless::Vec<RulePoint, MAX_RULE_POINTS>,
+    /// Points of the rule itself.
+    main_len: usize,
+    /// For each coarser rule: its range in `points` and the largest triangle size (relative
+    /// to the density's length scale) at which its error bound is no worse than the rule's
+    /// own worst case.
+    coarse: heapless::Vec<(usize, usize, f64), 3>,
     order: usize,
     subdivision: u32,
 }
+
+/// Orders of the coarser rules used on triangles much smaller than the density's length
+/// scale.
+pub const COARSE_ORDERS: [usize; 3] = [3, 4, 5];
 
 /// The requested rule has more than [`MAX_RULE_POINTS`] points or an order outside `1..=16`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -63,7 +81,7 @@ impl core::error::Error for RuleTooLarge {}
 
 impl Default for QuadratureRule {
     fn default() -> Self {
-        Self::new(6, 0).unwrap_or_else(|_| unreachable!("the default rule fits"))
+        Self::new(5, 0).unwrap_or_else(|_| unreachable!("the default rule fits"))
     }
 }
 
@@ -131,16 +149,67 @@ impl QuadratureRule {
                 }
             }
         }
+        let main_len = points.len();
+        let mut coarse = heapless::Vec::new();
+        if subdivision == 0 {
+            // Error bound of a degree-(2q − 2) rule on a triangle of size r (in units of the
+            // density's length scale): ~ r^(2q−1) / (2q − 1)!. The split keeps r ≤ 1, where the
+            // rule's own bound is 1 / (2·order − 1)!; a coarser rule q is used up to the r at
+            // which its bound reaches that.
+            let log_fact = |k: usize| (2..=k).map(|i| libm::log(i as f64)).sum::<f64>();
+            let worst = -log_fact(2 * order - 1);
+            for &q in COARSE_ORDERS.iter().filter(|&&q| q < order) {
+                let k = 2 * q - 1;
+                let r_max = libm::exp((worst + log_fact(k)) / k as f64);
+                let start = points.len();
+                let mut base_q = [0.0; MAX_ORDER];
+                let mut weights_q = [0.0; MAX_ORDER];
+                gauss_legendre_unit(q, &mut base_q, &mut weights_q);
+                for i in 0..q {
+                    for j in 0..q {
+                        let u = base_q[i];
+                        points
+                            .push(RulePoint {
+                                l1: u,
+                                l2: (1.0 - u) * base_q[j],
+                                w: 2.0 * weights_q[i] * weights_q[j] * (1.0 - u),
+                            })
+                            .map_err(|_| RuleTooLarge)?;
+                    }
+                }
+                coarse
+                    .push((start, points.len(), r_max))
+                    .map_err(|_| RuleTooLarge)?;
+            }
+        }
         Ok(QuadratureRule {
             points,
+            main_len,
+            coarse,
             order,
             subdivision,
         })
     }
 
+    /// The points to use on a triangle whose longest edge squared is `longest2`, for a
+    /// density of length scale `scale`: the coarsest rule whose error bound there is no worse
+    /// than this rule's worst case (the full rule if the length scale is infinite).
+    #[inline]
+    fn points_for(&self, longest2: f64, scale: f64) -> &[RulePoint] {
+        if scale.is_finite() {
+            for &(start, end, r_max) in &self.coarse {
+                let limit = r_max * scale;
+                if longest2 <= limit * limit {
+                    return &self.points[start..end];
+                }
+            }
+        }
+        &self.points[..self.main_len]
+    }
+
     /// The rule's points.
     pub fn points(&self) -> &[RulePoint] {
-        &self.points
+        &self.points[..self.main_len]
     }
 
     /// Gauss–Legendre order per direction.
@@ -191,51 +260,60 @@ impl QuadratureRule {
             let split = 1usize << level;
             let step = 1.0 / split as f64;
             let (e1, e2) = ((b - a) * step, (c - a) * step);
+            let points = self.points_for(longest * step * step, scale);
             for i in 0..split {
                 for j in 0..(split - i) {
                     let o = a + e1 * i as f64 + e2 * j as f64;
-                    m.add(&self.triangle_moments(density, origin, o, e1, e2)?);
+                    m.add(&triangle_moments(points, density, origin, o, e1, e2)?);
                     if i + j + 1 < split {
                         // The inverted piece between three upright ones.
-                        m.add(&self.triangle_moments(density, origin, o + e1 + e2, -e1, -e2)?);
+                        m.add(&triangle_moments(
+                            points,
+                            density,
+                            origin,
+                            o + e1 + e2,
+                            -e1,
+                            -e2,
+                        )?);
                     }
                 }
             }
         }
         Some(m)
     }
+}
 
-    /// Moments of the triangle `(o, o + e1, o + e2)` (coordinates relative to `origin`).
-    #[inline]
-    fn triangle_moments<D: Density>(
-        &self,
-        density: &D,
-        origin: DVec2,
-        o: DVec2,
-        e1: DVec2,
-        e2: DVec2,
-    ) -> Option<Moments> {
-        let area = 0.5 * cross(e1, e2);
-        let mut mass = 0.0;
-        let mut first = DVec2::ZERO;
-        let mut second = 0.0;
-        for q in self.points.iter() {
-            let p = o + e1 * q.l1 + e2 * q.l2;
-            let rho = density.value(origin + p);
-            if !(rho >= 0.0 && rho.is_finite()) {
-                return None;
-            }
-            let w = q.w * rho;
-            mass += w;
-            first += p * w;
-            second += w * p.length_squared();
+/// Moments of the triangle `(o, o + e1, o + e2)` (coordinates relative to `origin`) by the
+/// rule `points`.
+#[inline]
+fn triangle_moments<D: Density>(
+    points: &[RulePoint],
+    density: &D,
+    origin: DVec2,
+    o: DVec2,
+    e1: DVec2,
+    e2: DVec2,
+) -> Option<Moments> {
+    let area = 0.5 * cross(e1, e2);
+    let mut mass = 0.0;
+    let mut first = DVec2::ZERO;
+    let mut second = 0.0;
+    for q in points {
+        let p = o + e1 * q.l1 + e2 * q.l2;
+        let rho = density.value(origin + p);
+        if !(rho >= 0.0 && rho.is_finite()) {
+            return None;
         }
-        Some(Moments {
-            mass: area * mass,
-            first: first * area,
-            second: area * second,
-        })
+        let w = q.w * rho;
+        mass += w;
+        first += p * w;
+        second += w * p.length_squared();
     }
+    Some(Moments {
+        mass: area * mass,
+        first: first * area,
+        second: area * second,
+    })
 }
 
 /// Deepest regular split of a fan triangle (`4^4 = 256` pieces).
