@@ -54,6 +54,7 @@ pub mod observer;
 pub mod polygon;
 pub mod quadrature;
 pub mod sampling;
+pub mod topology;
 pub mod workspace;
 
 pub use cell::{Cell, CellBuilder};
@@ -69,6 +70,7 @@ pub use objective::{CvtObjective, Objective};
 pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;
+pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 
 /// Re-exported so callers use the same vector type.

@@ -34,6 +34,7 @@ use crate::sampling::unit_f64;
 pub const MAX_REDRAWS: usize = 32;
 
 /// How the temperature falls over the `K` updates (Lu §4.3).
+#[non_exhaustive]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Cooling {
     /// `T_k = T_0 (1 − k/K)^r`; Lu's best is `r = 6`.
@@ -303,7 +304,8 @@ fn perturb<O: Perturbable, R: Rng + ?Sized>(
     }
 }
 
-/// Minimises `x` (the start) with `config.intermediate`, then runs Lu's MCM (or descent) for
+/// Minimises `x` (the start, projected into Ω first as [`minimize`] does) with
+/// `config.intermediate`, then runs Lu's MCM (or descent) for
 /// `config.updates` updates; `x` ends as the best minimiser seen, polished with
 /// `config.polish`. The observer sees every L-BFGS iteration and an [`Event::Update`] after
 /// every update; breaking stops the run (the best so far is still polished and returned).

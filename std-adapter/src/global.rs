@@ -130,6 +130,8 @@ pub struct GlobalOutcome {
     pub report: McmReport,
     /// A fresh evaluation of the final sites.
     pub evaluation: Evaluation,
+    /// Topology and quality of the final sites.
+    pub quality: gersho_core::Quality,
     /// Every update.
     pub trace: Vec<UpdateRecord>,
     /// Wall time, seconds.
@@ -252,10 +254,12 @@ fn run<D: Density, B: Observer>(
     };
     let wall_s = start.elapsed().as_secs_f64();
     objective.canonical(sites);
-    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, sites)?;
+    let (evaluation, quality) =
+        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
     Ok(GlobalOutcome {
         report,
         evaluation,
+        quality,
         trace,
         wall_s,
     })

@@ -56,6 +56,8 @@ pub struct LocalOutcome {
     pub report: Report,
     /// A fresh evaluation of the final sites (the figures every report carries).
     pub evaluation: Evaluation,
+    /// Topology and quality of the final sites.
+    pub quality: gersho_core::Quality,
     /// Wall time of the minimisation, seconds.
     pub wall_s: f64,
 }
@@ -123,10 +125,12 @@ fn run<D: Density, B: Observer>(
     let wall_s = start.elapsed().as_secs_f64();
     objective.canonical(sites);
     // A fresh evaluation of exactly the sites that are returned (and written).
-    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, sites)?;
+    let (evaluation, quality) =
+        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
     Ok(LocalOutcome {
         report,
         evaluation,
+        quality,
         wall_s,
     })
 }
@@ -191,12 +195,14 @@ fn multilevel<D: Density + Copy, B: Observer>(
         observer,
     )?;
     let wall_s = start.elapsed().as_secs_f64();
-    let evaluation = crate::problem::Evaluator::new(n).evaluate(domain, kind, &sites)?;
+    let (evaluation, quality) =
+        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, &sites)?;
     Ok((
         sites,
         LocalOutcome {
             report,
             evaluation,
+            quality,
             wall_s,
         },
     ))

@@ -310,7 +310,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             };
             let n = sites.len() / 2;
             let mut ev = Evaluator::new(n);
-            let e = ev.evaluate(&spec.domain(), density, &sites)?;
+            let (e, quality) = ev.evaluate_quality(&spec.domain(), density, &sites)?;
             let ratio = if density == DensityKind::Uniform {
                 serde_json::json!(e.ratio())
             } else {
@@ -329,6 +329,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 "grad_norm": e.grad_norm,
                 "interior_irregular": e.interior_irregular,
                 "boundary_sites": e.boundary_sites,
+                "quality": gersho::output::quality_json(&quality),
             });
             println!("{line}");
             Ok(())
@@ -573,7 +574,7 @@ fn run_method(
     };
     let mut extra = serde_json::Map::new();
     let mut trace = None;
-    let (method_name, e, iterations, evaluations, termination, wall_s) = match &method {
+    let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
             let r = gersho::minimize_sites(
                 &spec.domain(),
@@ -586,6 +587,7 @@ fn run_method(
             (
                 m.name(),
                 r.evaluation,
+                r.quality,
                 r.report.iterations,
                 r.report.evaluations,
                 r.report.termination.name(),
@@ -605,6 +607,7 @@ fn run_method(
             (
                 "multilevel",
                 r.evaluation,
+                r.quality,
                 r.report.iterations,
                 r.report.evaluations,
                 r.report.termination.name(),
@@ -639,6 +642,7 @@ fn run_method(
             (
                 settings.method.name(),
                 r.evaluation,
+                r.quality,
                 rep.iterations,
                 rep.evaluations,
                 rep.polish.termination.name(),
@@ -673,6 +677,7 @@ fn run_method(
         "threads": 1,
         "tol": tol,
         "tol_grad": tol_grad,
+        "quality": gersho::output::quality_json(&quality),
     });
     if let serde_json::Value::Object(m) = &mut report {
         m.extend(extra);

@@ -29,3 +29,17 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     }
     result
 }
+
+/// The topology and quality figures as JSON (SPEC §5).
+pub fn quality_json(q: &gersho_core::Quality) -> serde_json::Value {
+    serde_json::json!({
+        "interior_sites": q.interior,
+        "regular_sites": q.regular,
+        "irregular_interior_sites": q.irregular(),
+        "dual_triangles": q.triangles,
+        "min_angle_deg": q.min_angle,
+        "mean_min_angle_deg": q.mean_min_angle,
+        "angle_histogram_5deg": q.angle_histogram,
+        "cell_energy_spread": q.energy_spread,
+    })
+}

@@ -4,7 +4,7 @@ use std::fmt;
 
 use gersho_core::{
     evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern, PeriodicDomain,
-    PolygonDomain, PolygonParts, QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+    PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -323,8 +323,34 @@ impl Evaluator {
         domain: &Domain<'_>,
         density: DensityKind,
         sites: &[f64],
-        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+        visit: impl FnMut(&Cell<'_>, DensityKind),
     ) -> Result<Evaluation, Error> {
+        self.run(domain, density, sites, false, visit)
+            .map(|(e, _)| e)
+    }
+
+    /// [`Evaluator::evaluate`] and the topology and quality figures
+    /// ([`gersho_core::topology::quality`]).
+    ///
+    /// # Errors
+    /// The core's [`Error`].
+    pub fn evaluate_quality(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+    ) -> Result<(Evaluation, Quality), Error> {
+        self.run(domain, density, sites, true, |_, _| {})
+    }
+
+    fn run(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+        with_quality: bool,
+        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+    ) -> Result<(Evaluation, Quality), Error> {
         let n = sites.len() / 2;
         self.reserve(n);
         fn run<D: Density>(
@@ -332,16 +358,23 @@ impl Evaluator {
             domain: &Domain<'_>,
             d: &D,
             sites: &[f64],
+            with_quality: bool,
             visit: &mut dyn FnMut(&Cell<'_>),
-        ) -> Result<Evaluation, Error> {
+        ) -> Result<(Evaluation, Quality), Error> {
             let mut ws = Workspace::new(&mut s.f, &mut s.u);
-            evaluate_with(domain, d, &s.rule, sites, &mut ws, &mut s.grad, visit)
+            let e = evaluate_with(domain, d, &s.rule, sites, &mut ws, &mut s.grad, visit)?;
+            let q = if with_quality {
+                gersho_core::topology::quality(domain, sites, &ws)
+            } else {
+                Quality::default()
+            };
+            Ok((e, q))
         }
         let mut v = |c: &Cell<'_>| visit(c, density);
         match density {
-            DensityKind::Uniform => run(self, domain, &Uniform, sites, &mut v),
-            DensityKind::Rho1 => run(self, domain, &Rho1, sites, &mut v),
-            DensityKind::Rho2 => run(self, domain, &Rho2, sites, &mut v),
+            DensityKind::Uniform => run(self, domain, &Uniform, sites, with_quality, &mut v),
+            DensityKind::Rho1 => run(self, domain, &Rho1, sites, with_quality, &mut v),
+            DensityKind::Rho2 => run(self, domain, &Rho2, sites, with_quality, &mut v),
         }
     }
 

@@ -371,11 +371,7 @@ pub fn lbfgs(data: &[u8]) {
     let Ok(which) = u.int_in_range(0usize..=2) else {
         return;
     };
-    let domain = match which {
-        0 => Domain::unit(),
-        1 => Domain::HexPattern(HexPattern::new(4, 3).expect("valid")),
-        _ => Domain::Periodic(PeriodicDomain::new(1.0, 0.7).expect("valid")),
-    };
+    let domain = fuzz_domain(which);
     let b = domain.bounding_box();
     let Ok(mut s) = sites(&mut u, b.min, b.max, 24) else {
         return;
@@ -434,6 +430,158 @@ pub fn lbfgs(data: &[u8]) {
     }
 }
 
+/// Fuzz target `mcm_step`: a few MCM (or descent, or multistart) updates from arbitrary sites
+/// with arbitrary settings and tiny budgets: a typed error exactly when a setting is out of
+/// range or the start is invalid; otherwise the best never exceeds the start, every figure is
+/// finite, the sites end in Ω, and a second run with the same seed repeats the bits.
+pub fn mcm_step(data: &[u8]) {
+    use gersho_core::mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory};
+    use rand_core::SeedableRng;
+    let mut u = Unstructured::new(data);
+    let Ok((which, s, config, seed, driver)) = (|| -> ArbResult<_> {
+        let which = u.int_in_range(0usize..=2)?;
+        let domain = fuzz_domain(which);
+        let b = domain.bounding_box();
+        let s = sites(&mut u, b.min, b.max, 12)?;
+        let mut c = McmConfig::new();
+        c.updates = u.int_in_range(0usize..=4)?;
+        c.calibration_samples = u.int_in_range(0usize..=3)?;
+        c.h = match u.int_in_range(0u8..=3)? {
+            0 => f64::from_bits(u.arbitrary()?),
+            _ => u.arbitrary::<u8>()? as f64 / 64.0,
+        };
+        c.cooling = match u.int_in_range(0u8..=2)? {
+            0 => Cooling::Power(u.arbitrary::<i8>()? as f64 / 8.0),
+            1 => Cooling::Geometric(u.arbitrary::<i8>()? as f64 / 64.0),
+            _ => Cooling::Power(f64::from_bits(u.arbitrary()?)),
+        };
+        c.p0 = match u.int_in_range(0u8..=2)? {
+            0 => f64::from_bits(u.arbitrary()?),
+            _ => 0.8,
+        };
+        c.initial_temperature = match u.int_in_range(0u8..=2)? {
+            0 => Some(f64::from_bits(u.arbitrary()?)),
+            1 => Some(u.arbitrary::<u8>()? as f64 * 1e-4),
+            _ => None,
+        };
+        c.acceptance = if u.arbitrary()? {
+            Acceptance::Descent
+        } else {
+            Acceptance::Metropolis
+        };
+        for stage in [&mut c.intermediate, &mut c.polish] {
+            stage.max_iterations = u.int_in_range(0usize..=15)?;
+            stage.max_evaluations = u.int_in_range(1usize..=30)?;
+        }
+        Ok((which, s, c, u.arbitrary::<u64>()?, u.arbitrary::<bool>()?))
+    })() else {
+        return;
+    };
+    let domain = fuzz_domain(which);
+    let valid_settings = config.h.is_finite()
+        && config.h >= 0.0
+        && match config.cooling {
+            Cooling::Power(r) => r.is_finite() && r >= 0.0,
+            Cooling::Geometric(a) => a.is_finite() && a > 0.0 && a <= 1.0,
+            _ => true,
+        }
+        && config.p0 > 0.0
+        && config.p0 < 1.0
+        && config
+            .initial_temperature
+            .is_none_or(|t| t.is_finite() && t >= 0.0);
+    // Like `minimize`, the drivers first project the start into Ω (wrap it on the torus).
+    let projected: Vec<f64> = s
+        .chunks_exact(2)
+        .flat_map(|p| {
+            let q = domain.project(DVec2::new(p[0], p[1]));
+            [q.x, q.y]
+        })
+        .collect();
+    let valid_start = gersho_core::validate_sites(&domain, &projected).is_ok();
+    let n = s.len() / 2;
+    let once = || {
+        let mut f = vec![0.0; Workspace::f64_len(n)];
+        let mut uu = vec![0; Workspace::u32_len(n)];
+        let mut scratch = vec![0.0; 2 * n];
+        let ws = Workspace::new(&mut f, &mut uu);
+        let mut objective = CvtObjective::new(
+            domain,
+            Uniform,
+            QuadratureRule::default(),
+            ws,
+            &mut scratch,
+            n,
+        )
+        .expect("sized");
+        let mut lb = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+        let mut lbfgs = LbfgsMemory::new(&mut lb, 2 * n, 7).expect("sized");
+        let mut mb = vec![0.0; McmMemory::f64_len(2 * n)];
+        let mut memory = McmMemory::new(&mut mb, 2 * n).expect("sized");
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut x = s.clone();
+        let r = if driver {
+            mcm(
+                &mut objective,
+                &mut x,
+                &config,
+                &mut rng,
+                &mut lbfgs,
+                &mut memory,
+                &mut (),
+            )
+        } else {
+            multistart(
+                &mut objective,
+                &mut x,
+                &config,
+                &mut rng,
+                |rng: &mut rand_xoshiro::Xoshiro256PlusPlus, out: &mut [f64]| {
+                    gersho_core::sampling::uniform_sites(&domain, rng, out);
+                },
+                &mut lbfgs,
+                &mut memory,
+                &mut (),
+            )
+        };
+        objective.canonical(&mut x);
+        (r, x)
+    };
+    let (result, x) = once();
+    match result {
+        Ok(r) => {
+            assert!(valid_settings, "accepted invalid settings {config:?}");
+            assert!(valid_start, "accepted an invalid start");
+            assert!(r.start_energy.is_finite() && r.polish.energy.is_finite());
+            assert!(r.best_energy <= r.start_energy, "{r:?}");
+            assert!(r.initial_temperature.is_finite() && r.initial_temperature >= 0.0);
+            assert!(r.polish.energy <= r.best_energy * (1.0 + 1e-12), "{r:?}");
+            assert!(r.updates <= config.updates && r.accepted <= r.updates);
+            gersho_core::validate_sites(&domain, &x).expect("final sites in the domain");
+            let (again, y) = once();
+            assert_eq!(again, Ok(r));
+            assert!(x.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+        Err(Error::InvalidParameter { .. }) => assert!(!valid_settings),
+        // An invalid start, or an overflowing cell: typed errors of the start's evaluation.
+        Err(Error::DuplicateSites { .. } | Error::CellTooComplex { .. }) => {}
+        Err(Error::NonFiniteSite { .. } | Error::SiteOutsideDomain { .. } | Error::NoSites) => {
+            assert!(!valid_start)
+        }
+        Err(e) => panic!("unexpected error {e:?}"),
+    }
+}
+
+/// The domains of the optimiser targets: the unit square, a non-convex hexagon pattern, a
+/// torus.
+fn fuzz_domain(which: usize) -> Domain<'static> {
+    match which {
+        0 => Domain::unit(),
+        1 => Domain::HexPattern(HexPattern::new(4, 3).expect("valid")),
+        _ => Domain::Periodic(PeriodicDomain::new(1.0, 0.7).expect("valid")),
+    }
+}
+
 /// Fuzz target `parsers`: the adapter's site and polygon files and domain names: typed errors
 /// only, and parsed sites written back read as the same bits.
 pub fn parsers(data: &[u8]) {
@@ -464,17 +612,19 @@ pub fn run(target: &str, data: &[u8]) {
         "periodic" => periodic(data),
         "quadrature" => quadrature(data),
         "lbfgs" => lbfgs(data),
+        "mcm_step" => mcm_step(data),
         "parsers" => parsers(data),
         other => panic!("no harness named {other}"),
     }
 }
 
 /// The harness names.
-pub const TARGETS: [&str; 6] = [
+pub const TARGETS: [&str; 7] = [
     "cells",
     "polygon",
     "periodic",
     "quadrature",
     "lbfgs",
+    "mcm_step",
     "parsers",
 ];

@@ -48,7 +48,10 @@ fn random_inputs(target: &str, count: usize) {
 }
 
 macro_rules! replay_tests {
-    ($($name:ident => $target:literal),* $(,)?) => {$(
+    ($($name:ident => $target:literal),* $(,)?) => {
+        /// The targets that have a replay test.
+        const REPLAYED: &[&str] = &[$($target),*];
+        $(
         #[test]
         fn $name() {
             let replayed = replay($target);
@@ -64,10 +67,32 @@ replay_tests! {
     replay_periodic => "periodic",
     replay_quadrature => "quadrature",
     replay_lbfgs => "lbfgs",
+    replay_mcm_step => "mcm_step",
     replay_parsers => "parsers",
 }
 
 #[test]
 fn every_target_has_a_replay_test() {
-    assert_eq!(TARGETS.len(), 6);
+    // The harnesses, the fuzz workspace's targets and the replay tests above name the same set.
+    let mut harnesses: Vec<&str> = TARGETS.to_vec();
+    harnesses.sort();
+    let mut fuzz_targets: Vec<String> = std::fs::read_dir(fuzz_dir().join("fuzz_targets"))
+        .unwrap()
+        .filter_map(|e| {
+            let name = e.ok()?.file_name().into_string().ok()?;
+            name.strip_suffix(".rs").map(str::to_owned)
+        })
+        .collect();
+    fuzz_targets.sort();
+    assert_eq!(harnesses, fuzz_targets);
+    let manifest = std::fs::read_to_string(fuzz_dir().join("Cargo.toml")).unwrap();
+    let mut replayed: Vec<&str> = REPLAYED.to_vec();
+    replayed.sort();
+    assert_eq!(harnesses, replayed);
+    for t in TARGETS {
+        assert!(
+            manifest.contains(&format!("name = \"{t}\"")),
+            "fuzz/Cargo.toml lacks {t}"
+        );
+    }
 }
