@@ -227,11 +227,19 @@ pub fn minimize<O: Objective, B: Observer>(
             grad_rel: e.grad_rel,
         }
     };
+    // False while the objective's last evaluation is a rejected trial rather than `x` (after
+    // a failed line search that is retried along the steepest descent): a report must then
+    // re-evaluate `x`, so that its figures are those of the point returned.
+    let mut last_at_x = true;
     if let Some(t) = converged(objective, config) {
         return Ok(report(t, 0, evaluations, objective));
     }
     loop {
         if iterations >= config.max_iterations {
+            if !last_at_x {
+                objective.evaluate(x, g)?;
+                evaluations += 1;
+            }
             return Ok(report(
                 Termination::MaxIterations,
                 iterations,
@@ -289,6 +297,10 @@ pub fn minimize<O: Objective, B: Observer>(
             }
             df0 = dot(g, d);
             if df0.is_nan() || df0 >= 0.0 {
+                if !last_at_x {
+                    objective.evaluate(x, g)?;
+                    evaluations += 1;
+                }
                 return Ok(report(
                     Termination::Stalled,
                     iterations,
@@ -304,6 +316,11 @@ pub fn minimize<O: Objective, B: Observer>(
         };
         let budget = config.max_evaluations.saturating_sub(evaluations);
         if budget == 0 {
+            if !last_at_x {
+                // Over the budget by one, so that the figures reported are those of `x`.
+                objective.evaluate(x, g)?;
+                evaluations += 1;
+            }
             return Ok(report(
                 Termination::MaxEvaluations,
                 iterations,
@@ -331,6 +348,7 @@ pub fn minimize<O: Objective, B: Observer>(
             if history > 0 && !steepest_retry {
                 history = 0;
                 steepest_retry = true;
+                last_at_x = search.evaluations == 0;
                 continue;
             }
             let t = if evaluations >= config.max_evaluations {
@@ -343,6 +361,7 @@ pub fn minimize<O: Objective, B: Observer>(
             return Ok(report(t, iterations, evaluations + 1, objective));
         };
         steepest_retry = false;
+        last_at_x = true;
         // The new pair (s, y), kept only if it has positive curvature.
         let slot = if history == 0 { 0 } else { (newest + 1) % m };
         let (mut sy, mut yy) = (0.0, 0.0);

@@ -422,6 +422,15 @@ pub fn lbfgs(data: &[u8]) {
             assert!(report.energy.is_finite());
             objective.canonical(&mut s);
             gersho_core::validate_sites(&domain, &s).expect("final sites in the domain");
+            // The report's figures are those of the returned point.
+            let fresh = crate::try_eval_rule(&domain, &Uniform, &QuadratureRule::default(), &s)
+                .expect("final sites evaluate");
+            assert_eq!(
+                report.energy.to_bits(),
+                fresh.e.energy.to_bits(),
+                "{report:?} vs {}",
+                fresh.e.energy
+            );
         }
         // Duplicates (also after projection onto one boundary point) and overflowing cells
         // are typed errors.
