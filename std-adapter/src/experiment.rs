@@ -262,6 +262,8 @@ pub struct GlobalRun {
     pub wall_s: f64,
     /// Interior sites (cells off ∂Ω) of valence ≠ 6 at the end.
     pub interior_irregular: usize,
+    /// Topology and quality at the end.
+    pub quality: gersho_core::Quality,
     /// The best energy after each update.
     pub best_trace: Vec<f64>,
     /// The final sites.
@@ -282,6 +284,7 @@ impl GlobalRun {
             "evaluations": self.evaluations,
             "wall_s": self.wall_s,
             "interior_irregular": self.interior_irregular,
+            "quality": crate::output::quality_json(&self.quality),
             "best_trace": self.best_trace,
             "sites": self.sites,
         })
@@ -335,6 +338,7 @@ pub fn global_runs(
             evaluations: out.report.evaluations,
             wall_s: t.elapsed().as_secs_f64(),
             interior_irregular: out.evaluation.interior_irregular,
+            quality: out.quality,
             best_trace: out.trace.iter().map(|r| r.best).collect(),
             sites,
         })

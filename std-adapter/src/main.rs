@@ -178,6 +178,18 @@ enum ExperimentCommand {
         #[arg(long, default_value = "lu-fig11.json")]
         json: PathBuf,
     },
+    /// Lu 2012 Fig. 1: 2000 sites in oct, regular (valence 6) interior sites of the local
+    /// minimiser and after MCM (K = 200), beside Lu's 1631 and 1767 of 1849.
+    LuFig1 {
+        #[command(flatten)]
+        common: GlobalCommon,
+        /// Updates K.
+        #[arg(long, default_value_t = 200)]
+        k: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "lu-fig1.json")]
+        json: PathBuf,
+    },
     /// Lu 2012 Figs. 9–10: MCM on hexpat:MxR from random starts against the known optimum
     /// F* = n·5√3/8.
     Hexpat {
@@ -361,6 +373,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 k,
                 json,
             } => lu_fig11(&common, &case, random_starts, k, &json),
+            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json),
             ExperimentCommand::Hexpat {
                 common,
                 size,
@@ -1117,5 +1130,81 @@ fn hexpat(
             "reached": reached, "mean": mean, "best": best,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
         }),
+    )
+}
+
+fn lu_fig1(
+    common: &GlobalCommon,
+    k: usize,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{global_runs, parallel_map, start_sites, GlobalStart, Start};
+    let seeds = seeds(common)?;
+    let (n, domain, density) = (2000, "oct", DensityKind::Uniform);
+    let spec = DomainSpec::parse(domain)?;
+    // The local minimisers (Lu's local search, to ‖g‖/‖X‖ ≤ 1e-12) of the same starts MCM uses.
+    let local = parallel_map(&seeds, common.threads, |&seed| {
+        let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
+        let tol = gersho::Tolerances {
+            eps: 0.0,
+            grad_rel: 1e-12,
+            max_iterations: 100_000,
+        };
+        gersho::minimize_sites(
+            &spec.domain(),
+            density,
+            gersho::LocalMethod::Lbfgs,
+            tol,
+            &mut sites,
+            &mut (),
+        )
+        .map(|o| (o.evaluation.energy, o.quality))
+        .map_err(|e| e.to_string())
+    })?;
+    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
+    settings.config.updates = k;
+    let runs = global_runs(
+        domain,
+        density,
+        n,
+        &settings,
+        GlobalStart::Random(Start::Density),
+        &seeds,
+        common.threads,
+    )?;
+    println!("Lu 2012 Fig. 1: {n} sites in {domain}, regular = interior sites of valence 6 (Lu: 1631 after local search, 1767 after MCM, of 1849 interior)");
+    println!(
+        "{:>5} | {:>12} {:>9} {:>8} | {:>12} {:>9} {:>8} | {:>8}",
+        "seed", "local F", "interior", "regular", "MCM F", "interior", "regular", "t s"
+    );
+    let mut out = Vec::new();
+    for ((seed, (f_local, q_local)), r) in seeds.iter().zip(&local).zip(&runs) {
+        println!(
+            "{:>5} | {:>12.6e} {:>9} {:>8} | {:>12.6e} {:>9} {:>8} | {:>8.1}",
+            seed,
+            f_local,
+            q_local.interior,
+            q_local.regular,
+            r.energy,
+            r.quality.interior,
+            r.quality.regular,
+            r.wall_s
+        );
+        out.push(serde_json::json!({
+            "seed": seed, "local_energy": f_local, "local_quality": gersho::output::quality_json(q_local),
+            "mcm": r.json(),
+        }));
+    }
+    let mean = |v: Vec<usize>| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64;
+    println!(
+        "mean regular: local {:.1} of {:.1} interior, MCM {:.1} of {:.1} (Lu: 1631 and 1767 of 1849)",
+        mean(local.iter().map(|x| x.1.regular).collect()),
+        mean(local.iter().map(|x| x.1.interior).collect()),
+        mean(runs.iter().map(|x| x.quality.regular).collect()),
+        mean(runs.iter().map(|x| x.quality.interior).collect()),
+    );
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
     )
 }

@@ -254,6 +254,7 @@ fn every_command_has_help() {
         vec!["experiment", "lu-table2", "--help"],
         vec!["experiment", "lu-fig11", "--help"],
         vec!["experiment", "hexpat", "--help"],
+        vec!["experiment", "lu-fig1", "--help"],
     ] {
         let o = gersho().args(&args).output().unwrap();
         assert!(o.status.success(), "{args:?}");
