@@ -8,8 +8,9 @@
 //! The data flows one way through the modules:
 //! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
 //! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
-//! [`energy`] (energy, gradient, residuals) → [`objective`] → [`lbfgs`] / [`mod@lloyd`] → the
-//! global search [`mod@mcm`], all in
+//! [`energy`] (energy, gradient, residuals; [`hessian`] the exact sparse Hessian) →
+//! [`objective`] → [`lbfgs`] / [`newton`] (truncated Newton) / [`mod@lloyd`] → the global
+//! search [`mod@mcm`], all in
 //! caller storage ([`workspace`]), watched through [`observer`].
 //!
 //! Every buffer comes from the caller, every random number from the caller's RNG
@@ -45,10 +46,12 @@ pub mod energy;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod hessian;
 pub mod hierarchy;
 pub mod lbfgs;
 pub mod lloyd;
 pub mod mcm;
+pub mod newton;
 pub mod objective;
 pub mod observer;
 pub mod polygon;
@@ -63,10 +66,12 @@ pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
 pub use energy::{evaluate, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G};
 pub use error::{DomainError, Error};
 pub use geometry::{Aabb, Moments};
+pub use hessian::{evaluate_hessian, Hessian};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};
 pub use mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport, Perturbable};
-pub use objective::{CvtObjective, Objective};
+pub use newton::{minimize_hybrid, minimize_newton, Globalization, NewtonConfig, NewtonMemory};
+pub use objective::{CvtHessianObjective, CvtObjective, HessianObjective, Objective};
 pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;

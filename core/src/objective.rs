@@ -13,6 +13,7 @@ use crate::density::Density;
 use crate::domain::Domain;
 use crate::energy::{evaluate, Evaluation};
 use crate::error::Error;
+use crate::hessian::{evaluate_hessian, Hessian};
 use crate::quadrature::QuadratureRule;
 use crate::workspace::Workspace;
 
@@ -111,6 +112,37 @@ impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
     pub fn canonical(&self, x: &mut [f64]) {
         project_sites(&self.domain, x);
     }
+
+    /// Evaluates at `x` (wrapped into the periodic box first, if any), assembling the Hessian
+    /// into `hessian` if given.
+    fn evaluate_into(
+        &mut self,
+        x: &[f64],
+        grad: &mut [f64],
+        hessian: Option<&mut Hessian<'_>>,
+    ) -> Result<f64, Error> {
+        let sites = if self.domain.period().is_some() {
+            let s = &mut self.scratch[..x.len()];
+            s.copy_from_slice(x);
+            for p in s.chunks_exact_mut(2) {
+                let q = self.domain.project(DVec2::new(p[0], p[1]));
+                p[0] = q.x;
+                p[1] = q.y;
+            }
+            &*s
+        } else {
+            x
+        };
+        let (domain, density, rule) = (&self.domain, &self.density, &self.rule);
+        let e = match hessian {
+            Some(h) => {
+                evaluate_hessian(domain, density, rule, sites, &mut self.workspace, grad, h)?
+            }
+            None => evaluate(domain, density, rule, sites, &mut self.workspace, grad)?,
+        };
+        self.last = e;
+        Ok(e.energy)
+    }
 }
 
 impl<D: Density> Objective for CvtObjective<'_, '_, D> {
@@ -126,34 +158,7 @@ impl<D: Density> Objective for CvtObjective<'_, '_, D> {
     }
 
     fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
-        let e = if self.domain.period().is_some() {
-            let s = &mut self.scratch[..x.len()];
-            s.copy_from_slice(x);
-            for p in s.chunks_exact_mut(2) {
-                let q = self.domain.project(DVec2::new(p[0], p[1]));
-                p[0] = q.x;
-                p[1] = q.y;
-            }
-            evaluate(
-                &self.domain,
-                &self.density,
-                &self.rule,
-                s,
-                &mut self.workspace,
-                grad,
-            )?
-        } else {
-            evaluate(
-                &self.domain,
-                &self.density,
-                &self.rule,
-                x,
-                &mut self.workspace,
-                grad,
-            )?
-        };
-        self.last = e;
-        Ok(e.energy)
+        self.evaluate_into(x, grad, None)
     }
 
     fn last(&self) -> Evaluation {
@@ -183,5 +188,117 @@ fn project_sites(domain: &Domain<'_>, x: &mut [f64]) {
         let q = domain.project(DVec2::new(p[0], p[1]));
         p[0] = q.x;
         p[1] = q.y;
+    }
+}
+
+/// An [`Objective`] with second derivatives: the Hessian at each point evaluated by
+/// [`HessianObjective::evaluate_hessian`], applied to vectors.
+pub trait HessianObjective: Objective {
+    /// `f(x)` and `∇f(x)` as [`Objective::evaluate`], keeping the Hessian at `x` for
+    /// [`HessianObjective::hessian_product`].
+    ///
+    /// # Errors
+    /// Whatever the evaluation reports.
+    fn evaluate_hessian(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error>;
+
+    /// `out = H v` with the Hessian of the last [`HessianObjective::evaluate_hessian`].
+    fn hessian_product(&self, v: &[f64], out: &mut [f64]);
+
+    /// Applies a symmetric positive definite approximation of `H⁻¹` to `v`, in place (by
+    /// default [`Objective::precondition`]).
+    fn hessian_precondition(&self, v: &mut [f64]) {
+        self.precondition(v);
+    }
+}
+
+/// The CVT energy with its exact sparse Hessian ([`crate::hessian`]).
+pub struct CvtHessianObjective<'w, 'd, D> {
+    inner: CvtObjective<'w, 'd, D>,
+    hessian: Hessian<'w>,
+}
+
+impl<'w, 'd, D: Density> CvtHessianObjective<'w, 'd, D> {
+    /// `objective`, with Hessian storage `hessian`.
+    ///
+    /// # Errors
+    /// [`Error::TooManySites`] if `hessian` holds fewer sites than the objective has.
+    pub fn new(objective: CvtObjective<'w, 'd, D>, hessian: Hessian<'w>) -> Result<Self, Error> {
+        if objective.n > hessian.capacity() {
+            return Err(Error::TooManySites {
+                n: objective.n,
+                capacity: hessian.capacity(),
+            });
+        }
+        Ok(CvtHessianObjective {
+            inner: objective,
+            hessian,
+        })
+    }
+
+    /// The first-order objective inside (its workspace holds the last evaluation's cells).
+    pub fn first_order(&self) -> &CvtObjective<'w, 'd, D> {
+        &self.inner
+    }
+
+    /// The first-order objective inside, mutably (to run L-BFGS on the same storage).
+    pub fn first_order_mut(&mut self) -> &mut CvtObjective<'w, 'd, D> {
+        &mut self.inner
+    }
+
+    /// The Hessian of the last [`HessianObjective::evaluate_hessian`].
+    pub fn hessian(&self) -> &Hessian<'w> {
+        &self.hessian
+    }
+
+    /// The workspace, holding the per-cell results of the last evaluation.
+    pub fn workspace(&self) -> &Workspace<'w> {
+        self.inner.workspace()
+    }
+
+    /// Writes the feasible representative of `x` (sites wrapped on periodic domains).
+    pub fn canonical(&self, x: &mut [f64]) {
+        self.inner.canonical(x);
+    }
+}
+
+impl<D: Density> Objective for CvtHessianObjective<'_, '_, D> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn project(&self, x: &mut [f64]) {
+        self.inner.project(x);
+    }
+
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.inner.evaluate(x, grad)
+    }
+
+    fn last(&self) -> Evaluation {
+        self.inner.last()
+    }
+
+    fn initial_step(&self) -> f64 {
+        self.inner.initial_step()
+    }
+
+    fn precondition(&self, v: &mut [f64]) {
+        self.inner.precondition(v);
+    }
+}
+
+impl<D: Density> HessianObjective for CvtHessianObjective<'_, '_, D> {
+    fn evaluate_hessian(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.inner.evaluate_into(x, grad, Some(&mut self.hessian))
+    }
+
+    fn hessian_product(&self, v: &[f64], out: &mut [f64]) {
+        self.hessian.apply(v, out);
+    }
+
+    /// Block Jacobi: the inverse 2×2 diagonal blocks of the Hessian (the Lloyd scaling where a
+    /// block is not positive definite).
+    fn hessian_precondition(&self, v: &mut [f64]) {
+        self.hessian.precondition(v);
     }
 }

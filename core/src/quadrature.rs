@@ -320,7 +320,11 @@ fn triangle_moments<D: Density>(
 pub const MAX_SPLIT_LEVEL: u32 = 4;
 
 /// Gauss–Legendre nodes and weights on `[0, 1]`.
-fn gauss_legendre_unit(n: usize, nodes: &mut [f64; MAX_ORDER], weights: &mut [f64; MAX_ORDER]) {
+pub(crate) fn gauss_legendre_unit(
+    n: usize,
+    nodes: &mut [f64; MAX_ORDER],
+    weights: &mut [f64; MAX_ORDER],
+) {
     for i in 0..n {
         // Initial guess (Tricomi), then Newton on P_n.
         let mut x = libm::cos(core::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5));

@@ -177,3 +177,286 @@ pub fn bench_local(
         termination: out.report.termination.name(),
     })
 }
+
+/// Truncated Newton on the same problem as [`bench_local`]: from the uniform random sites
+/// (`switch_eps = None`, method `newton`), or multilevel with the finest level's L-BFGS run
+/// down to ε ≤ `switch_eps` and Newton from there (method `multilevel+newton`).
+///
+/// # Errors
+/// The core's error.
+pub fn bench_newton(
+    switch_eps: Option<f64>,
+    n: usize,
+    tol: f64,
+    max_iterations: usize,
+) -> Result<LocalBench, gersho_core::Error> {
+    let domain = Domain::unit();
+    let tol_s = crate::local::Tolerances {
+        eps: tol,
+        grad_rel: 0.0,
+        max_iterations,
+    };
+    let (method, out) = match switch_eps {
+        None => {
+            let mut sites = random_sites(&domain, n, 1);
+            let out = crate::local::minimize_sites(
+                &domain,
+                DensityKind::Uniform,
+                crate::local::LocalMethod::Newton,
+                tol_s,
+                &mut sites,
+                &mut (),
+            )?;
+            ("newton", out)
+        }
+        Some(switch) => {
+            let out = crate::local::multilevel_newton_sites(
+                &domain,
+                DensityKind::Uniform,
+                n,
+                1,
+                tol_s,
+                switch,
+                &mut (),
+            )?
+            .1;
+            ("multilevel+newton", out)
+        }
+    };
+    Ok(LocalBench {
+        method,
+        n,
+        tol,
+        iterations: out.report.iterations,
+        evaluations: out.report.evaluations,
+        wall_s: out.wall_s,
+        ratio: out.evaluation.ratio(),
+        eps: out.evaluation.eps,
+        termination: out.report.termination.name(),
+    })
+}
+
+/// Which rows `bench lbfgs --method` asks for: (first-order rows, Newton rows, MCM-style
+/// re-minimisation rows).
+///
+/// # Errors
+/// An unknown name.
+pub fn methods(name: &str) -> Result<(bool, bool, bool), String> {
+    match name {
+        "lbfgs" => Ok((true, false, false)),
+        "newton" => Ok((false, true, false)),
+        "all" => Ok((true, true, false)),
+        "mcm" => Ok((false, false, true)),
+        other => Err(format!(
+            "bench lbfgs: unknown --method '{other}' (expected lbfgs, newton, all or mcm)"
+        )),
+    }
+}
+
+/// Prints the Newton rows of `bench lbfgs` for `n` sites to ε ≤ `tol`: Newton and the hybrid
+/// (L-BFGS to ε ≤ [`crate::local::HYBRID_SWITCH_EPS`], then Newton) from the random start,
+/// and after the multilevel start: Newton from the refined finest level, and the hybrid.
+///
+/// # Errors
+/// The core's error.
+pub fn print_newton_rows(n: usize, tol: f64) -> Result<(), gersho_core::Error> {
+    println!("{}", bench_newton(None, n, tol, 100_000)?.json());
+    let hybrid = bench_local(Some(crate::local::LocalMethod::Hybrid), n, tol, 100_000)?;
+    println!("{}", hybrid.json());
+    for switch in [1.0, crate::local::HYBRID_SWITCH_EPS] {
+        let mut b = bench_newton(Some(switch), n, tol, 100_000)?;
+        b.method = if switch >= 1.0 {
+            "multilevel+newton"
+        } else {
+            "multilevel+hybrid"
+        };
+        println!("{}", b.json());
+    }
+    Ok(())
+}
+
+/// Prints the MCM-style rows (`bench lbfgs --method mcm`): 100 sites in `sq1` and 2000 in
+/// `oct`, ρ ≡ 1, h = 0.8 (Lu 2012 Table 3), `runs` perturbed starts re-minimised to
+/// ‖g‖/‖X‖ ≤ 1e-7 and 1e-12 by L-BFGS, Newton and the hybrid.
+///
+/// # Errors
+/// The core's error.
+pub fn print_reminimize_rows(runs: usize) -> Result<(), gersho_core::Error> {
+    use crate::local::{LocalMethod, HYBRID_SWITCH_EPS};
+    let methods = [
+        ("lbfgs", LocalMethod::Lbfgs, 0.0),
+        ("newton", LocalMethod::Newton, 0.0),
+        ("hybrid", LocalMethod::Hybrid, HYBRID_SWITCH_EPS),
+    ];
+    for (name, domain, n) in [("sq1", Domain::sq1(), 100), ("oct", Domain::oct(), 2000)] {
+        for tol in [1e-7, 1e-12] {
+            let u = DensityKind::Uniform;
+            let rows = bench_reminimize(name, &domain, u, n, 0.8, tol, runs, &methods)?;
+            for r in rows {
+                println!("{}", r.json());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One row of the MCM-style re-minimisation benchmark ([`bench_reminimize`]).
+#[derive(Debug, Clone)]
+pub struct ReminimizeBench {
+    /// Method name.
+    pub method: &'static str,
+    /// Domain name.
+    pub domain: String,
+    /// Density.
+    pub density: DensityKind,
+    /// Sites.
+    pub n: usize,
+    /// Perturbation size h (Lu 2012 §4: x_i + h·w_i·r_i).
+    pub h: f64,
+    /// The ‖g‖/‖X‖ tolerance.
+    pub tol_grad_rel: f64,
+    /// Perturbed starts.
+    pub runs: usize,
+    /// Runs that met the tolerance.
+    pub converged: usize,
+    /// Median evaluations per run.
+    pub median_evaluations: f64,
+    /// Median iterations per run.
+    pub median_iterations: f64,
+    /// Median wall time per run, seconds.
+    pub median_wall_s: f64,
+    /// Mean final energy.
+    pub mean_energy: f64,
+}
+
+impl ReminimizeBench {
+    /// The JSON line.
+    pub fn json(&self) -> String {
+        serde_json::json!({
+            "bench": "reminimize",
+            "method": self.method,
+            "domain": self.domain,
+            "density": self.density.name(),
+            "n": self.n,
+            "h": self.h,
+            "tol_grad_rel": self.tol_grad_rel,
+            "runs": self.runs,
+            "converged": self.converged,
+            "median_evaluations": self.median_evaluations,
+            "median_iterations": self.median_iterations,
+            "median_wall_s": self.median_wall_s,
+            "mean_energy": self.mean_energy,
+            "threads": 1,
+        })
+        .to_string()
+    }
+}
+
+/// Per-method samples of [`bench_reminimize`].
+#[derive(Clone, Default)]
+struct Samples {
+    evaluations: Vec<f64>,
+    iterations: Vec<f64>,
+    wall_s: Vec<f64>,
+    energy: f64,
+    converged: usize,
+}
+
+/// Lu's MCM local search, measured: a local minimiser of `n` random sites (seed 1; L-BFGS to
+/// ‖g‖/‖X‖ ≤ 1e-12), perturbed `runs` times by `h·w_i·r_i` (w_i the mean spoke, r_i uniform in
+/// [−1,1]², seeds 1000 + k) and re-minimised by each of `methods` (name, method, hybrid
+/// switch ε) from the same start to ‖g‖/‖X‖ ≤ `tol_grad_rel`.
+///
+/// # Errors
+/// The core's error.
+#[allow(clippy::too_many_arguments)]
+pub fn bench_reminimize(
+    name: &str,
+    domain: &Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    h: f64,
+    tol_grad_rel: f64,
+    runs: usize,
+    methods: &[(&'static str, crate::local::LocalMethod, f64)],
+) -> Result<Vec<ReminimizeBench>, gersho_core::Error> {
+    use rand_core::{Rng, SeedableRng};
+    let domain = *domain;
+    let tight = crate::local::Tolerances {
+        eps: 0.0,
+        grad_rel: 1e-12,
+        max_iterations: 100_000,
+    };
+    let mut start = random_sites(&domain, n, 1);
+    crate::local::minimize_sites(
+        &domain,
+        density,
+        crate::local::LocalMethod::Lbfgs,
+        tight,
+        &mut start,
+        &mut (),
+    )?;
+    let mut spokes = vec![0.0; n];
+    Evaluator::new(n).evaluate_with(&domain, density, &start, |c, _| {
+        spokes[c.site] = c.mean_spoke;
+    })?;
+    let tol = crate::local::Tolerances {
+        eps: 0.0,
+        grad_rel: tol_grad_rel,
+        max_iterations: 100_000,
+    };
+    let mut samples = vec![Samples::default(); methods.len()];
+    for k in 0..runs {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1000 + k as u64);
+        let mut perturbed = start.clone();
+        for i in 0..n {
+            let u = |r: &mut rand_xoshiro::Xoshiro256PlusPlus| {
+                2.0 * (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 1.0
+            };
+            let (rx, ry) = (u(&mut rng), u(&mut rng));
+            let p = gersho_core::DVec2::new(
+                perturbed[2 * i] + h * spokes[i] * rx,
+                perturbed[2 * i + 1] + h * spokes[i] * ry,
+            );
+            let q = domain.project(p);
+            perturbed[2 * i] = q.x;
+            perturbed[2 * i + 1] = q.y;
+        }
+        for (m, &(_, method, switch)) in methods.iter().enumerate() {
+            let mut sites = perturbed.clone();
+            let out = crate::local::minimize_sites_switch(
+                &domain,
+                density,
+                method,
+                switch,
+                tol,
+                &mut sites,
+                &mut (),
+            )?;
+            let s = &mut samples[m];
+            s.evaluations.push(out.report.evaluations as f64);
+            s.iterations.push(out.report.iterations as f64);
+            s.wall_s.push(out.wall_s);
+            s.energy += out.evaluation.energy / runs as f64;
+            s.converged += out.report.termination.converged() as usize;
+        }
+    }
+    Ok(methods
+        .iter()
+        .zip(samples)
+        .map(|(m, s)| ReminimizeBench {
+            method: m.0,
+            domain: name.to_string(),
+            density,
+            n,
+            h,
+            tol_grad_rel,
+            runs,
+            converged: s.converged,
+            median_evaluations: median(s.evaluations),
+            median_iterations: median(s.iterations),
+            median_wall_s: median(s.wall_s),
+            mean_energy: s.energy,
+        })
+        .collect())
+}

@@ -3,8 +3,9 @@
 use std::time::Instant;
 
 use gersho_core::{
-    lloyd, minimize, CvtObjective, Density, Domain, Error, Evaluation, LbfgsConfig, LbfgsMemory,
-    LloydConfig, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
+    lloyd, minimize, minimize_hybrid, minimize_newton, CvtHessianObjective, CvtObjective, Density,
+    Domain, Error, Evaluation, Hessian, LbfgsConfig, LbfgsMemory, LloydConfig, NewtonConfig,
+    NewtonMemory, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
 };
 
 use crate::problem::DensityKind;
@@ -16,6 +17,10 @@ pub enum LocalMethod {
     Lbfgs,
     /// Lloyd's centroid iteration.
     Lloyd,
+    /// Truncated Newton (Newton–CG) on the exact Hessian.
+    Newton,
+    /// L-BFGS down to ε ≤ [`HYBRID_SWITCH_EPS`], then truncated Newton.
+    Hybrid,
 }
 
 impl LocalMethod {
@@ -24,9 +29,14 @@ impl LocalMethod {
         match self {
             Self::Lbfgs => "lbfgs",
             Self::Lloyd => "lloyd",
+            Self::Newton => "newton",
+            Self::Hybrid => "hybrid",
         }
     }
 }
+
+/// Where [`LocalMethod::Hybrid`] hands over from L-BFGS to Newton.
+pub const HYBRID_SWITCH_EPS: f64 = 1e-3;
 
 /// Stopping rules of a local minimisation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,21 +85,46 @@ pub fn minimize_sites<B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<LocalOutcome, Error> {
+    minimize_sites_switch(
+        domain,
+        density,
+        method,
+        HYBRID_SWITCH_EPS,
+        tolerances,
+        sites,
+        observer,
+    )
+}
+
+/// [`minimize_sites`], with [`LocalMethod::Hybrid`] handing over to Newton at ε ≤ `switch`.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn minimize_sites_switch<B: Observer>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    method: LocalMethod,
+    switch: f64,
+    tolerances: Tolerances,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<LocalOutcome, Error> {
     gersho_core::validate_sites(domain, sites)?;
+    let (m, t) = (method, tolerances);
     match density {
-        DensityKind::Uniform => run(
-            domain, Uniform, density, method, tolerances, sites, observer,
-        ),
-        DensityKind::Rho1 => run(domain, Rho1, density, method, tolerances, sites, observer),
-        DensityKind::Rho2 => run(domain, Rho2, density, method, tolerances, sites, observer),
+        DensityKind::Uniform => run(domain, Uniform, density, m, switch, t, sites, observer),
+        DensityKind::Rho1 => run(domain, Rho1, density, m, switch, t, sites, observer),
+        DensityKind::Rho2 => run(domain, Rho2, density, m, switch, t, sites, observer),
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run<D: Density, B: Observer>(
     domain: &Domain<'_>,
     density: D,
     kind: DensityKind,
     method: LocalMethod,
+    switch: f64,
     tol: Tolerances,
     sites: &mut [f64],
     observer: &mut B,
@@ -121,6 +156,43 @@ fn run<D: Density, B: Observer>(
             let mut grad = vec![0.0; 2 * n];
             lloyd(&mut objective, sites, &config, &mut grad, observer)?
         }
+        LocalMethod::Newton | LocalMethod::Hybrid => {
+            let mut hf = vec![0.0; Hessian::f64_len(n)];
+            let mut hu = vec![0; Hessian::u32_len(n)];
+            let mut second = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
+            let config = newton_config(tol);
+            let mut buf = vec![0.0; NewtonMemory::f64_len(2 * n)];
+            let mut memory = NewtonMemory::new(&mut buf, 2 * n)?;
+            let report = match method {
+                LocalMethod::Hybrid => {
+                    let mut lb = LbfgsConfig::new();
+                    lb.memory = 7;
+                    let mut lbuf = vec![0.0; LbfgsMemory::f64_len(2 * n, lb.memory)];
+                    let mut lmem = LbfgsMemory::new(&mut lbuf, 2 * n, lb.memory)?;
+                    minimize_hybrid(
+                        &mut second,
+                        sites,
+                        &lb,
+                        &config,
+                        switch,
+                        &mut lmem,
+                        &mut memory,
+                        observer,
+                    )?
+                }
+                _ => minimize_newton(&mut second, sites, &config, &mut memory, observer)?,
+            };
+            second.canonical(sites);
+            let wall_s = start.elapsed().as_secs_f64();
+            let (evaluation, quality) =
+                crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
+            return Ok(LocalOutcome {
+                report,
+                evaluation,
+                quality,
+                wall_s,
+            });
+        }
     };
     let wall_s = start.elapsed().as_secs_f64();
     objective.canonical(sites);
@@ -133,6 +205,16 @@ fn run<D: Density, B: Observer>(
         quality,
         wall_s,
     })
+}
+
+/// The Newton settings for `tol`.
+pub fn newton_config(tol: Tolerances) -> NewtonConfig {
+    let mut config = NewtonConfig::new();
+    config.tol_eps = tol.eps;
+    config.tol_grad_rel = tol.grad_rel;
+    config.max_iterations = tol.max_iterations;
+    config.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+    config
 }
 
 /// Builds a CVT of `n` sites coarse to fine ([`gersho_core::hierarchy`]) from
@@ -148,13 +230,38 @@ pub fn multilevel_sites<B: Observer>(
     tolerances: Tolerances,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    let t = tolerances;
     match density {
-        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, tolerances, observer),
-        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, tolerances, observer),
-        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, tolerances, observer),
+        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, None, observer),
+        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, None, observer),
+        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, None, observer),
     }
 }
 
+/// [`multilevel_sites`] whose finest level runs L-BFGS only down to ε ≤ `switch_eps`, then
+/// truncated Newton to the tolerances (`switch_eps` ≥ 1 starts Newton from the refined
+/// sites). The report sums the finest level's L-BFGS and Newton iterations and evaluations.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn multilevel_newton_sites<B: Observer>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    seed: u64,
+    tolerances: Tolerances,
+    switch_eps: f64,
+    observer: &mut B,
+) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    let (t, s) = (tolerances, Some(switch_eps));
+    match density {
+        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, s, observer),
+        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, s, observer),
+        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, s, observer),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn multilevel<D: Density + Copy, B: Observer>(
     domain: &Domain<'_>,
     density: D,
@@ -162,6 +269,7 @@ fn multilevel<D: Density + Copy, B: Observer>(
     n: usize,
     seed: u64,
     tol: Tolerances,
+    newton_from: Option<f64>,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
     use gersho_core::hierarchy::{hierarchical, HierarchyBuffers, HierarchyConfig};
@@ -169,6 +277,10 @@ fn multilevel<D: Density + Copy, B: Observer>(
     let mut config = HierarchyConfig::new();
     config.finest.tol_eps = tol.eps;
     config.finest.tol_grad_rel = tol.grad_rel;
+    if let Some(switch) = newton_from {
+        config.finest.tol_eps = switch.max(tol.eps);
+        config.finest.tol_grad_rel = 0.0;
+    }
     config.finest.max_iterations = tol.max_iterations;
     config.finest.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
     let mut f = vec![0.0; Workspace::f64_len(n)];
@@ -184,7 +296,7 @@ fn multilevel<D: Density + Copy, B: Observer>(
         lbfgs: &mut lbfgs,
     };
     let start = Instant::now();
-    let report = hierarchical(
+    let mut report = hierarchical(
         domain,
         density,
         &QuadratureRule::default(),
@@ -194,6 +306,29 @@ fn multilevel<D: Density + Copy, B: Observer>(
         &mut sites,
         observer,
     )?;
+    if newton_from.is_some() {
+        let ws = Workspace::new(&mut f, &mut u);
+        let rule = QuadratureRule::default();
+        let objective = CvtObjective::new(*domain, density, rule, ws, &mut scratch, n)?;
+        let mut hf = vec![0.0; Hessian::f64_len(n)];
+        let mut hu = vec![0; Hessian::u32_len(n)];
+        let mut second = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
+        let mut buf = vec![0.0; NewtonMemory::f64_len(2 * n)];
+        let mut memory = NewtonMemory::new(&mut buf, 2 * n)?;
+        let r = minimize_newton(
+            &mut second,
+            &mut sites,
+            &newton_config(tol),
+            &mut memory,
+            observer,
+        )?;
+        second.canonical(&mut sites);
+        report = Report {
+            iterations: report.iterations + r.iterations,
+            evaluations: report.evaluations + r.evaluations,
+            ..r
+        };
+    }
     let wall_s = start.elapsed().as_secs_f64();
     let (evaluation, quality) =
         crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, &sites)?;

@@ -236,6 +236,10 @@ enum BenchCommand {
         /// Skip Lloyd.
         #[arg(long)]
         no_lloyd: bool,
+        /// lbfgs (L-BFGS, multilevel, Lloyd), newton (truncated Newton and the hybrid, from
+        /// the random and the multilevel start), all, or mcm (Lu's re-minimisations).
+        #[arg(long, default_value = "lbfgs")]
+        method: String,
     },
     /// Full energy + gradient evaluations of uniform random sites in `unit`.
     Eval {
@@ -387,6 +391,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 tol,
                 lloyd_max_iter,
                 no_lloyd,
+                method,
             } => {
                 let sizes = if n.is_empty() {
                     vec![1000, 4000, 16000]
@@ -401,8 +406,18 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 if sizes.contains(&0) || tols.iter().any(|t| t.is_nan() || *t <= 0.0) {
                     return Err("bench lbfgs: n and tol must be positive".into());
                 }
+                let (first, second, mcm) = bench::methods(&method)?;
+                if mcm {
+                    return Ok(bench::print_reminimize_rows(20)?);
+                }
                 for &n in &sizes {
                     for &t in &tols {
+                        if second {
+                            bench::print_newton_rows(n, t)?;
+                        }
+                        if !first {
+                            continue;
+                        }
                         println!(
                             "{}",
                             bench::bench_local(Some(gersho::LocalMethod::Lbfgs), n, t, 100_000)?
