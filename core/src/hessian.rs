@@ -383,10 +383,11 @@ pub fn evaluate_hessian<D: Density>(
     hessian: &mut Hessian<'_>,
 ) -> Result<Evaluation, Error> {
     let n = sites.len() / 2;
-    if n > hessian.capacity {
+    // `symmetrize` marks columns in their top bit.
+    if n > hessian.capacity || n >= 1 << 31 {
         return Err(Error::TooManySites {
             n,
-            capacity: hessian.capacity,
+            capacity: hessian.capacity.min((1 << 31) - 1),
         });
     }
     let mut edge_rule = EdgeRule {
@@ -559,52 +560,60 @@ pub fn evaluate_hessian<D: Density>(
 /// Averages each block with the transpose of its partner (`H_ij ← (H_ij + H_jiᵀ)/2`) and
 /// zeroes blocks that have none, so `H` is exactly symmetric.
 ///
-/// Rows are stored in the cells' (spatial) order, so a row's partners are near it in memory.
+/// Each pair is matched once, from the row stored later, looking back at its partner's row:
+/// rows are stored in the cells' (spatial) order, so that row is near in memory and was
+/// touched recently. Matched entries are marked in the top bit of their column until the
+/// final pass, which zeroes the unmatched ones.
 fn symmetrize(
     n: usize,
     blocks: &mut [f64],
     start: &[u32],
     site: &[u32],
     row_of: &[u32],
-    cols: &[u32],
+    cols: &mut [u32],
 ) {
+    const MARK: u32 = 1 << 31;
     for r in 0..n {
-        let i = site[r] as usize;
+        let i = site[r];
         for k in start[r] as usize..start[r + 1] as usize {
-            let j = cols[k] as usize;
-            let rj = row_of[j] as usize;
-            let (sj, ej) = (start[rj] as usize, start[rj + 1] as usize);
-            let partner = cols[sj..ej]
-                .iter()
-                .position(|&c| c as usize == i)
-                .map(|p| sj + p);
-            match partner {
-                None => blocks[4 * k..4 * k + 4].fill(0.0),
-                Some(kk) if j > i => {
-                    let a = [
-                        blocks[4 * k],
-                        blocks[4 * k + 1],
-                        blocks[4 * k + 2],
-                        blocks[4 * k + 3],
-                    ];
-                    let b = [
-                        blocks[4 * kk],
-                        blocks[4 * kk + 1],
-                        blocks[4 * kk + 2],
-                        blocks[4 * kk + 3],
-                    ];
-                    // H_ij = (A + Bᵀ)/2, H_ji = H_ijᵀ.
-                    let h = [
-                        0.5 * (a[0] + b[0]),
-                        0.5 * (a[1] + b[2]),
-                        0.5 * (a[2] + b[1]),
-                        0.5 * (a[3] + b[3]),
-                    ];
-                    blocks[4 * k..4 * k + 4].copy_from_slice(&h);
-                    blocks[4 * kk..4 * kk + 4].copy_from_slice(&[h[0], h[2], h[1], h[3]]);
-                }
-                Some(_) => {}
+            let rj = row_of[(cols[k] & !MARK) as usize] as usize;
+            if rj > r {
+                continue;
             }
+            let (sj, ej) = (start[rj] as usize, start[rj + 1] as usize);
+            let Some(kk) = cols[sj..ej].iter().position(|&c| c == i).map(|p| sj + p) else {
+                continue;
+            };
+            let a = [
+                blocks[4 * k],
+                blocks[4 * k + 1],
+                blocks[4 * k + 2],
+                blocks[4 * k + 3],
+            ];
+            let b = [
+                blocks[4 * kk],
+                blocks[4 * kk + 1],
+                blocks[4 * kk + 2],
+                blocks[4 * kk + 3],
+            ];
+            // H_ij = (A + Bᵀ)/2, H_ji = H_ijᵀ.
+            let h = [
+                0.5 * (a[0] + b[0]),
+                0.5 * (a[1] + b[2]),
+                0.5 * (a[2] + b[1]),
+                0.5 * (a[3] + b[3]),
+            ];
+            blocks[4 * k..4 * k + 4].copy_from_slice(&h);
+            blocks[4 * kk..4 * kk + 4].copy_from_slice(&[h[0], h[2], h[1], h[3]]);
+            cols[k] |= MARK;
+            cols[kk] |= MARK;
         }
+    }
+    let used = start[n] as usize;
+    for k in 0..used {
+        if cols[k] & MARK == 0 {
+            blocks[4 * k..4 * k + 4].fill(0.0);
+        }
+        cols[k] &= !MARK;
     }
 }
