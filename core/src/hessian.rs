@@ -52,6 +52,8 @@ pub struct Hessian<'a> {
     capacity: usize,
     n: usize,
     used: usize,
+    /// Diagonal blocks of the last assembly that were not safely positive definite.
+    indefinite: usize,
 }
 
 /// Off-diagonal entries reserved for `cap` sites (as many as the workspace's neighbour pool).
@@ -91,6 +93,7 @@ impl<'a> Hessian<'a> {
             capacity,
             n: 0,
             used: 0,
+            indefinite: 0,
         }
     }
 
@@ -112,6 +115,12 @@ impl<'a> Hessian<'a> {
     /// Stored off-diagonal blocks.
     pub fn off_diagonal_blocks(&self) -> usize {
         self.used
+    }
+
+    /// Diagonal blocks that were not safely positive definite (where [`Hessian::precondition`]
+    /// uses the Lloyd scaling): none near a non-degenerate minimum, many far from one.
+    pub fn indefinite_blocks(&self) -> usize {
+        self.indefinite
     }
 
     fn split(&mut self) -> Parts<'_> {
@@ -189,6 +198,59 @@ impl<'a> Hessian<'a> {
             }
             out[2 * i] = ox;
             out[2 * i + 1] = oy;
+        }
+    }
+
+    /// Applies the symmetric block SSOR preconditioner with relaxation `omega` (in `(0, 2)`)
+    /// to `v`, in place: `M = (D + ωL) D⁻¹ (D + ωLᵀ) / (ω(2 − ω))` with `L` the blocks below
+    /// the diagonal in the rows' storage (spatial) order and `D` the positive definite
+    /// diagonal blocks of [`Hessian::precondition`], so `M` is symmetric positive definite.
+    /// Costs about one [`Hessian::apply`].
+    pub fn precondition_ssor(&self, v: &mut [f64], omega: f64) {
+        let h = self.view();
+        let n = self.n;
+        let solve = |k: usize, x: f64, y: f64| {
+            let q = &h.inv[3 * k..3 * k + 3];
+            (q[0] * x + q[1] * y, q[1] * x + q[2] * y)
+        };
+        // Forward: (D + ωL) y = v, in place (earlier rows already hold y).
+        for k in 0..n {
+            let i = h.site[k] as usize;
+            let (mut x, mut y) = (v[2 * i], v[2 * i + 1]);
+            for e in h.start[k] as usize..h.start[k + 1] as usize {
+                let j = h.cols[e] as usize;
+                if (h.row_of[j] as usize) < k {
+                    let b = &h.blocks[4 * e..4 * e + 4];
+                    x -= omega * (b[0] * v[2 * j] + b[1] * v[2 * j + 1]);
+                    y -= omega * (b[2] * v[2 * j] + b[3] * v[2 * j + 1]);
+                }
+            }
+            let (a, b) = solve(k, x, y);
+            v[2 * i] = a;
+            v[2 * i + 1] = b;
+        }
+        // y ← D y, then backward: (D + ωLᵀ) z = y (later rows already hold z).
+        for k in (0..n).rev() {
+            let i = h.site[k] as usize;
+            let q = &h.inv[3 * k..3 * k + 3];
+            let det = q[0] * q[2] - q[1] * q[1];
+            let (yx, yy) = (v[2 * i], v[2 * i + 1]);
+            let (mut x, mut y) = ((q[2] * yx - q[1] * yy) / det, (q[0] * yy - q[1] * yx) / det);
+            for e in h.start[k] as usize..h.start[k + 1] as usize {
+                let j = h.cols[e] as usize;
+                if (h.row_of[j] as usize) > k {
+                    let b = &h.blocks[4 * e..4 * e + 4];
+                    x -= omega * (b[0] * v[2 * j] + b[1] * v[2 * j + 1]);
+                    y -= omega * (b[2] * v[2 * j] + b[3] * v[2 * j + 1]);
+                }
+            }
+            let (a, b) = solve(k, x, y);
+            v[2 * i] = a;
+            v[2 * i + 1] = b;
+        }
+        let s = omega * (2.0 - omega);
+        for x in v[..2 * n].iter_mut() {
+            *x *= s;
         }
     }
 
@@ -404,6 +466,7 @@ pub fn evaluate_hessian<D: Density>(
     }
     hessian.n = 0;
     hessian.used = 0;
+    hessian.indefinite = 0;
     let period = domain.period();
     let mut used = 0usize;
     let mut rows = 0usize;
@@ -538,6 +601,7 @@ pub fn evaluate_hessian<D: Density>(
         cols,
     } = hessian.split();
     symmetrize(n, blocks, start, site, row_of, cols);
+    let mut indefinite = 0;
     for k in 0..n {
         let (a, b, c) = (diag[3 * k], diag[3 * k + 1], diag[3 * k + 2]);
         let det = a * c - b * b;
@@ -548,12 +612,14 @@ pub fn evaluate_hessian<D: Density>(
             q[1] = -b / det;
             q[2] = a / det;
         } else {
+            indefinite += 1;
             let scale = 0.5 / q[0].max(1e-9 * mean_mass).max(f64::MIN_POSITIVE);
             q[0] = scale;
             q[1] = 0.0;
             q[2] = scale;
         }
     }
+    hessian.indefinite = indefinite;
     Ok(e)
 }
 

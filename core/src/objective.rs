@@ -211,6 +211,13 @@ pub trait HessianObjective: Objective {
     }
 }
 
+/// Relaxation of the SSOR preconditioner of [`CvtHessianObjective`].
+pub const SSOR_OMEGA: f64 = 1.2;
+
+/// [`CvtHessianObjective`] preconditions by SSOR only at ε ≤ this (and with every diagonal
+/// block positive definite); block Jacobi elsewhere.
+pub const SSOR_EPS: f64 = 1e-4;
+
 /// The CVT energy with its exact sparse Hessian ([`crate::hessian`]).
 pub struct CvtHessianObjective<'w, 'd, D> {
     inner: CvtObjective<'w, 'd, D>,
@@ -296,9 +303,18 @@ impl<D: Density> HessianObjective for CvtHessianObjective<'_, '_, D> {
         self.hessian.apply(v, out);
     }
 
-    /// Block Jacobi: the inverse 2×2 diagonal blocks of the Hessian (the Lloyd scaling where a
-    /// block is not positive definite).
+    /// Near a minimum (ε ≤ [`SSOR_EPS`], every diagonal block positive definite) block SSOR
+    /// ([`Hessian::precondition_ssor`], ω = [`SSOR_OMEGA`]): measured on Lu's 2000 sites in
+    /// `oct`, polishing to ‖g‖/‖X‖ ≤ 1e-12 after L-BFGS to ε ≤ 1e-3 took 0.20 s instead of
+    /// 0.32 s with block Jacobi (CG dominates there). Elsewhere block Jacobi, the inverse 2×2
+    /// diagonal blocks (the Lloyd scaling where a block is not positive definite): SSOR built
+    /// on an indefinite H makes a poor trust-region norm (pure Newton from Lu's perturbed starts
+    /// needed 20× the iterations with it, and 1.8× at 16,000 sites with the block-PD rule alone).
     fn hessian_precondition(&self, v: &mut [f64]) {
-        self.hessian.precondition(v);
+        if self.hessian.indefinite_blocks() == 0 && self.inner.last.eps <= SSOR_EPS {
+            self.hessian.precondition_ssor(v, SSOR_OMEGA);
+        } else {
+            self.hessian.precondition(v);
+        }
     }
 }

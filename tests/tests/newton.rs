@@ -437,3 +437,38 @@ fn newton_buffer_errors() {
         Err(gersho_core::Error::TooManySites { .. })
     ));
 }
+
+/// The SSOR preconditioner is symmetric positive definite (CG needs both): `uᵀM⁻¹v = vᵀM⁻¹u`
+/// to rounding and `vᵀM⁻¹v > 0`, at a minimum (all diagonal blocks positive definite) and at a
+/// random configuration.
+#[test]
+fn ssor_is_symmetric_positive_definite() {
+    let domain = Domain::oct();
+    let mut x = random_sites(&domain, 300, 3);
+    run(domain, Uniform, &mut x, &lu_config(1e-10), true, &mut ()).unwrap();
+    for sites in [x, random_sites(&domain, 300, 4)] {
+        let n = sites.len() / 2;
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut f, &mut u);
+        let (mut hf, mut hu) = (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
+        let mut h = Hessian::new(&mut hf, &mut hu);
+        let mut g = vec![0.0; 2 * n];
+        let rule = QuadratureRule::default();
+        evaluate_hessian(&domain, &Uniform, &rule, &sites, &mut ws, &mut g, &mut h).unwrap();
+        let mut rng = Lcg::new(11);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+        for omega in [1.0, 1.2, 1.6] {
+            let a: Vec<f64> = (0..2 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let b: Vec<f64> = (0..2 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (mut ma, mut mb) = (a.clone(), b.clone());
+            h.precondition_ssor(&mut ma, omega);
+            h.precondition_ssor(&mut mb, omega);
+            let (ab, ba) = (dot(&a, &mb), dot(&b, &ma));
+            assert!((ab - ba).abs() <= 1e-10 * dot(&a, &ma).abs().max(dot(&b, &mb).abs()));
+            assert!(dot(&a, &ma) > 0.0 && dot(&b, &mb) > 0.0);
+        }
+    }
+}
