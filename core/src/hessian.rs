@@ -162,6 +162,9 @@ impl<'a> Hessian<'a> {
     }
 
     /// The diagonal block of site `i`, `[∂²F/∂x², ∂²F/∂x∂y, ∂²F/∂y²]`.
+    ///
+    /// # Panics
+    /// If `i ≥ len()` (as [`Workspace::neighbours`]).
     pub fn diagonal(&self, i: usize) -> [f64; 3] {
         let v = self.view();
         let k = v.row_of[i] as usize;
@@ -170,6 +173,9 @@ impl<'a> Hessian<'a> {
 
     /// The off-diagonal row of site `i`: the neighbours `j` and the blocks `∂²F/∂x_i∂x_j`
     /// (row-major, four numbers each).
+    ///
+    /// # Panics
+    /// If `i ≥ len()`.
     pub fn row(&self, i: usize) -> (&[u32], &[f64]) {
         let v = self.view();
         let k = v.row_of[i] as usize;
@@ -180,8 +186,12 @@ impl<'a> Hessian<'a> {
     /// `out = H v` (`2n` values each), summed in a fixed order.
     ///
     /// Rows are stored in the order the cells were computed (the grid's spatial order), and
-    /// are applied in that order: each row's columns are then its spatial neighbours.
+    /// are applied in that order: each row's columns are then its spatial neighbours. Does
+    /// nothing if `v` or `out` is shorter than `2·len()`.
     pub fn apply(&self, v: &[f64], out: &mut [f64]) {
+        if v.len() < 2 * self.n || out.len() < 2 * self.n {
+            return;
+        }
         let h = self.view();
         for k in 0..self.n {
             let i = h.site[k] as usize;
@@ -205,8 +215,12 @@ impl<'a> Hessian<'a> {
     /// to `v`, in place: `M = (D + ωL) D⁻¹ (D + ωLᵀ) / (ω(2 − ω))` with `L` the blocks below
     /// the diagonal in the rows' storage (spatial) order and `D` the positive definite
     /// diagonal blocks of [`Hessian::precondition`], so `M` is symmetric positive definite.
-    /// Costs about one [`Hessian::apply`].
+    /// Costs about one [`Hessian::apply`]. Does nothing if `v` is shorter than `2·len()` or
+    /// `omega` is outside `(0, 2)`.
     pub fn precondition_ssor(&self, v: &mut [f64], omega: f64) {
+        if v.len() < 2 * self.n || !(omega > 0.0 && omega < 2.0) {
+            return;
+        }
         let h = self.view();
         let n = self.n;
         let solve = |k: usize, x: f64, y: f64| {
@@ -258,8 +272,12 @@ impl<'a> Hessian<'a> {
     ///
     /// Where a diagonal block is not safely positive definite (a cell whose edges outweigh its
     /// mass term, far from a CVT) the Lloyd scaling `1/(2 m_i)` stands in, so the
-    /// preconditioner is always symmetric positive definite.
+    /// preconditioner is always symmetric positive definite. Does nothing if `v` is shorter
+    /// than `2·len()`.
     pub fn precondition(&self, v: &mut [f64]) {
+        if v.len() < 2 * self.n {
+            return;
+        }
         let h = self.view();
         for k in 0..self.n {
             let i = h.site[k] as usize;
