@@ -69,7 +69,10 @@ pub use geometry::{Aabb, Moments};
 pub use hessian::{evaluate_hessian, Hessian};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};
-pub use mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport, Perturbable};
+pub use mcm::{
+    mcm, multistart, Acceptance, Cooling, HybridSearch, LocalSearch, McmConfig, McmMemory,
+    McmReport, Perturbable,
+};
 pub use newton::{minimize_hybrid, minimize_newton, Globalization, NewtonConfig, NewtonMemory};
 pub use objective::{CvtHessianObjective, CvtObjective, HessianObjective, Objective};
 pub use observer::{Event, Observer};

@@ -26,6 +26,8 @@ use rand_core::Rng;
 use crate::density::Density;
 use crate::error::Error;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
+use crate::newton::{minimize_hybrid, NewtonConfig, NewtonMemory};
+use crate::objective::HessianObjective;
 use crate::objective::{CvtObjective, Objective};
 use crate::observer::{Event, Observer};
 use crate::sampling::unit_f64;
@@ -159,6 +161,16 @@ pub trait Perturbable: Objective {
     fn admits(&self, p: &[f64]) -> bool;
 }
 
+impl<D: Density> Perturbable for crate::objective::CvtHessianObjective<'_, '_, D> {
+    fn perturbation_scales(&self, w: &mut [f64]) {
+        self.first_order().perturbation_scales(w)
+    }
+
+    fn admits(&self, p: &[f64]) -> bool {
+        self.first_order().admits(p)
+    }
+}
+
 impl<D: Density> Perturbable for CvtObjective<'_, '_, D> {
     /// Lu §4.4: the mean length of the segments from the site to its cell's vertices.
     fn perturbation_scales(&self, w: &mut [f64]) {
@@ -170,6 +182,76 @@ impl<D: Density> Perturbable for CvtObjective<'_, '_, D> {
     /// Any point on a periodic domain (sites are wrapped), else a point of Ω.
     fn admits(&self, p: &[f64]) -> bool {
         self.domain().period().is_some() || self.domain().contains(DVec2::new(p[0], p[1]))
+    }
+}
+
+/// The local search of a global method: minimises to the tolerances and limits of one stage
+/// (`intermediate` or `polish` of [`McmConfig`]). Implemented by [`LbfgsMemory`] (Lu's
+/// L-BFGS) and by [`HybridSearch`] (L-BFGS, then Newton near the minimum). After it returns,
+/// the objective's last evaluation must be at the returned point (MCM reads `w_i` from it).
+pub trait LocalSearch<O: Objective> {
+    /// Minimises `objective` from `x` (overwritten with the result).
+    ///
+    /// # Errors
+    /// Those of the minimiser.
+    fn minimize_stage<B: Observer>(
+        &mut self,
+        objective: &mut O,
+        x: &mut [f64],
+        stage: &LbfgsConfig,
+        observer: &mut B,
+    ) -> Result<Report, Error>;
+}
+
+impl<O: Objective> LocalSearch<O> for LbfgsMemory<'_> {
+    fn minimize_stage<B: Observer>(
+        &mut self,
+        objective: &mut O,
+        x: &mut [f64],
+        stage: &LbfgsConfig,
+        observer: &mut B,
+    ) -> Result<Report, Error> {
+        minimize(objective, x, stage, self, observer)
+    }
+}
+
+/// L-BFGS until ε ≤ `switch_eps`, then truncated Newton with the exact Hessian
+/// ([`minimize_hybrid`]): the same minima as L-BFGS in a fraction of the evaluations at Lu's
+/// tolerances (‖∇F‖/‖X‖ ≤ 1e-7, 1e-12).
+pub struct HybridSearch<'a, 'b> {
+    /// L-BFGS storage.
+    pub lbfgs: LbfgsMemory<'a>,
+    /// Newton storage.
+    pub newton: NewtonMemory<'b>,
+    /// Newton settings; tolerances and limits come from each stage.
+    pub newton_config: NewtonConfig,
+    /// ε at which L-BFGS hands over to Newton.
+    pub switch_eps: f64,
+}
+
+impl<O: HessianObjective> LocalSearch<O> for HybridSearch<'_, '_> {
+    fn minimize_stage<B: Observer>(
+        &mut self,
+        objective: &mut O,
+        x: &mut [f64],
+        stage: &LbfgsConfig,
+        observer: &mut B,
+    ) -> Result<Report, Error> {
+        let mut newton = self.newton_config;
+        newton.tol_eps = stage.tol_eps;
+        newton.tol_grad_rel = stage.tol_grad_rel;
+        newton.max_iterations = stage.max_iterations;
+        newton.max_evaluations = stage.max_evaluations;
+        minimize_hybrid(
+            objective,
+            x,
+            stage,
+            &newton,
+            self.switch_eps,
+            &mut self.lbfgs,
+            &mut self.newton,
+            observer,
+        )
     }
 }
 
@@ -250,15 +332,15 @@ impl Tally {
 }
 
 /// One local minimisation of a proposal; `None` if two sites met (a rejected proposal).
-fn local<O: Objective, B: Observer>(
+fn local<O: Objective, L: LocalSearch<O>, B: Observer>(
     objective: &mut O,
     x: &mut [f64],
     config: &LbfgsConfig,
-    lbfgs: &mut LbfgsMemory<'_>,
+    search: &mut L,
     observer: &mut B,
     tally: &mut Tally,
 ) -> Result<Option<Report>, Error> {
-    match minimize(objective, x, config, lbfgs, observer) {
+    match search.minimize_stage(objective, x, config, observer) {
         Ok(r) => {
             tally.add(&r);
             Ok(Some(r))
@@ -313,12 +395,12 @@ fn perturb<O: Perturbable, R: Rng + ?Sized>(
 /// # Errors
 /// Invalid settings ([`Error::InvalidParameter`]), buffers too small, or an evaluation error
 /// of the start (a proposal that cannot be evaluated is only rejected).
-pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
+pub fn mcm<O: Perturbable, L: LocalSearch<O>, R: Rng + ?Sized, B: Observer>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
     rng: &mut R,
-    lbfgs: &mut LbfgsMemory<'_>,
+    search: &mut L,
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error> {
@@ -333,7 +415,7 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
             perturb(o, current, scales, h, rng, x)
         },
         |o: &O, scales: &mut [f64]| o.perturbation_scales(scales),
-        lbfgs,
+        search,
         memory,
         observer,
     )
@@ -348,13 +430,13 @@ pub fn mcm<O: Perturbable, R: Rng + ?Sized, B: Observer>(
 /// # Errors
 /// As [`mcm`]; a start that cannot be evaluated is skipped.
 #[allow(clippy::too_many_arguments)]
-pub fn multistart<O: Objective, R: Rng + ?Sized, S, B: Observer>(
+pub fn multistart<O: Objective, L: LocalSearch<O>, R: Rng + ?Sized, S, B: Observer>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
     rng: &mut R,
     mut sample: S,
-    lbfgs: &mut LbfgsMemory<'_>,
+    search: &mut L,
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error>
@@ -369,7 +451,7 @@ where
         rng,
         |_: &O, _: &[f64], _: &[f64], rng: &mut R, x: &mut [f64]| sample(rng, x),
         |_: &O, _: &mut [f64]| {},
-        lbfgs,
+        search,
         memory,
         observer,
     )
@@ -379,7 +461,7 @@ where
 /// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
 /// minimiser (the objective's last evaluation is at it).
 #[allow(clippy::too_many_arguments)]
-fn drive<O, R, P, S, B>(
+fn drive<O, L, R, P, S, B>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
@@ -387,12 +469,13 @@ fn drive<O, R, P, S, B>(
     rng: &mut R,
     mut propose: P,
     rescale: S,
-    lbfgs: &mut LbfgsMemory<'_>,
+    search: &mut L,
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error>
 where
     O: Objective,
+    L: LocalSearch<O>,
     R: Rng + ?Sized,
     P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
     S: Fn(&O, &mut [f64]),
@@ -406,7 +489,7 @@ where
         evaluations: 0,
         failed: 0,
     };
-    let start = minimize(objective, x, &config.intermediate, lbfgs, observer)?;
+    let start = search.minimize_stage(objective, x, &config.intermediate, observer)?;
     tally.add(&start);
     let mut interrupted = start.termination == Termination::Interrupted;
     current.copy_from_slice(x);
@@ -430,7 +513,7 @@ where
                     objective,
                     x,
                     &config.intermediate,
-                    lbfgs,
+                    search,
                     observer,
                     &mut tally,
                 )?;
@@ -468,7 +551,7 @@ where
             objective,
             x,
             &config.intermediate,
-            lbfgs,
+            search,
             observer,
             &mut tally,
         )?;
@@ -516,7 +599,7 @@ where
         objective,
         x,
         config,
-        lbfgs,
+        search,
         &mut tally,
         McmReport {
             updates,
@@ -551,15 +634,15 @@ fn check_sizes<O: Objective>(
 
 /// Polishes the best minimiser (in `x`) and completes the report. The polish is not watched
 /// (it is short, and must run even after an interruption).
-fn finish<O: Objective>(
+fn finish<O: Objective, L: LocalSearch<O>>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
-    lbfgs: &mut LbfgsMemory<'_>,
+    search: &mut L,
     tally: &mut Tally,
     mut report: McmReport,
 ) -> Result<McmReport, Error> {
-    let polish = minimize(objective, x, &config.polish, lbfgs, &mut |_: &Event| {
+    let polish = search.minimize_stage(objective, x, &config.polish, &mut |_: &Event| {
         ControlFlow::Continue(())
     })?;
     tally.add(&polish);

@@ -8,10 +8,14 @@
 
 use std::time::Instant;
 
-use gersho_core::mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport};
+use gersho_core::mcm::{
+    mcm, multistart, Acceptance, Cooling, HybridSearch, LocalSearch, McmConfig, McmMemory,
+    McmReport, Perturbable,
+};
 use gersho_core::{
-    CvtObjective, Density, Domain, Error, Evaluation, Event, LbfgsConfig, LbfgsMemory, Observer,
-    QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+    CvtHessianObjective, CvtObjective, Density, Domain, Error, Evaluation, Event, Hessian,
+    LbfgsConfig, LbfgsMemory, NewtonConfig, NewtonMemory, Observer, QuadratureRule, Rho1, Rho2,
+    Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -82,11 +86,46 @@ pub fn parse_cooling(s: &str) -> Result<Cooling, String> {
     Err(bad())
 }
 
+/// The local search inside a global method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Search {
+    /// Lu's: L-BFGS for every minimisation.
+    Lbfgs,
+    /// L-BFGS to ε ≤ [`crate::local::HYBRID_SWITCH_EPS`], then Newton with the exact Hessian.
+    Hybrid,
+}
+
+impl Search {
+    /// The name used on the command line and in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Lbfgs => "lbfgs",
+            Self::Hybrid => "hybrid",
+        }
+    }
+
+    /// Parses a command-line name.
+    ///
+    /// # Errors
+    /// A message naming the accepted values.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "lbfgs" => Ok(Self::Lbfgs),
+            "hybrid" => Ok(Self::Hybrid),
+            other => Err(format!(
+                "unknown local search '{other}' (expected lbfgs or hybrid)"
+            )),
+        }
+    }
+}
+
 /// Settings of a global run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GlobalSettings {
     /// The method.
     pub method: GlobalMethod,
+    /// The local search of every update.
+    pub search: Search,
     /// The core's settings (K, h, cooling, tolerances…); `acceptance` is set from `method`.
     pub config: McmConfig,
     /// Seed of the method's stream (see the module documentation).
@@ -100,6 +139,7 @@ impl GlobalSettings {
         config.h = lu_h(density);
         GlobalSettings {
             method,
+            search: Search::Lbfgs,
             config,
             seed,
         }
@@ -183,7 +223,7 @@ fn run<D: Density, B: Observer>(
     let mut u = vec![0; Workspace::u32_len(n)];
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
     let ws = Workspace::new(&mut f, &mut u);
-    let mut objective = CvtObjective::new(
+    let objective = CvtObjective::new(
         *domain,
         density,
         QuadratureRule::default(),
@@ -198,7 +238,7 @@ fn run<D: Density, B: Observer>(
     };
     let m = config.intermediate.memory.max(config.polish.memory);
     let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, m)];
-    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, m)?;
+    let lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, m)?;
     let mut mcm_buf = vec![0.0; McmMemory::f64_len(2 * n)];
     let mut memory = McmMemory::new(&mut mcm_buf, 2 * n)?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(settings.seed);
@@ -226,34 +266,54 @@ fn run<D: Density, B: Observer>(
         observer.observe(event)
     };
     let start = Instant::now();
-    let report = match settings.method {
-        GlobalMethod::Mcm | GlobalMethod::Descent => mcm(
-            &mut objective,
-            sites,
-            &config,
-            &mut rng,
-            &mut lbfgs,
-            &mut memory,
-            &mut watch,
-        )?,
-        GlobalMethod::Multistart => {
-            let domain = *domain;
-            multistart(
+    let report = match settings.search {
+        Search::Lbfgs => {
+            let mut objective = objective;
+            let mut search = lbfgs;
+            let r = drive(
+                settings.method,
+                kind,
+                domain,
                 &mut objective,
                 sites,
                 &config,
                 &mut rng,
-                |rng: &mut Xoshiro256PlusPlus, x: &mut [f64]| {
-                    crate::problem::sample_by_density(&domain, kind, rng, x)
-                },
-                &mut lbfgs,
+                &mut search,
                 &mut memory,
                 &mut watch,
-            )?
+            )?;
+            objective.canonical(sites);
+            r
+        }
+        Search::Hybrid => {
+            let mut hf = vec![0.0; Hessian::f64_len(n)];
+            let mut hu = vec![0; Hessian::u32_len(n)];
+            let mut objective =
+                CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
+            let mut nbuf = vec![0.0; NewtonMemory::f64_len(2 * n)];
+            let mut search = HybridSearch {
+                lbfgs,
+                newton: NewtonMemory::new(&mut nbuf, 2 * n)?,
+                newton_config: NewtonConfig::new(),
+                switch_eps: crate::local::HYBRID_SWITCH_EPS,
+            };
+            let r = drive(
+                settings.method,
+                kind,
+                domain,
+                &mut objective,
+                sites,
+                &config,
+                &mut rng,
+                &mut search,
+                &mut memory,
+                &mut watch,
+            )?;
+            objective.canonical(sites);
+            r
         }
     };
     let wall_s = start.elapsed().as_secs_f64();
-    objective.canonical(sites);
     let (evaluation, quality) =
         crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
     Ok(GlobalOutcome {
@@ -263,6 +323,39 @@ fn run<D: Density, B: Observer>(
         trace,
         wall_s,
     })
+}
+
+/// Runs `method` with the local search `search`.
+#[allow(clippy::too_many_arguments)]
+fn drive<O: Perturbable, L: LocalSearch<O>, B: Observer>(
+    method: GlobalMethod,
+    kind: DensityKind,
+    domain: &Domain<'_>,
+    objective: &mut O,
+    sites: &mut [f64],
+    config: &McmConfig,
+    rng: &mut Xoshiro256PlusPlus,
+    search: &mut L,
+    memory: &mut McmMemory<'_>,
+    observer: &mut B,
+) -> Result<McmReport, Error> {
+    match method {
+        GlobalMethod::Mcm | GlobalMethod::Descent => {
+            mcm(objective, sites, config, rng, search, memory, observer)
+        }
+        GlobalMethod::Multistart => multistart(
+            objective,
+            sites,
+            config,
+            rng,
+            |rng: &mut Xoshiro256PlusPlus, x: &mut [f64]| {
+                crate::problem::sample_by_density(domain, kind, rng, x)
+            },
+            search,
+            memory,
+            observer,
+        ),
+    }
 }
 
 /// Intermediate and polish tolerances: `updates` for every update (Lu "Fast": ‖∇F‖/‖X‖ ≤

@@ -70,6 +70,10 @@ enum Command {
         /// large n (default 0: off).
         #[arg(long)]
         update_tol: Option<f64>,
+        /// Global methods: local search of every update, lbfgs (Lu's) or hybrid (L-BFGS, then
+        /// Newton with the exact Hessian near the minimum).
+        #[arg(long, default_value = "lbfgs")]
+        search: String,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
@@ -216,6 +220,9 @@ struct GlobalCommon {
     /// Worker threads for independent runs (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Local search of every update: lbfgs (Lu's) or hybrid (L-BFGS, then Newton).
+    #[arg(long, default_value = "lbfgs")]
+    search: String,
 }
 
 #[derive(Subcommand)]
@@ -286,6 +293,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             full,
             update_tol_grad,
             update_tol,
+            search,
             start,
             init,
             out,
@@ -297,6 +305,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 full,
                 update_tol_grad,
                 update_tol,
+                search,
             };
             run_method(
                 &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
@@ -476,6 +485,7 @@ struct GlobalArgs {
     full: bool,
     update_tol_grad: Option<f64>,
     update_tol: Option<f64>,
+    search: String,
 }
 
 /// The method `gersho run` was asked for.
@@ -524,6 +534,7 @@ fn run_method(
         other => match gersho::GlobalMethod::parse(other) {
             Some(g) => {
                 let mut settings = gersho::GlobalSettings::lu(g, density, seed);
+                settings.search = gersho::global::Search::parse(&global.search)?;
                 let c = &mut settings.config;
                 c.updates = global.k;
                 if let Some(h) = global.h {
@@ -651,6 +662,7 @@ fn run_method(
                 "h": c.h,
                 "cooling": global.cooling,
                 "variant": if global.full { "full" } else { "fast" },
+                "search": settings.search.name(),
                 "update_tol": c.intermediate.tol_eps,
                 "update_tol_grad": c.intermediate.tol_grad_rel,
                 "updates": rep.updates,
@@ -872,6 +884,7 @@ fn lu_table3(
     for &r in &chosen {
         let row = &LU_TABLE3[r - 1];
         let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density, 0);
+        settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = row.h;
         if full {
             settings.config.intermediate = settings.config.polish;
@@ -961,6 +974,7 @@ fn lu_table2(
         for &k in &ks {
             let mut settings =
                 gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density, 0);
+            settings.search = gersho::global::Search::parse(&common.search)?;
             settings.config.h = case.h;
             settings.config.updates = k;
             let runs = global_runs(
@@ -1062,6 +1076,7 @@ fn lu_fig11(
     .enumerate()
     {
         let mut settings = gersho::GlobalSettings::lu(method, case.density, 0);
+        settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = case.h;
         settings.config.updates = k;
         let runs = global_runs(
@@ -1111,6 +1126,7 @@ fn hexpat(
     let optimum = n as f64 * 5.0 * 3f64.sqrt() / 8.0;
     let mut settings =
         gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, DensityKind::Uniform, 0);
+    settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
     let runs = global_runs(
         &name,
@@ -1177,6 +1193,7 @@ fn lu_fig1(
         .map_err(|e| e.to_string())
     })?;
     let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
+    settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
     let runs = global_runs(
         domain,

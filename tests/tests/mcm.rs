@@ -383,3 +383,67 @@ fn densities_run_through_the_same_driver() {
     assert!(r.polish.energy <= r.start_energy * (1.0 + 1e-12));
     assert!(r.polish.grad_rel <= 1e-12);
 }
+
+#[test]
+fn the_hybrid_local_search_runs_the_same_driver_and_repeats_its_bits() {
+    use gersho_core::mcm::HybridSearch;
+    use gersho_core::{CvtHessianObjective, Hessian, NewtonConfig, NewtonMemory};
+    let domain = Domain::oct();
+    let n = 60;
+    let start = random_sites(&domain, n, 21);
+    let run = || {
+        let mut f = vec![0.0; Workspace::f64_len(n)];
+        let mut u = vec![0; Workspace::u32_len(n)];
+        let mut scratch = vec![0.0; 2 * n];
+        let mut hf = vec![0.0; Hessian::f64_len(n)];
+        let mut hu = vec![0; Hessian::u32_len(n)];
+        let ws = Workspace::new(&mut f, &mut u);
+        let first = CvtObjective::new(
+            domain,
+            Uniform,
+            QuadratureRule::default(),
+            ws,
+            &mut scratch,
+            n,
+        )
+        .unwrap();
+        let mut objective =
+            CvtHessianObjective::new(first, Hessian::new(&mut hf, &mut hu)).unwrap();
+        let mut lb = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+        let mut nb = vec![0.0; NewtonMemory::f64_len(2 * n)];
+        let mut search = HybridSearch {
+            lbfgs: LbfgsMemory::new(&mut lb, 2 * n, 7).unwrap(),
+            newton: NewtonMemory::new(&mut nb, 2 * n).unwrap(),
+            newton_config: NewtonConfig::new(),
+            switch_eps: 1e-3,
+        };
+        let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+        let mut memory = McmMemory::new(&mut buf, 2 * n).unwrap();
+        let mut x = start.clone();
+        let r = mcm(
+            &mut objective,
+            &mut x,
+            &small_config(8),
+            &mut Xoshiro256PlusPlus::seed_from_u64(4),
+            &mut search,
+            &mut memory,
+            &mut (),
+        )
+        .unwrap();
+        objective.canonical(&mut x);
+        (r, x)
+    };
+    let (a, xa) = run();
+    let (b, xb) = run();
+    assert_eq!(a, b);
+    assert!(xa.iter().zip(&xb).all(|(p, q)| p.to_bits() == q.to_bits()));
+    assert!(a.best_energy <= a.start_energy);
+    assert!(a.polish.grad_rel <= 1e-12, "{:?}", a.polish);
+    // The report describes the returned sites.
+    let e = energy_of(&domain, &xa);
+    assert!(
+        (e - a.polish.energy).abs() <= 1e-12 * e,
+        "{e} vs {}",
+        a.polish.energy
+    );
+}
