@@ -402,7 +402,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             if c.u2 >= 4.0 * clipper.r2 {
                 break;
             }
-            clipper.clip(c)?;
+            clipper.clip_reaching(c)?;
         }
 
         let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
@@ -517,11 +517,27 @@ impl Clipper<'_> {
     }
 
     /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
-    #[inline]
+    ///
+    /// The reach test is inlined at every call site; the clip itself is one out-of-line
+    /// copy for the rings, which mostly fail the test.
+    #[inline(always)]
     fn clip(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 >= 4.0 * self.r2 {
             return Ok(());
         }
+        self.clip_reaching_outlined(c)
+    }
+
+    #[inline(never)]
+    fn clip_reaching_outlined(&mut self, c: Candidate) -> Result<(), Error> {
+        self.clip_reaching(c)
+    }
+
+    /// [`Clipper::clip`] for a candidate that passed the reach test, inlined into the
+    /// nearest-first loop, where most clips happen: a call there cost a register save and
+    /// restore and a result through memory on each of the dozen clips of a cell.
+    #[inline(always)]
+    fn clip_reaching(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 == 0.0 {
             return Err(duplicate(self.site, c.label as usize));
         }
@@ -541,7 +557,9 @@ impl Clipper<'_> {
 }
 
 /// Most near candidates sorted before clipping (more are clipped unsorted, still exactly).
+/// (A power of two: ranks are masked with `NEAR_CAPACITY − 1` instead of bounds-checked.)
 const NEAR_CAPACITY: usize = 64;
+const _: () = assert!(NEAR_CAPACITY.is_power_of_two());
 
 /// The candidates of the 3×3 block, sorted by distance.
 ///
@@ -551,8 +569,8 @@ struct Near {
     u: [DVec2; NEAR_CAPACITY],
     u2: [f64; NEAR_CAPACITY],
     labels: [u32; NEAR_CAPACITY],
-    /// Sort keys as floats (see `push`); entries past `len` up to a multiple of 4 are +∞.
-    keys: [f64; NEAR_CAPACITY],
+    /// Sort keys (see [`sort_key`]); entries past `len` up to a multiple of 8 are `i32::MAX`.
+    keys: [i32; NEAR_CAPACITY],
     /// `order[r]` is the index of the candidate of rank `r`.
     order: [u8; NEAR_CAPACITY],
     len: usize,
@@ -564,7 +582,7 @@ impl Near {
             u: [DVec2::ZERO; NEAR_CAPACITY],
             u2: [0.0; NEAR_CAPACITY],
             labels: [0; NEAR_CAPACITY],
-            keys: [0.0; NEAR_CAPACITY],
+            keys: [0; NEAR_CAPACITY],
             order: [0; NEAR_CAPACITY],
             len: 0,
         }
@@ -576,11 +594,8 @@ impl Near {
         if self.len == NEAR_CAPACITY {
             return Err(c);
         }
-        // The squared distance with the index in the low 6 mantissa bits: still a finite
-        // non-negative float ordered like the distance, and all keys distinct, so near-ties
-        // fall back to gathering order, deterministically.
         let k = self.len;
-        self.keys[k] = f64::from_bits((c.u2.to_bits() & !63) | k as u64);
+        self.keys[k] = sort_key(c.u2, k);
         self.u[k] = c.u;
         self.u2[k] = c.u2;
         self.labels[k] = c.label;
@@ -608,7 +623,7 @@ impl Near {
                 } else {
                     u.length_squared()
                 };
-                self.keys[k] = f64::from_bits((u2.to_bits() & !63) | k as u64);
+                self.keys[k] = sort_key(u2, k);
                 self.u[k] = u;
                 self.u2[k] = u2;
                 self.labels[k] = grid.site_of_slot(j) as u32;
@@ -620,18 +635,23 @@ impl Near {
 
     /// Sorts by rank counting: the rank of a key is the number of smaller keys (all keys are
     /// distinct). Its n² comparisons are branch-free and vectorise, where an insertion sort of
-    /// two dozen random keys mispredicts about once per key.
+    /// two dozen random keys mispredicts about once per key. The ranks are counted for eight
+    /// keys at once (one key against a row of them), so no horizontal sum is needed.
     fn sort(&mut self) {
         let n = self.len;
-        // Pad to a multiple of 4 with keys larger than any real one, so the inner loop has no
-        // remainder.
-        let padded = (n + 3) & !3;
-        self.keys[n..padded].fill(f64::INFINITY);
+        // Pad to a multiple of 8 with keys larger than any real one: the inner loop is whole
+        // vectors, and the padding ranks are never read.
+        let padded = (n + 7) & !7;
+        self.keys[n..padded].fill(i32::MAX);
         let keys = &self.keys[..padded];
-        for i in 0..n {
-            let key = keys[i];
-            let rank = keys.iter().fold(0u32, |r, &k| r + (k < key) as u32);
-            self.order[rank as usize] = i as u8;
+        let mut rank = [0i32; NEAR_CAPACITY];
+        for &kj in &keys[..n] {
+            for (r, &ki) in rank[..padded].iter_mut().zip(keys) {
+                *r += (kj < ki) as i32;
+            }
+        }
+        for (i, &r) in rank[..n].iter().enumerate() {
+            self.order[r as usize & (NEAR_CAPACITY - 1)] = i as u8;
         }
     }
 
@@ -644,6 +664,16 @@ impl Near {
     }
 }
 
+/// The sort key of candidate `k` at squared distance `u2`: the distance rounded to `f32`
+/// with the index in the low 6 mantissa bits, whose bits as an `i32` are ordered like the
+/// distance (it is non-negative). All keys are distinct, so near-ties fall back to gathering
+/// order, deterministically; the order only has to be nearest-first to within a fraction of a
+/// percent, since it decides the cost of the clipping, not the cell.
+#[inline(always)]
+fn sort_key(u2: f64, k: usize) -> i32 {
+    ((u2 as f32).to_bits() & !63) as i32 | k as i32
+}
+
 /// A site that may cut the cell: its offset from the cell's site, squared distance and index.
 #[derive(Clone, Copy)]
 struct Candidate {
@@ -652,6 +682,7 @@ struct Candidate {
     label: u32,
 }
 
+#[cold]
 fn duplicate(a: usize, b: usize) -> Error {
     Error::DuplicateSites {
         a: a.min(b),

@@ -164,15 +164,34 @@ impl Polygon {
         // Bit k of `outside` / `inside`: vertex k is strictly outside / strictly inside.
         let (mut outside, mut inside) = (0u64, 0u64);
         if n <= 8 {
-            // Cells have about six vertices: a fixed trip count has no loop exit to
-            // mispredict. Slots past `n` hold stale but finite vertices and are masked off.
-            for k in 0..8 {
-                let d = normal.dot(self.vertices[k]) - offset;
-                out.distance[k] = d;
-                let live = k < n;
-                outside |= ((live & (d > tolerance)) as u64) << k;
-                inside |= ((live & (d < -tolerance)) as u64) << k;
+            // Cells have about six vertices: eight fixed lanes have no loop exit to mispredict,
+            // and written as whole-array steps and pairwise trees they compile to packed
+            // compares, maxima and sums (per-lane bit shifts compiled to a compare and set per
+            // lane and mask). Lanes past `n` hold stale but finite vertices; `DEAD[n]` sends
+            // their distances to −∞, so they are never outside (their inside bits are masked).
+            let dead = &DEAD[n];
+            let d: [f64; 8] =
+                core::array::from_fn(|k| normal.dot(self.vertices[k]) - offset - dead[k]);
+            out.distance[..8].copy_from_slice(&d);
+            // About half the clips that get here change nothing: the max alone decides those.
+            if max8(d) <= tolerance {
+                return Ok(ClipOutcome::Unchanged);
             }
+            // Both masks at once, as a sum of powers of two (exact): bit k outside, bit 8 + k
+            // inside.
+            let bits: [f64; 8] = core::array::from_fn(|k| {
+                let o = if d[k] > tolerance { BIT[k] } else { 0.0 };
+                let i = if d[k] < -tolerance {
+                    BIT[k] * 256.0
+                } else {
+                    0.0
+                };
+                o + i
+            });
+            // Adding 2⁵² puts the integer sum (< 2¹⁶) in the low mantissa bits.
+            let bits = (sum8(bits) + 4_503_599_627_370_496.0).to_bits() as u32;
+            outside = u64::from(bits & 0xff);
+            inside = u64::from((bits >> 8) & ((1u32 << n) - 1));
         } else {
             for k in 0..n {
                 let d = normal.dot(self.vertices[k]) - offset;
@@ -243,9 +262,16 @@ impl Polygon {
             out.labels[p_slot] = label;
         }
         out.len = m;
-        out.max_norm2 = out.vertices[..m]
-            .iter()
-            .fold(0.0f64, |r, v| r.max(v.length_squared()));
+        out.max_norm2 = if m <= 8 {
+            let dead = &DEAD[m];
+            max8(core::array::from_fn(|k| {
+                out.vertices[k].length_squared() - dead[k]
+            }))
+        } else {
+            out.vertices[..m]
+                .iter()
+                .fold(0.0f64, |r, v| r.max(v.length_squared()))
+        };
         if m < 3 {
             out.clear();
             return Ok(ClipOutcome::Empty);
@@ -260,12 +286,11 @@ impl Polygon {
     /// copy has no length-dependent branch to mispredict (as `memcpy` of a few bytes does).
     #[inline(always)]
     fn copy_run(&self, out: &mut Polygon, at: usize, from: usize, to: usize, short: bool) -> usize {
-        const MASK: usize = POLYGON_CAPACITY - 1;
         if short {
-            for j in 0..8 {
-                out.vertices[(at + j) & MASK] = self.vertices[(from + j) & MASK];
-                out.labels[(at + j) & MASK] = self.labels[(from + j) & MASK];
-            }
+            // `at ≤ 9` and `from ≤ 8`, so both eight-slot windows lie inside the buffers: one
+            // bounds check each, then straight-line moves.
+            out.vertices[at..at + 8].copy_from_slice(&self.vertices[from..from + 8]);
+            out.labels[at..at + 8].copy_from_slice(&self.labels[from..from + 8]);
         } else {
             out.vertices[at..at + to - from].copy_from_slice(&self.vertices[from..to]);
             out.labels[at..at + to - from].copy_from_slice(&self.labels[from..to]);
@@ -348,6 +373,53 @@ impl Polygon {
         }
         ClipOutcome::Cut
     }
+}
+
+/// `DEAD[n][k]` is 0 for the live lanes `k < n` of an eight-lane step and +∞ for the others.
+const DEAD: [[f64; 8]; 9] = {
+    let mut t = [[f64::INFINITY; 8]; 9];
+    let mut n = 0;
+    while n < 9 {
+        let mut k = 0;
+        while k < n {
+            t[n][k] = 0.0;
+            k += 1;
+        }
+        n += 1;
+    }
+    t
+};
+
+/// `BIT[k] = 2^k`.
+const BIT: [f64; 8] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0];
+
+/// The largest of eight values (none NaN), as a pairwise tree that compiles to packed maxima.
+#[inline(always)]
+fn max8(a: [f64; 8]) -> f64 {
+    #[inline(always)]
+    fn mx(a: f64, b: f64) -> f64 {
+        if a > b {
+            a
+        } else {
+            b
+        }
+    }
+    let b = [
+        mx(a[0], a[4]),
+        mx(a[1], a[5]),
+        mx(a[2], a[6]),
+        mx(a[3], a[7]),
+    ];
+    let c = [mx(b[0], b[2]), mx(b[1], b[3])];
+    mx(c[0], c[1])
+}
+
+/// The sum of eight values as a pairwise tree (exact for the small integers it is used on).
+#[inline(always)]
+fn sum8(a: [f64; 8]) -> f64 {
+    let b = [a[0] + a[4], a[1] + a[5], a[2] + a[6], a[3] + a[7]];
+    let c = [b[0] + b[2], b[1] + b[3]];
+    c[0] + c[1]
 }
 
 /// The point where the edge `a → b` crosses the line, from the signed distances `da < 0 < db`.
