@@ -400,7 +400,14 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         near.sort();
         for c in near.sorted() {
             if c.u2 >= 4.0 * clipper.r2 {
-                break;
+                // The order is by the f32 key (see `sort_key`), so a later candidate's squared
+                // distance is at least this one's times 1 − 2⁻¹⁶: beyond 1 + 2⁻¹⁵ times the
+                // reach, none of them reaches. (Keys below f32's normal range carry no such
+                // relative bound.)
+                if c.u2 >= 4.0 * clipper.r2 * (1.0 + 1.0 / 32768.0) && c.u2 >= 1e-37 {
+                    break;
+                }
+                continue;
             }
             clipper.clip_reaching(c)?;
         }
@@ -643,15 +650,13 @@ impl Near {
         // vectors, and the padding ranks are never read.
         let padded = (n + 7) & !7;
         self.keys[n..padded].fill(i32::MAX);
-        let keys = &self.keys[..padded];
-        let mut rank = [0i32; NEAR_CAPACITY];
-        for &kj in &keys[..n] {
-            for (r, &ki) in rank[..padded].iter_mut().zip(keys) {
-                *r += (kj < ki) as i32;
-            }
-        }
-        for (i, &r) in rank[..n].iter().enumerate() {
-            self.order[r as usize & (NEAR_CAPACITY - 1)] = i as u8;
+        // The usual sizes (a 3×3 block holds about 18 sites) with a fixed row width, so the
+        // keys and counts stay in registers.
+        match padded {
+            0..=16 => rank_order::<16>(&self.keys, n, &mut self.order),
+            17..=24 => rank_order::<24>(&self.keys, n, &mut self.order),
+            25..=32 => rank_order::<32>(&self.keys, n, &mut self.order),
+            _ => rank_order::<NEAR_CAPACITY>(&self.keys, n, &mut self.order),
         }
     }
 
@@ -664,11 +669,31 @@ impl Near {
     }
 }
 
+/// Puts the indices of the first `n` of `keys` (distinct, with the keys from `n` up to `W`
+/// larger than all of them) into `order` by rank.
+#[inline(always)]
+fn rank_order<const W: usize>(
+    keys: &[i32; NEAR_CAPACITY],
+    n: usize,
+    order: &mut [u8; NEAR_CAPACITY],
+) {
+    let row: &[i32; W] = keys[..W].try_into().expect("W ≤ NEAR_CAPACITY");
+    // The counts of a whole row at a time, one smaller key after another: no horizontal sums.
+    let mut rank = [0i32; W];
+    for &kj in &keys[..n] {
+        rank = core::array::from_fn(|i| rank[i] + (kj < row[i]) as i32);
+    }
+    for (i, &r) in rank[..n].iter().enumerate() {
+        order[r as usize & (NEAR_CAPACITY - 1)] = i as u8;
+    }
+}
+
 /// The sort key of candidate `k` at squared distance `u2`: the distance rounded to `f32`
 /// with the index in the low 6 mantissa bits, whose bits as an `i32` are ordered like the
 /// distance (it is non-negative). All keys are distinct, so near-ties fall back to gathering
-/// order, deterministically; the order only has to be nearest-first to within a fraction of a
-/// percent, since it decides the cost of the clipping, not the cell.
+/// order, deterministically. Keys in order have squared distances in order to within a
+/// factor 1 − 2⁻¹⁶ (2⁻¹⁷ from the dropped bits, 2⁻²⁴ from each rounding), which is all the
+/// nearest-first loop relies on.
 #[inline(always)]
 fn sort_key(u2: f64, k: usize) -> i32 {
     ((u2 as f32).to_bits() & !63) as i32 | k as i32

@@ -430,7 +430,7 @@ fn intersection(a: DVec2, b: DVec2, da: f64, db: f64) -> DVec2 {
 }
 
 /// Clips `bufs[*current]` into the other buffer and makes that the current one if it was cut.
-#[inline]
+#[inline(always)]
 pub fn clip_step(
     bufs: &mut [Polygon; 2],
     current: &mut usize,
