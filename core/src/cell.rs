@@ -121,6 +121,7 @@ pub struct Cell<'b> {
     polygon: &'b Polygon,
     fragments: Option<&'b Fragments>,
     neighbours: &'b [u32],
+    neighbour_slots: &'b [u32],
 }
 
 impl Cell<'_> {
@@ -129,6 +130,11 @@ impl Cell<'_> {
     /// below any meshing scale), not neighbours; the cell's moments still include them.
     pub fn neighbours(&self) -> &[u32] {
         self.neighbours
+    }
+
+    /// [`Cell::neighbours`] as grid slots.
+    pub(crate) fn neighbour_slots(&self) -> &[u32] {
+        self.neighbour_slots
     }
 
     /// Number of convex fragments (1 except in non-convex domains).
@@ -214,7 +220,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             Domain::Periodic(d) => {
                 let h = d.size * 0.5;
-                push_box(start, Aabb::new(-h, h), site as u32).map_err(too_complex)?;
+                push_box(start, Aabb::new(-h, h), slot as u32).map_err(too_complex)?;
                 true
             }
             _ => {
@@ -245,6 +251,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             .ok_or(Error::BadDensity { site })?;
             self.outline.absorb(cell).map_err(too_complex)?;
+            self.outline.finish(grid);
+            slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
             return Ok(Cell {
                 site,
                 position: p,
@@ -252,9 +260,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 touches_boundary: self.outline.touches_boundary,
                 mean_spoke: self.outline.mean_spoke(),
                 fragments_complete: true,
-                polygon: cell,
+                polygon: &self.bufs[self.cur],
                 fragments: None,
                 neighbours: self.outline.neighbours(),
+                neighbour_slots: self.outline.neighbour_slots(),
             });
         }
         // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
@@ -319,6 +328,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             )?,
             _ => unreachable!("convex and periodic domains return above"),
         }
+        self.outline.finish(grid);
+        slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
+        let count = self.fragments.vertex_count();
+        slots_to_sites(&mut self.fragments.labels[..count], grid);
         Ok(Cell {
             site,
             position: p,
@@ -329,6 +342,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             polygon: &self.bufs[self.cur],
             fragments: Some(&self.fragments),
             neighbours: self.outline.neighbours(),
+            neighbour_slots: self.outline.neighbour_slots(),
         })
     }
 
@@ -357,6 +371,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let grid = self.grid;
         let (bx, by) = grid.bucket_coords(p);
         let mut clipper = Clipper {
+            grid,
             bufs: &mut self.bufs,
             cur: &mut self.cur,
             site,
@@ -471,7 +486,7 @@ fn visit_row(
         f(Candidate {
             u,
             u2: u.length_squared(),
-            label: grid.site_of_slot(j) as u32,
+            label: j as u32,
         })
     };
     match grid.period {
@@ -503,6 +518,7 @@ fn visit_row(
 
 /// The clipping state of one cell: the ping-pong polygons and the current squared radius.
 struct Clipper<'a> {
+    grid: &'a SiteGrid<'a>,
     bufs: &'a mut [Polygon; 2],
     cur: &'a mut usize,
     site: usize,
@@ -546,7 +562,10 @@ impl Clipper<'_> {
     #[inline(always)]
     fn clip_reaching(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 == 0.0 {
-            return Err(duplicate(self.site, c.label as usize));
+            return Err(duplicate(
+                self.site,
+                self.grid.site_of_slot(c.label as usize),
+            ));
         }
         // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
         // saves a square root and only loosens the bound by at most √2.
@@ -557,7 +576,12 @@ impl Clipper<'_> {
             ClipOutcome::Unchanged => {}
             ClipOutcome::Cut => self.set_radius(),
             // The site is not strictly inside its own half-plane: numerically coincident.
-            ClipOutcome::Empty => return Err(duplicate(self.site, c.label as usize)),
+            ClipOutcome::Empty => {
+                return Err(duplicate(
+                    self.site,
+                    self.grid.site_of_slot(c.label as usize),
+                ))
+            }
         }
         Ok(())
     }
@@ -633,7 +657,7 @@ impl Near {
                 self.keys[k] = sort_key(u2, k);
                 self.u[k] = u;
                 self.u2[k] = u2;
-                self.labels[k] = grid.site_of_slot(j) as u32;
+                self.labels[k] = j as u32;
                 k += 1;
             }
         }
@@ -730,8 +754,13 @@ fn push_box(out: &mut Polygon, b: Aabb, label: u32) -> Result<(), Overflow> {
 }
 
 /// Neighbours and spokes of a cell, gathered fragment by fragment.
+///
+/// Edge labels name sites by grid slot while a cell is built: the energy pass checks that
+/// neighbour relations are mutual in slot space, where a cell's neighbours are stored close to
+/// it (site indices are in caller order, which is random). [`Outline::finish`] translates.
 struct Outline {
     neighbours: [u32; MAX_NEIGHBOURS],
+    sites: [u32; MAX_NEIGHBOURS],
     count: usize,
     min_edge2: f64,
     spoke_sum: f64,
@@ -747,6 +776,7 @@ impl Outline {
     const fn new() -> Self {
         Outline {
             neighbours: [0; MAX_NEIGHBOURS],
+            sites: [0; MAX_NEIGHBOURS],
             count: 0,
             min_edge2: 0.0,
             spoke_sum: 0.0,
@@ -796,7 +826,18 @@ impl Outline {
         Ok(())
     }
 
+    /// Translates the neighbours' slots to site indices.
+    fn finish(&mut self, grid: &SiteGrid<'_>) {
+        for k in 0..self.count {
+            self.sites[k] = grid.site_of_slot(self.neighbours[k] as usize) as u32;
+        }
+    }
+
     fn neighbours(&self) -> &[u32] {
+        &self.sites[..self.count]
+    }
+
+    fn neighbour_slots(&self) -> &[u32] {
         &self.neighbours[..self.count]
     }
 
@@ -930,6 +971,15 @@ fn polygon_moments<D: Density>(
         Some(polygon_moments_exact(vertices.iter().copied()))
     } else {
         rule.polygon_moments(density, origin, vertices)
+    }
+}
+
+/// Replaces the slots in site labels by the sites' indices.
+fn slots_to_sites(labels: &mut [u32], grid: &SiteGrid<'_>) {
+    for l in labels {
+        if is_site_label(*l) {
+            *l = grid.site_of_slot(*l as usize) as u32;
+        }
     }
 }
 

@@ -109,6 +109,12 @@ impl Polygon {
         &self.labels[..self.len]
     }
 
+    /// The edge labels, for rewriting in place.
+    #[inline]
+    pub(crate) fn labels_mut(&mut self) -> &mut [u32] {
+        &mut self.labels[..self.len]
+    }
+
     /// Sets the label of edge `k` (no-op past the end).
     #[inline]
     pub fn set_label(&mut self, k: usize, label: u32) {

@@ -210,7 +210,10 @@ pub fn evaluate_with<D: Density>(
         grad[2 * i] = -2.0 * first[2 * i];
         grad[2 * i + 1] = -2.0 * first[2 * i + 1];
     }
-    symmetrize_neighbours(order, slot_of_site, nbr_start, pool);
+    symmetrize_neighbours(nbr_start, pool, n);
+    for j in &mut pool[..nbr_start[n] as usize] {
+        *j = order[*j as usize];
+    }
 
     let mut e = Evaluation {
         n,
@@ -260,9 +263,9 @@ pub fn evaluate_with<D: Density>(
     Ok(e)
 }
 
-/// Appends the cell's neighbours to `pool` from `start`; returns the new end.
+/// Appends the cell's neighbours (as slots) to `pool` from `start`; returns the new end.
 fn record_neighbours(cell: &Cell<'_>, pool: &mut [u32], start: usize) -> Result<usize, Error> {
-    let nb = cell.neighbours();
+    let nb = cell.neighbour_slots();
     let end = start + nb.len();
     if end > pool.len() {
         return Err(Error::NeighbourPoolFull { site: cell.site });
@@ -296,42 +299,50 @@ impl CompensatedSum {
     }
 }
 
-/// Keeps a neighbour `j` of `i` only if `i` is a neighbour of `j` too, compacting the lists
-/// (by slot) in place.
+/// Keeps a neighbour `t` of slot `s` only if `s` is a neighbour of `t` too, compacting the
+/// lists (by slot, of slots) in place.
 ///
 /// Each cell decides its edges on its own, and at slivers a rounding error wide (nearly
 /// coincident or co-circular sites) one side can keep an edge that the other snapped away:
 /// the relation reported is the one both cells agree on. Checking against a list compacted
-/// earlier gives the same answer as against the original: `i` was dropped from `j`'s list
-/// only if `j` was not in `i`'s.
-fn symmetrize_neighbours(
-    order: &[u32],
-    slot_of_site: &[u32],
-    starts: &mut [u32],
-    pool: &mut [u32],
-) {
-    let n = order.len();
+/// earlier gives the same answer as against the original: `s` was dropped from `t`'s list
+/// only if `t` was not in `s`'s. In slot space the lists looked up are those of nearby cells,
+/// stored close by; by site index they were a cache miss each at 1e5 sites.
+fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], n: usize) {
     let mut write = 0u32;
     let mut read = starts[0];
     for s in 0..n {
         let end = starts[s + 1];
-        let i = order[s];
         starts[s] = write;
         for k in read..end {
-            let j = pool[k as usize];
-            let sj = slot_of_site[j as usize] as usize;
-            let mutual = sj == s || {
+            let t = pool[k as usize] as usize;
+            let mutual = t == s || {
                 // Slots before `s` are compacted already, later ones not yet: either way
                 // `starts` delimits the list.
-                let (a, b) = (starts[sj] as usize, starts[sj + 1] as usize);
-                pool[a..b].contains(&i)
+                let (a, b) = (starts[t] as usize, starts[t + 1] as usize);
+                list_contains(pool, a, b, s as u32)
             };
             if mutual {
-                pool[write as usize] = j;
+                pool[write as usize] = t as u32;
                 write += 1;
             }
         }
         read = end;
     }
     starts[n] = write;
+}
+
+/// True if `pool[a..b]` holds `x`. Lists of up to eight are scanned as a fixed window with
+/// the entries past `b` masked off: a scan that stops at the match mispredicted its exit about
+/// once per lookup, six times per cell.
+#[inline(always)]
+fn list_contains(pool: &[u32], a: usize, b: usize, x: u32) -> bool {
+    let len = b - a;
+    match pool.get(a..a + 8) {
+        Some(w) if len <= 8 => w
+            .iter()
+            .enumerate()
+            .fold(false, |f, (k, &y)| f | ((y == x) & (k < len))),
+        _ => pool[a..b].contains(&x),
+    }
 }
