@@ -526,17 +526,16 @@ struct Clipper<'a> {
     scale: f64,
     /// Largest squared distance from the site to a vertex of the current polygon.
     r2: f64,
-    /// Its square root.
+    /// An upper bound on its square root, within 6.1% (only the tolerance uses it).
     r: f64,
 }
 
 impl Clipper<'_> {
-    /// Takes the radius from the current polygon. The square root is taken once per cut, not
-    /// per candidate: it sits on the path from one clip to the next.
+    /// Takes the radius from the current polygon, once per cut.
     #[inline]
     fn set_radius(&mut self) {
         self.r2 = self.bufs[*self.cur].max_norm_squared();
-        self.r = libm::sqrt(self.r2);
+        self.r = sqrt_upper_bound(self.r2);
     }
 
     /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
@@ -584,6 +583,20 @@ impl Clipper<'_> {
             }
         }
         Ok(())
+    }
+}
+
+/// An upper bound on `√x` within 6.1%, for the rounding tolerance: halving the exponent and
+/// mantissa bits together is `2^k (1 + f/2) ≥ 2^k √(1 + f)` (the mean of 1 and `1 + f`
+/// against their geometric mean), and similarly for odd exponents. A square root sat on the
+/// path from one clip to the next (its latency is a fifth of a clip), where only the scale of
+/// the tolerance needs it. Zero and subnormal `x` (cells below 1e-154) take the square root.
+#[inline(always)]
+fn sqrt_upper_bound(x: f64) -> f64 {
+    if x >= f64::MIN_POSITIVE {
+        f64::from_bits((x.to_bits() >> 1) + 0x1ff8_0000_0000_0000)
+    } else {
+        libm::sqrt(x)
     }
 }
 
@@ -986,4 +999,23 @@ fn slots_to_sites(labels: &mut [u32], grid: &SiteGrid<'_>) {
 /// True if `label` names a site (not the domain boundary or a seam between pieces).
 pub fn is_site_label(label: u32) -> bool {
     label != BOUNDARY && label != INTERNAL
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sqrt_upper_bound;
+
+    #[test]
+    fn sqrt_upper_bound_is_an_upper_bound_within_seven_percent() {
+        let mut x = f64::MIN_POSITIVE;
+        while x < 1e300 {
+            for m in [1.0, 1.000_001, 1.3, 1.999_999, 2.0, 2.5, 3.7, 3.999_999] {
+                let y = x * m;
+                let (a, r) = (sqrt_upper_bound(y), libm::sqrt(y));
+                assert!(a >= r && a <= 1.061 * r, "{y}: {a} vs {r}");
+            }
+            x *= 3.3;
+        }
+        assert_eq!(sqrt_upper_bound(0.0), 0.0);
+    }
 }
