@@ -716,8 +716,11 @@ fn rank_order<const W: usize>(
 ) {
     let row: &[i32; W] = keys[..W].try_into().expect("W ≤ NEAR_CAPACITY");
     // The counts of a whole row at a time, one smaller key after another: no horizontal sums.
+    // (`black_box` keeps the compiler from vectorising across `j` instead, which kept the
+    // counts in memory and cost twice the instructions.)
     let mut rank = [0i32; W];
     for &kj in &keys[..n] {
+        let kj = core::hint::black_box(kj);
         rank = core::array::from_fn(|i| rank[i] + (kj < row[i]) as i32);
     }
     for (i, &r) in rank[..n].iter().enumerate() {

@@ -163,6 +163,20 @@ impl Polygon {
         tolerance: f64,
         label: u32,
     ) -> Result<ClipOutcome, Overflow> {
+        self.clip_inlined(out, normal, offset, tolerance, label)
+    }
+
+    /// [`Polygon::clip`], inlined into the cell builder's clipping loop (a call cost a
+    /// register save and restore on each of the dozen clips of a cell).
+    #[inline(always)]
+    fn clip_inlined(
+        &self,
+        out: &mut Polygon,
+        normal: DVec2,
+        offset: f64,
+        tolerance: f64,
+        label: u32,
+    ) -> Result<ClipOutcome, Overflow> {
         let n = self.len;
         if n > 64 {
             return self.clip_general(out, normal, offset, tolerance, label);
@@ -451,7 +465,7 @@ pub fn clip_step(
     } else {
         (&second[0], &mut first[0])
     };
-    let r = src.clip(dst, normal, offset, tolerance, label)?;
+    let r = src.clip_inlined(dst, normal, offset, tolerance, label)?;
     if r == ClipOutcome::Cut {
         *current ^= 1;
     }
