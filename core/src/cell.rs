@@ -383,6 +383,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
         let near = &mut self.near;
         near.len = 0;
+        // The sites of the 3×3 block are less than two buckets away along each axis.
+        near.key_scale = 512.0 / (4.0 * grid.cell.length_squared());
         let (gx, gy) = grid.dims;
         // Non-periodic grids: the 3×3 block is three contiguous slot ranges, gathered by a
         // tight loop when they fit the sorter.
@@ -415,11 +417,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         near.sort();
         for c in near.sorted() {
             if c.u2 >= 4.0 * clipper.r2 {
-                // The order is by the f32 key (see `sort_key`), so a later candidate's squared
-                // distance is at least this one's times 1 − 2⁻¹⁶: beyond 1 + 2⁻¹⁵ times the
-                // reach, none of them reaches. (Keys below f32's normal range carry no such
-                // relative bound.)
-                if c.u2 >= 4.0 * clipper.r2 * (1.0 + 1.0 / 32768.0) && c.u2 >= 1e-37 {
+                // The order is by the rounded key (see `sort_key`): a later candidate's
+                // scaled squared distance is at least this one's (capped at 511) less one, so
+                // beyond that none of them reaches.
+                let s = near.key_scale;
+                if (c.u2 * s).min(511.0) - 1.0 >= 4.0 * clipper.r2 * s * (1.0 + 1e-14) {
                     break;
                 }
                 continue;
@@ -613,8 +615,10 @@ struct Near {
     u: [DVec2; NEAR_CAPACITY],
     u2: [f64; NEAR_CAPACITY],
     labels: [u32; NEAR_CAPACITY],
-    /// Sort keys (see [`sort_key`]); entries past `len` up to a multiple of 8 are `i32::MAX`.
-    keys: [i32; NEAR_CAPACITY],
+    /// Sort keys (see [`sort_key`]); entries past `len` up to a multiple of 8 are `Key::MAX`.
+    keys: [Key; NEAR_CAPACITY],
+    /// Scales squared distances so that the 3×3 block spans `0..512`.
+    key_scale: f64,
     /// `order[r]` is the index of the candidate of rank `r`.
     order: [u8; NEAR_CAPACITY],
     len: usize,
@@ -627,6 +631,7 @@ impl Near {
             u2: [0.0; NEAR_CAPACITY],
             labels: [0; NEAR_CAPACITY],
             keys: [0; NEAR_CAPACITY],
+            key_scale: 0.0,
             order: [0; NEAR_CAPACITY],
             len: 0,
         }
@@ -639,7 +644,7 @@ impl Near {
             return Err(c);
         }
         let k = self.len;
-        self.keys[k] = sort_key(c.u2, k);
+        self.keys[k] = sort_key(c.u2 * self.key_scale, k);
         self.u[k] = c.u;
         self.u2[k] = c.u2;
         self.labels[k] = c.label;
@@ -660,17 +665,20 @@ impl Near {
     ) {
         let mut k = 0;
         for row in rows {
-            for j in row {
-                let u = grid.position(j) - p;
+            // One slice per row, so the loop has no per-site bounds checks; `k` stays below
+            // `NEAR_CAPACITY` (checked by the caller), which the mask tells the compiler.
+            for (j, xy) in row.clone().zip(grid.positions(row).chunks_exact(2)) {
+                let k_ = k & (NEAR_CAPACITY - 1);
+                let u = DVec2::new(xy[0], xy[1]) - p;
                 let u2 = if j == slot {
                     f64::MAX
                 } else {
                     u.length_squared()
                 };
-                self.keys[k] = sort_key(u2, k);
-                self.u[k] = u;
-                self.u2[k] = u2;
-                self.labels[k] = j as u32;
+                self.keys[k_] = sort_key(u2 * self.key_scale, k_);
+                self.u[k_] = u;
+                self.u2[k_] = u2;
+                self.labels[k_] = j as u32;
                 k += 1;
             }
         }
@@ -686,7 +694,7 @@ impl Near {
         // Pad to a multiple of 8 with keys larger than any real one: the inner loop is whole
         // vectors, and the padding ranks are never read.
         let padded = (n + 7) & !7;
-        self.keys[n..padded].fill(i32::MAX);
+        self.keys[n..padded].fill(Key::MAX);
         // The usual sizes (a 3×3 block holds about 18 sites) with a fixed row width, so the
         // keys and counts stay in registers.
         match padded {
@@ -710,33 +718,38 @@ impl Near {
 /// larger than all of them) into `order` by rank.
 #[inline(always)]
 fn rank_order<const W: usize>(
-    keys: &[i32; NEAR_CAPACITY],
+    keys: &[Key; NEAR_CAPACITY],
     n: usize,
     order: &mut [u8; NEAR_CAPACITY],
 ) {
-    let row: &[i32; W] = keys[..W].try_into().expect("W ≤ NEAR_CAPACITY");
+    let row: &[Key; W] = keys[..W].try_into().expect("W ≤ NEAR_CAPACITY");
     // The counts of a whole row at a time, one smaller key after another: no horizontal sums.
     // (`black_box` keeps the compiler from vectorising across `j` instead, which kept the
     // counts in memory and cost twice the instructions.)
-    let mut rank = [0i32; W];
+    let mut rank = [0 as Key; W];
     for &kj in &keys[..n] {
         let kj = core::hint::black_box(kj);
-        rank = core::array::from_fn(|i| rank[i] + (kj < row[i]) as i32);
+        rank = core::array::from_fn(|i| rank[i] + (kj < row[i]) as Key);
     }
     for (i, &r) in rank[..n].iter().enumerate() {
         order[r as usize & (NEAR_CAPACITY - 1)] = i as u8;
     }
 }
 
-/// The sort key of candidate `k` at squared distance `u2`: the distance rounded to `f32`
-/// with the index in the low 6 mantissa bits, whose bits as an `i32` are ordered like the
-/// distance (it is non-negative). All keys are distinct, so near-ties fall back to gathering
-/// order, deterministically. Keys in order have squared distances in order to within a
-/// factor 1 − 2⁻¹⁶ (2⁻¹⁷ from the dropped bits, 2⁻²⁴ from each rounding), which is all the
-/// nearest-first loop relies on.
+/// Sort keys: 16 bits, eight to a vector compare.
+type Key = i16;
+
+/// The sort key of candidate `k < 64` at scaled squared distance `q ≥ 0` (the 3×3 block
+/// spans `0..512`): `q` rounded to 9 bits above the 6-bit index. All keys are distinct and
+/// below `Key::MAX` (64 candidates leave no padding), so near-ties (within 1/512 of the block)
+/// fall back to gathering order, deterministically. The order only has to be roughly
+/// nearest-first: it decides the cost of the clipping, not the cell.
 #[inline(always)]
-fn sort_key(u2: f64, k: usize) -> i32 {
-    ((u2 as f32).to_bits() & !63) as i32 | k as i32
+fn sort_key(q: f64, k: usize) -> Key {
+    let q = if q < 511.0 { q } else { 511.0 };
+    // Adding 2⁵² rounds to an integer in the low mantissa bits: no saturating conversion.
+    let q = (q + 4_503_599_627_370_496.0).to_bits() as Key;
+    (q << 6) | k as Key
 }
 
 /// A site that may cut the cell: its offset from the cell's site, squared distance and index.

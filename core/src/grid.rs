@@ -115,6 +115,12 @@ impl<'a> SiteGrid<'a> {
         DVec2::new(self.positions[2 * slot], self.positions[2 * slot + 1])
     }
 
+    /// Positions (x, y pairs) of the sites in `slots`.
+    #[inline(always)]
+    pub(crate) fn positions(&self, slots: core::ops::Range<usize>) -> &[f64] {
+        &self.positions[2 * slots.start..2 * slots.end]
+    }
+
     /// Bucket coordinates of a point (clamped into the grid).
     #[inline]
     pub(crate) fn bucket_coords(&self, p: DVec2) -> (i32, i32) {
