@@ -695,12 +695,14 @@ impl Near {
         // vectors, and the padding ranks are never read.
         let padded = (n + 7) & !7;
         self.keys[n..padded].fill(Key::MAX);
-        // The usual sizes (a 3×3 block holds about 18 sites) with a fixed row width, so the
+        // The usual sizes (a 3×3 block holds about 36 sites) with a fixed row width, so the
         // keys and counts stay in registers.
         match padded {
             0..=16 => rank_order::<16>(&self.keys, n, &mut self.order),
             17..=24 => rank_order::<24>(&self.keys, n, &mut self.order),
             25..=32 => rank_order::<32>(&self.keys, n, &mut self.order),
+            33..=40 => rank_order::<40>(&self.keys, n, &mut self.order),
+            41..=48 => rank_order::<48>(&self.keys, n, &mut self.order),
             _ => rank_order::<NEAR_CAPACITY>(&self.keys, n, &mut self.order),
         }
     }
