@@ -183,9 +183,23 @@ pub fn evaluate_with<D: Density>(
         }
     }
     nbr_start[n] = used as u32;
+    symmetrize_neighbours(nbr_start, pool, n);
+    // The site counts in slot order (they do not depend on the order), where the neighbour
+    // lists are stored: by site, each lookup was a cache miss at 1e6 sites.
+    let (mut boundary_sites, mut interior_irregular) = (0, 0);
+    for (slot, &f) in flags[..n].iter().enumerate() {
+        if f != 0 {
+            boundary_sites += 1;
+        } else if nbr_start[slot + 1] - nbr_start[slot] != 6 {
+            interior_irregular += 1;
+        }
+    }
+    let order = &order[..n];
+    for j in &mut pool[..nbr_start[n] as usize] {
+        *j = order[*j as usize];
+    }
     // Slot order to site order, through the sorted positions (no longer needed) as scratch:
     // each pass is one tight scatter loop, whose misses overlap.
-    let order = &order[..n];
     let scratch = &mut positions[..2 * n];
     for a in [&mut *mass, &mut *cell_energy, &mut *spoke] {
         scratch[..n].copy_from_slice(&a[..n]);
@@ -210,14 +224,12 @@ pub fn evaluate_with<D: Density>(
         grad[2 * i] = -2.0 * first[2 * i];
         grad[2 * i + 1] = -2.0 * first[2 * i + 1];
     }
-    symmetrize_neighbours(nbr_start, pool, n);
-    for j in &mut pool[..nbr_start[n] as usize] {
-        *j = order[*j as usize];
-    }
 
     let mut e = Evaluation {
         n,
         area: domain.area(),
+        boundary_sites,
+        interior_irregular,
         ..Evaluation::default()
     };
     // The energy and mass are summed with Neumaier's compensation: near a minimum the line
@@ -237,14 +249,6 @@ pub fn evaluate_with<D: Density>(
         }
         g2 += grad[2 * i] * grad[2 * i] + grad[2 * i + 1] * grad[2 * i + 1];
         x2 += sites[2 * i] * sites[2 * i] + sites[2 * i + 1] * sites[2 * i + 1];
-        if flags[i] != 0 {
-            e.boundary_sites += 1;
-        } else {
-            let slot = slot_of_site[i] as usize;
-            if nbr_start[slot + 1] - nbr_start[slot] != 6 {
-                e.interior_irregular += 1;
-            }
-        }
     }
     e.energy = energy.value();
     e.mass = total_mass.value();
