@@ -179,6 +179,8 @@ pub struct CellBuilder<'g, 'd> {
     fragments: Fragments,
     outline: Outline,
     near: Near,
+    /// The domain's extent (its bounding box's longer side), once rather than per cell.
+    extent: f64,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -194,6 +196,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             fragments: Fragments::new(),
             outline: Outline::new(),
             near: Near::new(),
+            extent: domain.extent(),
         }
     }
 
@@ -233,7 +236,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let cell = &self.bufs[self.cur];
 
         let period = self.domain.period();
-        self.outline.reset(self.domain.extent());
+        self.outline.reset(self.extent);
         if convex_domain || self.inside_domain(p) {
             let moments = match period {
                 Some(period) if !D::UNIFORM => {

@@ -130,6 +130,34 @@ impl Polygon {
         self.max_norm2 = 0.0;
     }
 
+    /// Makes `self` the polygon `vertices − shift` with every edge labelled `label`.
+    ///
+    /// # Errors
+    /// [`Overflow`] past [`POLYGON_CAPACITY`] vertices (`self` is then empty).
+    #[inline]
+    pub(crate) fn set_translated(
+        &mut self,
+        vertices: &[DVec2],
+        shift: DVec2,
+        label: u32,
+    ) -> Result<(), Overflow> {
+        let n = vertices.len();
+        self.clear();
+        if n > POLYGON_CAPACITY {
+            return Err(Overflow);
+        }
+        // One pass without the per-vertex checks of `push` (a cell starts this way every time).
+        let mut r2 = 0.0f64;
+        for (v, &w) in self.vertices[..n].iter_mut().zip(vertices) {
+            *v = w - shift;
+            r2 = r2.max(v.length_squared());
+        }
+        self.labels[..n].fill(label);
+        self.len = n;
+        self.max_norm2 = r2;
+        Ok(())
+    }
+
     /// Appends a vertex whose outgoing edge has `label`.
     #[inline]
     pub fn push(&mut self, v: DVec2, label: u32) -> Result<(), Overflow> {

@@ -332,11 +332,7 @@ impl ConvexDomain {
 
     /// Writes the domain, relative to `origin`, into `out` with every edge labelled boundary.
     pub(crate) fn start_polygon(&self, origin: DVec2, out: &mut Polygon) -> Result<(), Overflow> {
-        out.clear();
-        for v in self.vertices() {
-            out.push(*v - origin, BOUNDARY)?;
-        }
-        Ok(())
+        out.set_translated(self.vertices(), origin, BOUNDARY)
     }
 }
 
