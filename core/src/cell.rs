@@ -656,8 +656,8 @@ impl Near {
     }
 
     /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all). The
-    /// site itself gets the largest finite squared distance, so it sorts last and the
-    /// security-radius test stops before it, without a branch here.
+    /// site itself gets the largest finite squared distance, so it sorts with the farthest
+    /// and always fails the reach test, without a branch here.
     #[inline(always)]
     fn gather(
         &mut self,
