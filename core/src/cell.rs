@@ -121,6 +121,7 @@ pub struct Cell<'b> {
     polygon: &'b Polygon,
     fragments: Option<&'b Fragments>,
     neighbours: &'b [u32],
+    neighbour_slots: &'b [u32],
 }
 
 impl Cell<'_> {
@@ -129,6 +130,11 @@ impl Cell<'_> {
     /// below any meshing scale), not neighbours; the cell's moments still include them.
     pub fn neighbours(&self) -> &[u32] {
         self.neighbours
+    }
+
+    /// [`Cell::neighbours`] as grid slots.
+    pub(crate) fn neighbour_slots(&self) -> &[u32] {
+        self.neighbour_slots
     }
 
     /// Number of convex fragments (1 except in non-convex domains).
@@ -173,6 +179,8 @@ pub struct CellBuilder<'g, 'd> {
     fragments: Fragments,
     outline: Outline,
     near: Near,
+    /// The domain's extent (its bounding box's longer side), once rather than per cell.
+    extent: f64,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -188,6 +196,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             fragments: Fragments::new(),
             outline: Outline::new(),
             near: Near::new(),
+            extent: domain.extent(),
         }
     }
 
@@ -214,7 +223,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             Domain::Periodic(d) => {
                 let h = d.size * 0.5;
-                push_box(start, Aabb::new(-h, h), site as u32).map_err(too_complex)?;
+                push_box(start, Aabb::new(-h, h), slot as u32).map_err(too_complex)?;
                 true
             }
             _ => {
@@ -227,7 +236,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let cell = &self.bufs[self.cur];
 
         let period = self.domain.period();
-        self.outline.reset(self.domain.extent());
+        self.outline.reset(self.extent);
         if convex_domain || self.inside_domain(p) {
             let moments = match period {
                 Some(period) if !D::UNIFORM => {
@@ -245,6 +254,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             .ok_or(Error::BadDensity { site })?;
             self.outline.absorb(cell).map_err(too_complex)?;
+            self.outline.finish(grid);
+            slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
             return Ok(Cell {
                 site,
                 position: p,
@@ -252,9 +263,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 touches_boundary: self.outline.touches_boundary,
                 mean_spoke: self.outline.mean_spoke(),
                 fragments_complete: true,
-                polygon: cell,
+                polygon: &self.bufs[self.cur],
                 fragments: None,
                 neighbours: self.outline.neighbours(),
+                neighbour_slots: self.outline.neighbour_slots(),
             });
         }
         // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
@@ -319,6 +331,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             )?,
             _ => unreachable!("convex and periodic domains return above"),
         }
+        self.outline.finish(grid);
+        slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
+        let count = self.fragments.vertex_count();
+        slots_to_sites(&mut self.fragments.labels[..count], grid);
         Ok(Cell {
             site,
             position: p,
@@ -329,6 +345,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             polygon: &self.bufs[self.cur],
             fragments: Some(&self.fragments),
             neighbours: self.outline.neighbours(),
+            neighbour_slots: self.outline.neighbour_slots(),
         })
     }
 
@@ -357,6 +374,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let grid = self.grid;
         let (bx, by) = grid.bucket_coords(p);
         let mut clipper = Clipper {
+            grid,
             bufs: &mut self.bufs,
             cur: &mut self.cur,
             site,
@@ -368,6 +386,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
         let near = &mut self.near;
         near.len = 0;
+        // The sites of the 3×3 block are less than two buckets away along each axis.
+        near.key_scale = 512.0 / (4.0 * grid.cell.length_squared());
         let (gx, gy) = grid.dims;
         // Non-periodic grids: the 3×3 block is three contiguous slot ranges, gathered by a
         // tight loop when they fit the sorter.
@@ -400,9 +420,16 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         near.sort();
         for c in near.sorted() {
             if c.u2 >= 4.0 * clipper.r2 {
-                break;
+                // The order is by the rounded key (see `sort_key`): a later candidate's
+                // scaled squared distance is at least this one's (capped at 511) less one, so
+                // beyond that none of them reaches.
+                let s = near.key_scale;
+                if (c.u2 * s).min(511.0) - 1.0 >= 4.0 * clipper.r2 * s * (1.0 + 1e-14) {
+                    break;
+                }
+                continue;
             }
-            clipper.clip(c)?;
+            clipper.clip_reaching(c)?;
         }
 
         let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
@@ -464,7 +491,7 @@ fn visit_row(
         f(Candidate {
             u,
             u2: u.length_squared(),
-            label: grid.site_of_slot(j) as u32,
+            label: j as u32,
         })
     };
     match grid.period {
@@ -496,6 +523,7 @@ fn visit_row(
 
 /// The clipping state of one cell: the ping-pong polygons and the current squared radius.
 struct Clipper<'a> {
+    grid: &'a SiteGrid<'a>,
     bufs: &'a mut [Polygon; 2],
     cur: &'a mut usize,
     site: usize,
@@ -503,27 +531,45 @@ struct Clipper<'a> {
     scale: f64,
     /// Largest squared distance from the site to a vertex of the current polygon.
     r2: f64,
-    /// Its square root.
+    /// An upper bound on its square root, within 6.1% (only the tolerance uses it).
     r: f64,
 }
 
 impl Clipper<'_> {
-    /// Takes the radius from the current polygon. The square root is taken once per cut, not
-    /// per candidate: it sits on the path from one clip to the next.
+    /// Takes the radius from the current polygon, once per cut.
     #[inline]
     fn set_radius(&mut self) {
         self.r2 = self.bufs[*self.cur].max_norm_squared();
-        self.r = libm::sqrt(self.r2);
+        self.r = sqrt_upper_bound(self.r2);
     }
 
     /// Clips by one candidate site at offset `c.u` from the site, if it can reach the cell.
-    #[inline]
+    ///
+    /// The reach test is inlined at every call site; the clip itself is one out-of-line
+    /// copy for the rings, which mostly fail the test.
+    #[inline(always)]
     fn clip(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 >= 4.0 * self.r2 {
             return Ok(());
         }
+        self.clip_reaching_outlined(c)
+    }
+
+    #[inline(never)]
+    fn clip_reaching_outlined(&mut self, c: Candidate) -> Result<(), Error> {
+        self.clip_reaching(c)
+    }
+
+    /// [`Clipper::clip`] for a candidate that passed the reach test, inlined into the
+    /// nearest-first loop, where most clips happen: a call there cost a register save and
+    /// restore and a result through memory on each of the dozen clips of a cell.
+    #[inline(always)]
+    fn clip_reaching(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 == 0.0 {
-            return Err(duplicate(self.site, c.label as usize));
+            return Err(duplicate(
+                self.site,
+                self.grid.site_of_slot(c.label as usize),
+            ));
         }
         // |u|·(r + |x_i|) bounds the rounding of the signed distances; |u| ≤ |u_x| + |u_y|
         // saves a square root and only loosens the bound by at most √2.
@@ -534,14 +580,35 @@ impl Clipper<'_> {
             ClipOutcome::Unchanged => {}
             ClipOutcome::Cut => self.set_radius(),
             // The site is not strictly inside its own half-plane: numerically coincident.
-            ClipOutcome::Empty => return Err(duplicate(self.site, c.label as usize)),
+            ClipOutcome::Empty => {
+                return Err(duplicate(
+                    self.site,
+                    self.grid.site_of_slot(c.label as usize),
+                ))
+            }
         }
         Ok(())
     }
 }
 
+/// An upper bound on `√x` within 6.1%, for the rounding tolerance: halving the exponent and
+/// mantissa bits together is `2^k (1 + f/2) ≥ 2^k √(1 + f)` (the mean of 1 and `1 + f`
+/// against their geometric mean), and similarly for odd exponents. A square root sat on the
+/// path from one clip to the next (its latency is a fifth of a clip), where only the scale of
+/// the tolerance needs it. Zero and subnormal `x` (cells below 1e-154) take the square root.
+#[inline(always)]
+fn sqrt_upper_bound(x: f64) -> f64 {
+    if x >= f64::MIN_POSITIVE {
+        f64::from_bits((x.to_bits() >> 1) + 0x1ff8_0000_0000_0000)
+    } else {
+        libm::sqrt(x)
+    }
+}
+
 /// Most near candidates sorted before clipping (more are clipped unsorted, still exactly).
+/// (A power of two: ranks are masked with `NEAR_CAPACITY − 1` instead of bounds-checked.)
 const NEAR_CAPACITY: usize = 64;
+const _: () = assert!(NEAR_CAPACITY.is_power_of_two());
 
 /// The candidates of the 3×3 block, sorted by distance.
 ///
@@ -551,8 +618,10 @@ struct Near {
     u: [DVec2; NEAR_CAPACITY],
     u2: [f64; NEAR_CAPACITY],
     labels: [u32; NEAR_CAPACITY],
-    /// Sort keys as floats (see `push`); entries past `len` up to a multiple of 4 are +∞.
-    keys: [f64; NEAR_CAPACITY],
+    /// Sort keys (see [`sort_key`]); entries past `len` up to a multiple of 8 are `Key::MAX`.
+    keys: [Key; NEAR_CAPACITY],
+    /// Scales squared distances so that the 3×3 block spans `0..512`.
+    key_scale: f64,
     /// `order[r]` is the index of the candidate of rank `r`.
     order: [u8; NEAR_CAPACITY],
     len: usize,
@@ -564,7 +633,8 @@ impl Near {
             u: [DVec2::ZERO; NEAR_CAPACITY],
             u2: [0.0; NEAR_CAPACITY],
             labels: [0; NEAR_CAPACITY],
-            keys: [0.0; NEAR_CAPACITY],
+            keys: [0; NEAR_CAPACITY],
+            key_scale: 0.0,
             order: [0; NEAR_CAPACITY],
             len: 0,
         }
@@ -576,11 +646,8 @@ impl Near {
         if self.len == NEAR_CAPACITY {
             return Err(c);
         }
-        // The squared distance with the index in the low 6 mantissa bits: still a finite
-        // non-negative float ordered like the distance, and all keys distinct, so near-ties
-        // fall back to gathering order, deterministically.
         let k = self.len;
-        self.keys[k] = f64::from_bits((c.u2.to_bits() & !63) | k as u64);
+        self.keys[k] = sort_key(c.u2 * self.key_scale, k);
         self.u[k] = c.u;
         self.u2[k] = c.u2;
         self.labels[k] = c.label;
@@ -589,8 +656,8 @@ impl Near {
     }
 
     /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all). The
-    /// site itself gets the largest finite squared distance, so it sorts last and the
-    /// security-radius test stops before it, without a branch here.
+    /// site itself gets the largest finite squared distance, so it sorts with the farthest
+    /// and always fails the reach test, without a branch here.
     #[inline(always)]
     fn gather(
         &mut self,
@@ -601,17 +668,20 @@ impl Near {
     ) {
         let mut k = 0;
         for row in rows {
-            for j in row {
-                let u = grid.position(j) - p;
+            // One slice per row, so the loop has no per-site bounds checks; `k` stays below
+            // `NEAR_CAPACITY` (checked by the caller), which the mask tells the compiler.
+            for (j, xy) in row.clone().zip(grid.positions(row).chunks_exact(2)) {
+                let k_ = k & (NEAR_CAPACITY - 1);
+                let u = DVec2::new(xy[0], xy[1]) - p;
                 let u2 = if j == slot {
                     f64::MAX
                 } else {
                     u.length_squared()
                 };
-                self.keys[k] = f64::from_bits((u2.to_bits() & !63) | k as u64);
-                self.u[k] = u;
-                self.u2[k] = u2;
-                self.labels[k] = grid.site_of_slot(j) as u32;
+                self.keys[k_] = sort_key(u2 * self.key_scale, k_);
+                self.u[k_] = u;
+                self.u2[k_] = u2;
+                self.labels[k_] = j as u32;
                 k += 1;
             }
         }
@@ -620,18 +690,23 @@ impl Near {
 
     /// Sorts by rank counting: the rank of a key is the number of smaller keys (all keys are
     /// distinct). Its n² comparisons are branch-free and vectorise, where an insertion sort of
-    /// two dozen random keys mispredicts about once per key.
+    /// two dozen random keys mispredicts about once per key. The ranks are counted for eight
+    /// keys at once (one key against a row of them), so no horizontal sum is needed.
     fn sort(&mut self) {
         let n = self.len;
-        // Pad to a multiple of 4 with keys larger than any real one, so the inner loop has no
-        // remainder.
-        let padded = (n + 3) & !3;
-        self.keys[n..padded].fill(f64::INFINITY);
-        let keys = &self.keys[..padded];
-        for i in 0..n {
-            let key = keys[i];
-            let rank = keys.iter().fold(0u32, |r, &k| r + (k < key) as u32);
-            self.order[rank as usize] = i as u8;
+        // Pad to a multiple of 8 with keys larger than any real one: the inner loop is whole
+        // vectors, and the padding ranks are never read.
+        let padded = (n + 7) & !7;
+        self.keys[n..padded].fill(Key::MAX);
+        // The usual sizes (a 3×3 block holds about 36 sites) with a fixed row width, so the
+        // keys and counts stay in registers.
+        match padded {
+            0..=16 => rank_order::<16>(&self.keys, n, &mut self.order),
+            17..=24 => rank_order::<24>(&self.keys, n, &mut self.order),
+            25..=32 => rank_order::<32>(&self.keys, n, &mut self.order),
+            33..=40 => rank_order::<40>(&self.keys, n, &mut self.order),
+            41..=48 => rank_order::<48>(&self.keys, n, &mut self.order),
+            _ => rank_order::<NEAR_CAPACITY>(&self.keys, n, &mut self.order),
         }
     }
 
@@ -644,6 +719,44 @@ impl Near {
     }
 }
 
+/// Puts the indices of the first `n` of `keys` (distinct, with the keys from `n` up to `W`
+/// larger than all of them) into `order` by rank.
+#[inline(always)]
+fn rank_order<const W: usize>(
+    keys: &[Key; NEAR_CAPACITY],
+    n: usize,
+    order: &mut [u8; NEAR_CAPACITY],
+) {
+    let row: &[Key; W] = keys[..W].try_into().expect("W ≤ NEAR_CAPACITY");
+    // The counts of a whole row at a time, one smaller key after another: no horizontal sums.
+    // (`black_box` keeps the compiler from vectorising across `j` instead, which kept the
+    // counts in memory and cost twice the instructions.)
+    let mut rank = [0 as Key; W];
+    for &kj in &keys[..n] {
+        let kj = core::hint::black_box(kj);
+        rank = core::array::from_fn(|i| rank[i] + (kj < row[i]) as Key);
+    }
+    for (i, &r) in rank[..n].iter().enumerate() {
+        order[r as usize & (NEAR_CAPACITY - 1)] = i as u8;
+    }
+}
+
+/// Sort keys: 16 bits, eight to a vector compare.
+type Key = i16;
+
+/// The sort key of candidate `k < 64` at scaled squared distance `q ≥ 0` (the 3×3 block
+/// spans `0..512`): `q` rounded to 9 bits above the 6-bit index. All keys are distinct and
+/// below `Key::MAX` (64 candidates leave no padding), so near-ties (within 1/512 of the block)
+/// fall back to gathering order, deterministically. The order only has to be roughly
+/// nearest-first: it decides the cost of the clipping, not the cell.
+#[inline(always)]
+fn sort_key(q: f64, k: usize) -> Key {
+    let q = if q < 511.0 { q } else { 511.0 };
+    // Adding 2⁵² rounds to an integer in the low mantissa bits: no saturating conversion.
+    let q = (q + 4_503_599_627_370_496.0).to_bits() as Key;
+    (q << 6) | k as Key
+}
+
 /// A site that may cut the cell: its offset from the cell's site, squared distance and index.
 #[derive(Clone, Copy)]
 struct Candidate {
@@ -652,6 +765,7 @@ struct Candidate {
     label: u32,
 }
 
+#[cold]
 fn duplicate(a: usize, b: usize) -> Error {
     Error::DuplicateSites {
         a: a.min(b),
@@ -674,8 +788,13 @@ fn push_box(out: &mut Polygon, b: Aabb, label: u32) -> Result<(), Overflow> {
 }
 
 /// Neighbours and spokes of a cell, gathered fragment by fragment.
+///
+/// Edge labels name sites by grid slot while a cell is built: the energy pass checks that
+/// neighbour relations are mutual in slot space, where a cell's neighbours are stored close to
+/// it (site indices are in caller order, which is random). [`Outline::finish`] translates.
 struct Outline {
     neighbours: [u32; MAX_NEIGHBOURS],
+    sites: [u32; MAX_NEIGHBOURS],
     count: usize,
     min_edge2: f64,
     spoke_sum: f64,
@@ -691,6 +810,7 @@ impl Outline {
     const fn new() -> Self {
         Outline {
             neighbours: [0; MAX_NEIGHBOURS],
+            sites: [0; MAX_NEIGHBOURS],
             count: 0,
             min_edge2: 0.0,
             spoke_sum: 0.0,
@@ -740,7 +860,18 @@ impl Outline {
         Ok(())
     }
 
+    /// Translates the neighbours' slots to site indices.
+    fn finish(&mut self, grid: &SiteGrid<'_>) {
+        for k in 0..self.count {
+            self.sites[k] = grid.site_of_slot(self.neighbours[k] as usize) as u32;
+        }
+    }
+
     fn neighbours(&self) -> &[u32] {
+        &self.sites[..self.count]
+    }
+
+    fn neighbour_slots(&self) -> &[u32] {
         &self.neighbours[..self.count]
     }
 
@@ -877,7 +1008,35 @@ fn polygon_moments<D: Density>(
     }
 }
 
+/// Replaces the slots in site labels by the sites' indices.
+fn slots_to_sites(labels: &mut [u32], grid: &SiteGrid<'_>) {
+    for l in labels {
+        if is_site_label(*l) {
+            *l = grid.site_of_slot(*l as usize) as u32;
+        }
+    }
+}
+
 /// True if `label` names a site (not the domain boundary or a seam between pieces).
 pub fn is_site_label(label: u32) -> bool {
     label != BOUNDARY && label != INTERNAL
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sqrt_upper_bound;
+
+    #[test]
+    fn sqrt_upper_bound_is_an_upper_bound_within_seven_percent() {
+        let mut x = f64::MIN_POSITIVE;
+        while x < 1e300 {
+            for m in [1.0, 1.000_001, 1.3, 1.999_999, 2.0, 2.5, 3.7, 3.999_999] {
+                let y = x * m;
+                let (a, r) = (sqrt_upper_bound(y), libm::sqrt(y));
+                assert!(a >= r && a <= 1.061 * r, "{y}: {a} vs {r}");
+            }
+            x *= 3.3;
+        }
+        assert_eq!(sqrt_upper_bound(0.0), 0.0);
+    }
 }
