@@ -14,10 +14,13 @@
 //! than [`Density::length_scale`] (see [`QuadratureRule::polygon_moments`]). Pieces much
 //! smaller than the length scale take a coarser rule ([`COARSE_ORDERS`]) whose error bound
 //! `r^{2q−1}/(2q−1)!` (`r` = size / length scale) is no worse than the full rule's at `r = 1`,
-//! the largest piece the split leaves: this halves the density evaluations of Lu's examples
-//! at no loss of the bound. The default rule (`q = 5`, exact to degree 8) meets the foundation
-//! target with a margin of 50: energy and mass of 444 random sites in `sq2` under ρ1 within
-//! 2e-10 relative of a high-order reference (the target is 1e-8; tested in `tests/`).
+//! the largest piece the split leaves: this cuts the density evaluations of Lu's examples by a
+//! third at no loss of the bound. The default rule (`q = 6`, exact to degree 10) meets the
+//! foundation target with a wide margin: energy and mass of 444 random sites in `sq2` under ρ1
+//! within 5e-13 relative of a high-order reference (the target is 1e-8; tested in `tests/`).
+//! The margin is needed: F is only piecewise smooth where a piece changes its split level or
+//! rule, and with `q = 5` those jumps stopped L-BFGS short of Lu's ‖∇F‖/‖X‖ ≤ 1e-12 polish
+//! (at 1e-10) on 1024 sites under ρ2; with `q = 6` every row of Lu Table 3 reaches it.
 //! Densities of infinite length scale (the trait's default, e.g. polynomials) always get the
 //! full rule.
 
@@ -81,7 +84,7 @@ impl core::error::Error for RuleTooLarge {}
 
 impl Default for QuadratureRule {
     fn default() -> Self {
-        Self::new(5, 0).unwrap_or_else(|_| unreachable!("the default rule fits"))
+        Self::new(6, 0).unwrap_or_else(|_| unreachable!("the default rule fits"))
     }
 }
 

@@ -320,7 +320,7 @@ impl Density for Poly {
 }
 
 /// Fuzz target `quadrature`: arbitrary triangles and polynomial densities; the default rule
-/// (exact to degree 8; ρ·|x|² here is of degree ≤ 6) must match a high-order rule to 1e-11 relative, and never give NaN.
+/// (exact to degree 10) must match a high-order rule to 1e-11 relative, and never give NaN.
 pub fn quadrature(data: &[u8]) {
     let mut u = Unstructured::new(data);
     let Ok((tri, poly)) = (|| -> ArbResult<([DVec2; 3], Poly)> {

@@ -206,7 +206,7 @@ fn oversized_rules_are_refused() {
     assert_eq!(r.points().len(), 1024);
     let s: f64 = r.points().iter().map(|p| p.w).sum();
     assert!((s - 1.0).abs() < 1e-13);
-    assert_eq!(QuadratureRule::default().order(), 5);
+    assert_eq!(QuadratureRule::default().order(), 6);
 }
 
 /// Records the bounding box of the points a density is evaluated at.
