@@ -213,8 +213,8 @@ pub fn minimize<O: Objective, B: Observer>(
     let mut iterations = 0usize;
     let mut history = 0usize; // pairs stored
     let mut newest = 0usize; // slot of the newest pair
-    let mut stalled = 0usize;
-    let mut best_grad = f64::INFINITY;
+                             // The gradient norm of L-BFGS is not monotone, so the stall window is long.
+    let mut progress = Progress::new(STALL_WINDOW);
     let mut steepest_retry = false;
     let report = |t: Termination, it: usize, ev: usize, o: &O| {
         let e = o.last();
@@ -385,59 +385,100 @@ pub fn minimize<O: Objective, B: Observer>(
         let decrease = f - step.f;
         f = step.f;
         iterations += 1;
-        let e = objective.last();
-        // Stalled: neither the energy nor the best gradient has improved for a while (the
-        // gradient norm of L-BFGS is not monotone, so the window is long).
-        let improved = decrease > 1e-15 * libm::fabs(f) || e.grad_norm < 0.999 * best_grad;
-        best_grad = best_grad.min(e.grad_norm);
-        stalled = if improved { 0 } else { stalled + 1 };
-        let event = Event::Iteration {
-            iteration: iterations,
-            evaluations,
-            energy: f,
-            eps: e.eps,
-            grad_rel: e.grad_rel,
-            step: step.alpha,
-        };
-        if let ControlFlow::Break(()) = observer.observe(&event) {
-            return Ok(report(
-                Termination::Interrupted,
-                iterations,
-                evaluations,
-                objective,
-            ));
-        }
-        if let Some(t) = converged(objective, config) {
+        let stop = progress.after_step(
+            objective,
+            observer,
+            decrease,
+            (iterations, evaluations),
+            step.alpha,
+            (config.tol_eps, config.tol_grad_rel, config.max_evaluations),
+        );
+        if let Some(t) = stop {
             return Ok(report(t, iterations, evaluations, objective));
-        }
-        if stalled >= STALL_WINDOW {
-            return Ok(report(
-                Termination::Stalled,
-                iterations,
-                evaluations,
-                objective,
-            ));
-        }
-        if evaluations >= config.max_evaluations {
-            return Ok(report(
-                Termination::MaxEvaluations,
-                iterations,
-                evaluations,
-                objective,
-            ));
         }
     }
 }
 
-fn converged<O: Objective>(o: &O, c: &LbfgsConfig) -> Option<Termination> {
+/// Progress of a local minimiser between accepted steps: the stall counter and the best
+/// gradient norm so far. Shared by L-BFGS and Newton ([`crate::newton`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Progress {
+    stalled: usize,
+    best_grad: f64,
+    /// Steps without improvement after which the run is stalled.
+    window: usize,
+}
+
+impl Progress {
+    pub(crate) fn new(window: usize) -> Self {
+        Progress {
+            stalled: 0,
+            best_grad: f64::INFINITY,
+            window,
+        }
+    }
+
+    /// After an accepted step that lowered the energy by `decrease` (the objective's last
+    /// evaluation is at the new point): tells the observer, then returns why to stop, if at
+    /// all — interrupted, a tolerance (`tol_eps`, `tol_grad_rel`) met, stalled (neither the
+    /// energy by 1e-15 relative nor the best gradient norm by 0.1% improved for `window`
+    /// steps), or the evaluation budget spent.
+    pub(crate) fn after_step<O: Objective, B: Observer>(
+        &mut self,
+        objective: &O,
+        observer: &mut B,
+        decrease: f64,
+        (iterations, evaluations): (usize, usize),
+        step: f64,
+        (tol_eps, tol_grad_rel, max_evaluations): (f64, f64, usize),
+    ) -> Option<Termination> {
+        let e = objective.last();
+        let improved =
+            decrease > 1e-15 * libm::fabs(e.energy) || e.grad_norm < 0.999 * self.best_grad;
+        self.best_grad = self.best_grad.min(e.grad_norm);
+        self.stalled = if improved { 0 } else { self.stalled + 1 };
+        let event = Event::Iteration {
+            iteration: iterations,
+            evaluations,
+            energy: e.energy,
+            eps: e.eps,
+            grad_rel: e.grad_rel,
+            step,
+        };
+        if let ControlFlow::Break(()) = observer.observe(&event) {
+            return Some(Termination::Interrupted);
+        }
+        if let Some(t) = converged_by(objective, tol_eps, tol_grad_rel) {
+            return Some(t);
+        }
+        if self.stalled >= self.window {
+            return Some(Termination::Stalled);
+        }
+        if evaluations >= max_evaluations {
+            return Some(Termination::MaxEvaluations);
+        }
+        None
+    }
+}
+
+/// The tolerance the objective's last evaluation meets, if any (0 disables a tolerance).
+pub(crate) fn converged_by<O: Objective>(
+    o: &O,
+    tol_eps: f64,
+    tol_grad_rel: f64,
+) -> Option<Termination> {
     let e = o.last();
-    if c.tol_eps > 0.0 && e.eps <= c.tol_eps {
+    if tol_eps > 0.0 && e.eps <= tol_eps {
         Some(Termination::EpsTolerance)
-    } else if c.tol_grad_rel > 0.0 && e.grad_rel <= c.tol_grad_rel {
+    } else if tol_grad_rel > 0.0 && e.grad_rel <= tol_grad_rel {
         Some(Termination::GradientTolerance)
     } else {
         None
     }
+}
+
+fn converged<O: Objective>(o: &O, c: &LbfgsConfig) -> Option<Termination> {
+    converged_by(o, c.tol_eps, c.tol_grad_rel)
 }
 
 struct SearchResult {

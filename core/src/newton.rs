@@ -36,8 +36,6 @@
 //! count still grows with n; [`minimize_hybrid`] (L-BFGS to ε ≤ 1e-3, then Newton) is the
 //! fastest to Lu's tight tolerances.
 
-use core::ops::ControlFlow;
-
 use crate::error::Error;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination, ROUNDING};
 use crate::objective::HessianObjective;
@@ -219,8 +217,7 @@ pub fn minimize_newton<O: HessianObjective, B: Observer>(
     let mut f = objective.evaluate_hessian(x, g)?;
     let mut evaluations = 1usize;
     let mut iterations = 0usize;
-    let mut stalled = 0usize;
-    let mut best_grad = f64::INFINITY;
+    let mut progress = crate::lbfgs::Progress::new(NEWTON_STALL_WINDOW);
     let report = |t: Termination, it: usize, ev: usize, o: &O| {
         let e = o.last();
         Report {
@@ -337,57 +334,22 @@ pub fn minimize_newton<O: HessianObjective, B: Observer>(
         let decrease = f - step.f;
         f = step.f;
         iterations += 1;
-        let e = objective.last();
-        let improved = decrease > 1e-15 * libm::fabs(f) || e.grad_norm < 0.999 * best_grad;
-        best_grad = best_grad.min(e.grad_norm);
-        stalled = if improved { 0 } else { stalled + 1 };
-        let event = Event::Iteration {
-            iteration: iterations,
-            evaluations,
-            energy: f,
-            eps: e.eps,
-            grad_rel: e.grad_rel,
-            step: step.alpha,
-        };
-        if let ControlFlow::Break(()) = observer.observe(&event) {
-            return Ok(report(
-                Termination::Interrupted,
-                iterations,
-                evaluations,
-                objective,
-            ));
-        }
-        if let Some(t) = converged(objective, config) {
+        let stop = progress.after_step(
+            objective,
+            observer,
+            decrease,
+            (iterations, evaluations),
+            step.alpha,
+            (config.tol_eps, config.tol_grad_rel, config.max_evaluations),
+        );
+        if let Some(t) = stop {
             return Ok(report(t, iterations, evaluations, objective));
-        }
-        if stalled >= NEWTON_STALL_WINDOW {
-            return Ok(report(
-                Termination::Stalled,
-                iterations,
-                evaluations,
-                objective,
-            ));
-        }
-        if evaluations >= config.max_evaluations {
-            return Ok(report(
-                Termination::MaxEvaluations,
-                iterations,
-                evaluations,
-                objective,
-            ));
         }
     }
 }
 
 fn converged<O: HessianObjective>(o: &O, c: &NewtonConfig) -> Option<Termination> {
-    let e = o.last();
-    if c.tol_eps > 0.0 && e.eps <= c.tol_eps {
-        Some(Termination::EpsTolerance)
-    } else if c.tol_grad_rel > 0.0 && e.grad_rel <= c.tol_grad_rel {
-        Some(Termination::GradientTolerance)
-    } else {
-        None
-    }
+    crate::lbfgs::converged_by(o, c.tol_eps, c.tol_grad_rel)
 }
 
 /// The relative CG tolerance η_k: `min(η_max, √ε)` (N&W eq. 7.3, scale-free), but no smaller
