@@ -260,8 +260,6 @@ pub struct GlobalRun {
     pub evaluations: usize,
     /// Wall time, seconds.
     pub wall_s: f64,
-    /// Interior sites (cells off ∂Ω) of valence ≠ 6 at the end.
-    pub interior_irregular: usize,
     /// Topology and quality at the end.
     pub quality: gersho_core::Quality,
     /// The best energy after each update.
@@ -283,7 +281,6 @@ impl GlobalRun {
             "initial_temperature": self.initial_temperature,
             "evaluations": self.evaluations,
             "wall_s": self.wall_s,
-            "interior_irregular": self.interior_irregular,
             "quality": crate::output::quality_json(&self.quality),
             "best_trace": self.best_trace,
             "sites": self.sites,
@@ -337,7 +334,6 @@ pub fn global_runs(
             initial_temperature: out.report.initial_temperature,
             evaluations: out.report.evaluations,
             wall_s: t.elapsed().as_secs_f64(),
-            interior_irregular: out.evaluation.interior_irregular,
             quality: out.quality,
             best_trace: out.trace.iter().map(|r| r.best).collect(),
             sites,
