@@ -14,6 +14,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per process: the size of the `run` variant does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
@@ -74,6 +76,12 @@ enum Command {
         /// Newton with the exact Hessian near the minimum).
         #[arg(long, default_value = "lbfgs")]
         search: String,
+        /// MCM: neighbouring minimisers of the start sampled to calibrate T0 (Lu §4.2).
+        #[arg(long, default_value_t = 10)]
+        calibration: usize,
+        /// MCM: the initial temperature T0 itself instead of the calibration.
+        #[arg(long)]
+        t0: Option<f64>,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
@@ -294,6 +302,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             update_tol_grad,
             update_tol,
             search,
+            calibration,
+            t0,
             start,
             init,
             out,
@@ -306,6 +316,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 update_tol_grad,
                 update_tol,
                 search,
+                calibration,
+                t0,
             };
             run_method(
                 &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
@@ -486,6 +498,8 @@ struct GlobalArgs {
     update_tol_grad: Option<f64>,
     update_tol: Option<f64>,
     search: String,
+    calibration: usize,
+    t0: Option<f64>,
 }
 
 /// The method `gersho run` was asked for.
@@ -527,6 +541,7 @@ fn run_method(
     non_negative("--update-tol", global.update_tol)?;
     non_negative("--update-tol-grad", global.update_tol_grad)?;
     non_negative("--h", global.h)?;
+    non_negative("--t0", global.t0)?;
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
@@ -541,6 +556,8 @@ fn run_method(
                     c.h = h;
                 }
                 c.cooling = gersho::global::parse_cooling(&global.cooling)?;
+                c.calibration_samples = global.calibration;
+                c.initial_temperature = global.t0;
                 let polish = (tol.unwrap_or(0.0), tol_grad.unwrap_or(1e-12));
                 let updates = if global.full {
                     polish
@@ -671,6 +688,7 @@ fn run_method(
                 "start_energy": rep.start_energy,
                 "best_energy_before_polish": rep.best_energy,
                 "initial_temperature": rep.initial_temperature,
+                "calibration_samples": c.calibration_samples,
                 "failed_proposals": rep.failed,
                 "interrupted": rep.interrupted,
                 "trace": "energy.csv",

@@ -187,6 +187,10 @@ fn bad_arguments_fail_cleanly_without_output() {
             "--h must be",
         ),
         (
+            vec!["--method".into(), "mcm".into(), "--t0=-1".into()],
+            "--t0 must be",
+        ),
+        (
             vec![
                 "--method".into(),
                 "descent".into(),
