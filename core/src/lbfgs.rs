@@ -236,10 +236,7 @@ pub fn minimize<O: Objective, B: Observer>(
     }
     loop {
         if iterations >= config.max_iterations {
-            if !last_at_x {
-                objective.evaluate(x, g)?;
-                evaluations += 1;
-            }
+            settle(objective, x, g, last_at_x, &mut evaluations)?;
             return Ok(report(
                 Termination::MaxIterations,
                 iterations,
@@ -297,10 +294,7 @@ pub fn minimize<O: Objective, B: Observer>(
             }
             df0 = dot(g, d);
             if df0.is_nan() || df0 >= 0.0 {
-                if !last_at_x {
-                    objective.evaluate(x, g)?;
-                    evaluations += 1;
-                }
+                settle(objective, x, g, last_at_x, &mut evaluations)?;
                 return Ok(report(
                     Termination::Stalled,
                     iterations,
@@ -316,11 +310,8 @@ pub fn minimize<O: Objective, B: Observer>(
         };
         let budget = config.max_evaluations.saturating_sub(evaluations);
         if budget == 0 {
-            if !last_at_x {
-                // Over the budget by one, so that the figures reported are those of `x`.
-                objective.evaluate(x, g)?;
-                evaluations += 1;
-            }
+            // Over the budget by one if `x` must be re-evaluated for its figures.
+            settle(objective, x, g, last_at_x, &mut evaluations)?;
             return Ok(report(
                 Termination::MaxEvaluations,
                 iterations,
@@ -356,9 +347,9 @@ pub fn minimize<O: Objective, B: Observer>(
             } else {
                 Termination::LineSearchFailed
             };
-            // The objective's last evaluation may be a rejected trial: re-evaluate the best.
-            objective.evaluate(x, g)?;
-            return Ok(report(t, iterations, evaluations + 1, objective));
+            // The line search evaluated trials (its budget is at least one): re-evaluate `x`.
+            settle(objective, x, g, false, &mut evaluations)?;
+            return Ok(report(t, iterations, evaluations, objective));
         };
         steepest_retry = false;
         last_at_x = true;
@@ -397,6 +388,22 @@ pub fn minimize<O: Objective, B: Observer>(
             return Ok(report(t, iterations, evaluations, objective));
         }
     }
+}
+
+/// Re-evaluates `x` unless the objective's last evaluation is already at it, so that a
+/// report's figures are those of the point returned; counts the evaluation.
+fn settle<O: Objective>(
+    objective: &mut O,
+    x: &[f64],
+    g: &mut [f64],
+    last_at_x: bool,
+    evaluations: &mut usize,
+) -> Result<(), Error> {
+    if !last_at_x {
+        objective.evaluate(x, g)?;
+        *evaluations += 1;
+    }
+    Ok(())
 }
 
 /// Progress of a local minimiser between accepted steps: the stall counter and the best
