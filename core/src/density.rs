@@ -5,8 +5,10 @@ use glam::DVec2;
 /// A density ρ(x) ≥ 0.
 ///
 /// Implementations must be deterministic and return finite, non-negative values on the domain
-/// (a negative or non-finite value is reported as [`crate::Error::BadDensity`]).
-pub trait Density {
+/// (a negative or non-finite value is reported as [`crate::Error::BadDensity`]). A density is
+/// a pure function of position, shared by the jobs of a parallel evaluation
+/// ([`crate::executor`]), hence `Sync`.
+pub trait Density: Sync {
     /// True only for ρ ≡ 1: cells then use exact polygon moments and no quadrature.
     const UNIFORM: bool = false;
 

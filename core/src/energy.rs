@@ -11,6 +11,7 @@ use crate::cell::{Cell, CellBuilder};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
+use crate::executor::Executor;
 use crate::geometry::coordinate_ok;
 use crate::grid::SiteGrid;
 use crate::quadrature::QuadratureRule;
@@ -126,6 +127,236 @@ pub fn evaluate_with<D: Density>(
     grad: &mut [f64],
     mut visit: impl FnMut(&Cell<'_>),
 ) -> Result<Evaluation, Error> {
+    evaluate_cells(domain, sites, ws, grad, |cells| {
+        cells.build_sequential(density, rule, &mut visit)
+    })
+}
+
+/// [`evaluate`] with the cells computed as jobs of `executor` (the std adapter's threads).
+///
+/// The cells are split into contiguous runs of slots, one job each; every cell depends on the
+/// sites only, and every sum runs afterwards in site order, so the result has the same bits
+/// as [`evaluate`] whatever the executor. Below [`MIN_CELLS_PER_JOB`] cells per job the work
+/// is not split.
+///
+/// # Errors
+/// As [`evaluate`] (the same error for the same input).
+pub fn evaluate_on<D: Density, E: Executor>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+) -> Result<Evaluation, Error> {
+    evaluate_cells(domain, sites, ws, grad, |cells| {
+        cells.build_parallel(executor, density, rule)
+    })
+}
+
+/// Fewest cells worth a job of their own: a job costs a thread wake-up (microseconds), a cell
+/// about a microsecond.
+pub const MIN_CELLS_PER_JOB: usize = 512;
+
+/// Most jobs one evaluation is split into (their bookkeeping lives on the stack).
+const MAX_JOBS: usize = 64;
+
+/// The per-slot outputs of the cell loop, over the workspace's arrays.
+struct CellOutputs<'g, 'a, 'd> {
+    domain: Domain<'d>,
+    grid: &'g SiteGrid<'g>,
+    n: usize,
+    mass: &'a mut [f64],
+    first: &'a mut [f64],
+    energy: &'a mut [f64],
+    spoke: &'a mut [f64],
+    flags: &'a mut [u32],
+    /// `n + 1` offsets into `pool` (by slot).
+    nbr_start: &'a mut [u32],
+    pool: &'a mut [u32],
+}
+
+/// The cells of the slots `start..start + mass.len()`, with a region of the neighbour pool of
+/// their own: one job.
+struct CellRun<'a> {
+    start: usize,
+    mass: &'a mut [f64],
+    first: &'a mut [f64],
+    energy: &'a mut [f64],
+    spoke: &'a mut [f64],
+    flags: &'a mut [u32],
+    /// Offsets into `pool` (local to the run).
+    nbr_start: &'a mut [u32],
+    pool: &'a mut [u32],
+    /// Entries of `pool` used, or the first error.
+    outcome: Result<usize, Error>,
+}
+
+impl CellRun<'_> {
+    /// Computes the run's cells in slot order, stopping at the first error.
+    fn build<D: Density>(
+        &mut self,
+        builder: &mut CellBuilder<'_, '_>,
+        density: &D,
+        rule: &QuadratureRule,
+        visit: &mut impl FnMut(&Cell<'_>),
+    ) {
+        let mut used = 0usize;
+        for k in 0..self.mass.len() {
+            let cell = match builder.build(self.start + k, density, rule) {
+                Ok(cell) => cell,
+                Err(e) => {
+                    self.outcome = Err(e);
+                    return;
+                }
+            };
+            let m = cell.moments;
+            self.mass[k] = m.mass;
+            self.first[2 * k] = m.first.x;
+            self.first[2 * k + 1] = m.first.y;
+            self.energy[k] = m.second;
+            self.flags[k] = cell.touches_boundary as u32;
+            self.nbr_start[k] = used as u32;
+            match record_neighbours(&cell, self.pool, used) {
+                Ok(end) => used = end,
+                Err(e) => {
+                    self.outcome = Err(e);
+                    return;
+                }
+            }
+            self.spoke[k] = cell.mean_spoke;
+            visit(&cell);
+        }
+        self.outcome = Ok(used);
+    }
+}
+
+impl CellOutputs<'_, '_, '_> {
+    /// Splits the slots into `jobs` contiguous runs; run `j` gets the part of the pool in
+    /// proportion to its cells (the last also the slack).
+    fn split(&mut self, jobs: usize) -> heapless::Vec<CellRun<'_>, MAX_JOBS> {
+        let n = self.n;
+        let per_site = self.pool.len() / n.max(1);
+        let mut runs = heapless::Vec::new();
+        let (mut mass, mut first, mut energy) =
+            (&mut *self.mass, &mut *self.first, &mut *self.energy);
+        let (mut spoke, mut flags, mut nbr_start) =
+            (&mut *self.spoke, &mut *self.flags, &mut self.nbr_start[..n]);
+        let mut pool = &mut *self.pool;
+        let mut start = 0;
+        for j in 0..jobs {
+            let end = n * (j + 1) / jobs;
+            let len = end - start;
+            let pool_len = if j + 1 == jobs {
+                pool.len()
+            } else {
+                per_site * len
+            };
+            let (m, rest_m) = core::mem::take(&mut mass).split_at_mut(len);
+            let (f, rest_f) = core::mem::take(&mut first).split_at_mut(2 * len);
+            let (e, rest_e) = core::mem::take(&mut energy).split_at_mut(len);
+            let (s, rest_s) = core::mem::take(&mut spoke).split_at_mut(len);
+            let (fl, rest_fl) = core::mem::take(&mut flags).split_at_mut(len);
+            let (ns, rest_ns) = core::mem::take(&mut nbr_start).split_at_mut(len);
+            let (p, rest_p) = core::mem::take(&mut pool).split_at_mut(pool_len);
+            (mass, first, energy, spoke, flags, nbr_start, pool) =
+                (rest_m, rest_f, rest_e, rest_s, rest_fl, rest_ns, rest_p);
+            let run = CellRun {
+                start,
+                mass: m,
+                first: f,
+                energy: e,
+                spoke: s,
+                flags: fl,
+                nbr_start: ns,
+                pool: p,
+                outcome: Ok(0),
+            };
+            if runs.push(run).is_err() {
+                unreachable!("jobs ≤ MAX_JOBS");
+            }
+            start = end;
+        }
+        runs
+    }
+
+    /// All cells in one run on this thread, visiting each; returns the pool entries used.
+    fn build_sequential<D: Density>(
+        &mut self,
+        density: &D,
+        rule: &QuadratureRule,
+        visit: &mut impl FnMut(&Cell<'_>),
+    ) -> Result<usize, Error> {
+        let mut builder = CellBuilder::new(self.domain, self.grid);
+        let mut runs = self.split(1);
+        runs[0].build(&mut builder, density, rule, visit);
+        runs[0].outcome
+    }
+
+    /// The cells as jobs of `executor`; the neighbour lists are then moved together in slot
+    /// order, so the pool ends as [`CellOutputs::build_sequential`] leaves it.
+    fn build_parallel<D: Density, E: Executor>(
+        &mut self,
+        executor: &E,
+        density: &D,
+        rule: &QuadratureRule,
+    ) -> Result<usize, Error> {
+        let jobs = (4 * executor.parallelism())
+            .min(self.n / MIN_CELLS_PER_JOB)
+            .min(MAX_JOBS);
+        if jobs <= 1 {
+            return self.build_sequential(density, rule, &mut |_| {});
+        }
+        let (domain, grid) = (self.domain, self.grid);
+        // (first slot, pool offset, entries used) of each run, once the runs are dropped.
+        let mut extents: heapless::Vec<(usize, usize, usize), MAX_JOBS> = heapless::Vec::new();
+        {
+            let mut runs = self.split(jobs);
+            executor.for_each(&mut runs, |run| {
+                let mut builder = CellBuilder::new(domain, grid);
+                run.build(&mut builder, density, rule, &mut |_| {});
+            });
+            let mut offset = 0;
+            for run in &runs {
+                match run.outcome {
+                    Ok(used) => {
+                        let _ = extents.push((run.start, offset, used));
+                        offset += run.pool.len();
+                    }
+                    // A run that filled its share of the pool may fit in the whole of it:
+                    // the sequential loop decides (and gives its error, if any).
+                    Err(Error::NeighbourPoolFull { .. }) => {
+                        drop(runs);
+                        return self.build_sequential(density, rule, &mut |_| {});
+                    }
+                    // The first error in slot order, as the sequential loop would meet it.
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+        let mut used = 0usize;
+        for (j, &(start, offset, len)) in extents.iter().enumerate() {
+            let end = extents.get(j + 1).map_or(self.n, |x| x.0);
+            self.pool.copy_within(offset..offset + len, used);
+            for s in &mut self.nbr_start[start..end] {
+                *s += used as u32;
+            }
+            used += len;
+        }
+        Ok(used)
+    }
+}
+
+/// Validates, builds the grid, runs `build_cells` over the workspace's per-slot arrays, then
+/// moves the results to site order and sums them (in site order).
+fn evaluate_cells(
+    domain: &Domain<'_>,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+    build_cells: impl FnOnce(&mut CellOutputs<'_, '_, '_>) -> Result<usize, Error>,
+) -> Result<Evaluation, Error> {
     let n = validate_sites(domain, sites)?;
     if n > ws.capacity() || n > crate::clip::MAX_SITE_LABEL as usize {
         return Err(Error::TooManySites {
@@ -154,7 +385,7 @@ pub fn evaluate_with<D: Density>(
         rest.split_at_mut(layout.neighbour_start().1 - layout.neighbour_start().0);
     let pool = &mut rest[..layout.neighbour_pool().1 - layout.neighbour_pool().0];
 
-    let mut used = 0usize;
+    let used;
     {
         let grid = SiteGrid::build(
             domain.bounding_box(),
@@ -164,23 +395,22 @@ pub fn evaluate_with<D: Density>(
             &mut *order,
             &mut *positions,
         );
-        let mut builder = CellBuilder::new(*domain, &grid);
         // Per-cell results are stored by slot (the order cells are computed in), so the stores
         // are sequential; they are moved to site order below. Scattering them by site index
         // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
-        for slot in 0..n {
-            let cell = builder.build(slot, density, rule)?;
-            let m = cell.moments;
-            mass[slot] = m.mass;
-            first[2 * slot] = m.first.x;
-            first[2 * slot + 1] = m.first.y;
-            cell_energy[slot] = m.second;
-            flags[slot] = cell.touches_boundary as u32;
-            nbr_start[slot] = used as u32;
-            used = record_neighbours(&cell, pool, used)?;
-            spoke[slot] = cell.mean_spoke;
-            visit(&cell);
-        }
+        let mut outputs = CellOutputs {
+            domain: *domain,
+            grid: &grid,
+            n,
+            mass: &mut mass[..n],
+            first: &mut first[..2 * n],
+            energy: &mut cell_energy[..n],
+            spoke: &mut spoke[..n],
+            flags: &mut flags[..n],
+            nbr_start: &mut *nbr_start,
+            pool: &mut *pool,
+        };
+        used = build_cells(&mut outputs)?;
     }
     nbr_start[n] = used as u32;
     symmetrize_neighbours(nbr_start, pool, n);
@@ -348,5 +578,98 @@ fn list_contains(pool: &[u32], a: usize, b: usize, x: u32) -> bool {
             .enumerate()
             .fold(false, |f, (k, &y)| f | ((y == x) & (k < len))),
         _ => pool[a..b].contains(&x),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::density::Uniform;
+    use crate::sampling::uniform_sites;
+    use crate::workspace::NEIGHBOURS_PER_SITE;
+    use rand_core::SeedableRng;
+    use std::vec;
+    use std::vec::Vec;
+
+    /// One scoped thread per job.
+    struct Scoped;
+
+    impl Executor for Scoped {
+        fn parallelism(&self) -> usize {
+            4
+        }
+
+        fn for_each<T: Send, F: Fn(&mut T) + Sync>(&self, items: &mut [T], f: F) {
+            std::thread::scope(|s| {
+                for item in items.iter_mut() {
+                    let f = &f;
+                    s.spawn(move || f(item));
+                }
+            });
+        }
+    }
+
+    /// Evaluates with the neighbour pool cut to `limit` entries, on `Scoped` threads or not;
+    /// returns the result and the pool (by slot) with its offsets.
+    fn with_pool(
+        sites: &[f64],
+        limit: usize,
+        threaded: bool,
+    ) -> (Result<Evaluation, Error>, Vec<u32>) {
+        let n = sites.len() / 2;
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut f, &mut u);
+        let mut grad = vec![0.0; 2 * n];
+        let rule = QuadratureRule::default();
+        let mut lists = Vec::new();
+        let r = evaluate_cells(&Domain::unit(), sites, &mut ws, &mut grad, |cells| {
+            let pool = core::mem::take(&mut cells.pool);
+            cells.pool = &mut pool[..limit];
+            let used = if threaded {
+                cells.build_parallel(&Scoped, &Uniform, &rule)
+            } else {
+                cells.build_sequential(&Uniform, &rule, &mut |_| {})
+            }?;
+            lists.extend_from_slice(&cells.nbr_start[..n]);
+            lists.extend_from_slice(&cells.pool[..used]);
+            Ok(used)
+        });
+        (r, lists)
+    }
+
+    /// A job that fills its share of the pool hands over to the sequential loop, which either
+    /// fits in the whole pool (same lists as with room to spare) or fails as it would alone.
+    #[test]
+    fn a_full_pool_share_falls_back_to_the_sequential_loop() {
+        let n = 3000;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let mut sites = vec![0.0; 2 * n];
+        uniform_sites(&Domain::unit(), &mut rng, &mut sites);
+        let roomy = with_pool(&sites, NEIGHBOURS_PER_SITE * n, true);
+        let used = roomy.1.len() - n;
+        // Fewer than 6 entries per site: some share overflows, but the whole pool fits.
+        assert!(used < 6 * n - 10 && used > 5 * n);
+        let tight = used + 3;
+        assert!(tight / n < 6);
+        let seq = with_pool(&sites, tight, false);
+        let par = with_pool(&sites, tight, true);
+        assert_eq!(
+            seq.0.as_ref().map(|e| e.energy.to_bits()),
+            roomy.0.as_ref().map(|e| e.energy.to_bits())
+        );
+        assert_eq!(par.0, seq.0);
+        assert_eq!(par.1, roomy.1);
+        // One entry short: the same error either way.
+        let seq = with_pool(&sites, used - 1, false);
+        let par = with_pool(&sites, used - 1, true);
+        assert!(
+            matches!(seq.0, Err(Error::NeighbourPoolFull { .. })),
+            "{:?}",
+            seq.0
+        );
+        assert_eq!(par.0, seq.0);
     }
 }

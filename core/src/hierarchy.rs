@@ -20,6 +20,7 @@ use rand_core::Rng;
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
+use crate::executor::{Executor, Sequential};
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report};
 use crate::objective::CvtObjective;
 use crate::observer::Observer;
@@ -110,6 +111,36 @@ pub fn hierarchical<D: Density + Copy, R: Rng + ?Sized, B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<Report, Error> {
+    hierarchical_on(
+        &Sequential,
+        domain,
+        density,
+        rule,
+        config,
+        rng,
+        buffers,
+        sites,
+        observer,
+    )
+}
+
+/// [`hierarchical`] with the cells of every evaluation computed as jobs of `executor` (same
+/// bits, see [`crate::executor`]).
+///
+/// # Errors
+/// As [`hierarchical`].
+#[allow(clippy::too_many_arguments)]
+pub fn hierarchical_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Observer>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: D,
+    rule: &QuadratureRule,
+    config: &HierarchyConfig,
+    rng: &mut R,
+    buffers: HierarchyBuffers<'_>,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<Report, Error> {
     let n = sites.len() / 2;
     if n == 0 {
         return Err(Error::NoSites);
@@ -134,7 +165,8 @@ pub fn hierarchical<D: Density + Copy, R: Rng + ?Sized, B: Observer>(
         }
         let ws = Workspace::new(&mut *workspace_f64, &mut *workspace_u32);
         let mut objective =
-            CvtObjective::new(*domain, density, rule.clone(), ws, &mut *scratch, m)?;
+            CvtObjective::new(*domain, density, rule.clone(), ws, &mut *scratch, m)?
+                .with_executor(executor);
         let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
         let x = &mut sites[..2 * m];
         let r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;

@@ -44,6 +44,7 @@ pub mod density;
 pub mod domain;
 pub mod energy;
 pub mod error;
+pub mod executor;
 pub mod geometry;
 pub mod grid;
 pub mod hessian;
@@ -63,8 +64,11 @@ pub mod workspace;
 pub use cell::{Cell, CellBuilder};
 pub use density::{Density, Rho1, Rho2, Uniform};
 pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
-pub use energy::{evaluate, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G};
+pub use energy::{
+    evaluate, evaluate_on, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G,
+};
 pub use error::{DomainError, Error};
+pub use executor::{Executor, Sequential};
 pub use geometry::{Aabb, Moments};
 pub use hessian::{evaluate_hessian, Hessian};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};

@@ -8,6 +8,7 @@ use core::ops::ControlFlow;
 
 use crate::density::Density;
 use crate::error::Error;
+use crate::executor::Executor;
 use crate::lbfgs::{Report, Termination};
 use crate::objective::{CvtObjective, Objective};
 use crate::observer::{Event, Observer};
@@ -45,8 +46,8 @@ impl LloydConfig {
 ///
 /// # Errors
 /// An error of the evaluation, or `grad` too short.
-pub fn lloyd<D: Density, B: Observer>(
-    objective: &mut CvtObjective<'_, '_, D>,
+pub fn lloyd<D: Density, E: Executor, B: Observer>(
+    objective: &mut CvtObjective<'_, '_, D, E>,
     x: &mut [f64],
     config: &LloydConfig,
     grad: &mut [f64],
@@ -64,7 +65,7 @@ pub fn lloyd<D: Density, B: Observer>(
     let mut f = objective.evaluate(x, grad)?;
     let mut iterations = 0;
     let mut stalled = 0;
-    let done = |o: &CvtObjective<'_, '_, D>| {
+    let done = |o: &CvtObjective<'_, '_, D, E>| {
         let e = o.last();
         if config.tol_eps > 0.0 && e.eps <= config.tol_eps {
             Some(Termination::EpsTolerance)
@@ -74,7 +75,7 @@ pub fn lloyd<D: Density, B: Observer>(
             None
         }
     };
-    let report = |t, it, o: &CvtObjective<'_, '_, D>| {
+    let report = |t, it, o: &CvtObjective<'_, '_, D, E>| {
         let e = o.last();
         Report {
             termination: t,

@@ -25,6 +25,7 @@ use rand_core::Rng;
 
 use crate::density::Density;
 use crate::error::Error;
+use crate::executor::Executor;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 use crate::newton::{minimize_hybrid, NewtonConfig, NewtonMemory};
 use crate::objective::HessianObjective;
@@ -161,7 +162,7 @@ pub trait Perturbable: Objective {
     fn admits(&self, p: &[f64]) -> bool;
 }
 
-impl<D: Density> Perturbable for crate::objective::CvtHessianObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Perturbable for crate::objective::CvtHessianObjective<'_, '_, D, E> {
     fn perturbation_scales(&self, w: &mut [f64]) {
         self.first_order().perturbation_scales(w)
     }
@@ -171,7 +172,7 @@ impl<D: Density> Perturbable for crate::objective::CvtHessianObjective<'_, '_, D
     }
 }
 
-impl<D: Density> Perturbable for CvtObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Perturbable for CvtObjective<'_, '_, D, E> {
     /// Lu §4.4: the mean length of the segments from the site to its cell's vertices.
     fn perturbation_scales(&self, w: &mut [f64]) {
         for (i, wi) in w.iter_mut().enumerate() {

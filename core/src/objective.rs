@@ -11,8 +11,9 @@ use glam::DVec2;
 
 use crate::density::Density;
 use crate::domain::Domain;
-use crate::energy::{evaluate, Evaluation};
+use crate::energy::{evaluate_on, Evaluation};
 use crate::error::Error;
+use crate::executor::{Executor, Sequential};
 use crate::hessian::{evaluate_hessian, Hessian};
 use crate::quadrature::QuadratureRule;
 use crate::workspace::Workspace;
@@ -45,7 +46,10 @@ pub trait Objective {
 }
 
 /// The CVT energy of sites in a domain under a density.
-pub struct CvtObjective<'w, 'd, D> {
+///
+/// Cells are computed by the executor `E` ([`CvtObjective::with_executor`]; by default on the
+/// calling thread), with the same bits whatever it is.
+pub struct CvtObjective<'w, 'd, D, E = Sequential> {
     domain: Domain<'d>,
     density: D,
     rule: QuadratureRule,
@@ -54,6 +58,7 @@ pub struct CvtObjective<'w, 'd, D> {
     scratch: &'w mut [f64],
     last: Evaluation,
     n: usize,
+    executor: E,
 }
 
 impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
@@ -95,7 +100,25 @@ impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
             scratch,
             last: Evaluation::default(),
             n,
+            executor: Sequential,
         })
+    }
+}
+
+impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
+    /// The same objective with its cells computed as jobs of `executor` (threads of the std
+    /// adapter): same results, same bits ([`crate::energy::evaluate_on`]).
+    pub fn with_executor<F: Executor>(self, executor: F) -> CvtObjective<'w, 'd, D, F> {
+        CvtObjective {
+            domain: self.domain,
+            density: self.density,
+            rule: self.rule,
+            workspace: self.workspace,
+            scratch: self.scratch,
+            last: self.last,
+            n: self.n,
+            executor,
+        }
     }
 
     /// The workspace, holding the per-cell results of the last evaluation.
@@ -138,14 +161,22 @@ impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
             Some(h) => {
                 evaluate_hessian(domain, density, rule, sites, &mut self.workspace, grad, h)?
             }
-            None => evaluate(domain, density, rule, sites, &mut self.workspace, grad)?,
+            None => evaluate_on(
+                &self.executor,
+                domain,
+                density,
+                rule,
+                sites,
+                &mut self.workspace,
+                grad,
+            )?,
         };
         self.last = e;
         Ok(e.energy)
     }
 }
 
-impl<D: Density> Objective for CvtObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Objective for CvtObjective<'_, '_, D, E> {
     fn dim(&self) -> usize {
         2 * self.n
     }
@@ -219,17 +250,17 @@ pub const SSOR_OMEGA: f64 = 1.2;
 pub const SSOR_EPS: f64 = 1e-4;
 
 /// The CVT energy with its exact sparse Hessian ([`crate::hessian`]).
-pub struct CvtHessianObjective<'w, 'd, D> {
-    inner: CvtObjective<'w, 'd, D>,
+pub struct CvtHessianObjective<'w, 'd, D, E = Sequential> {
+    inner: CvtObjective<'w, 'd, D, E>,
     hessian: Hessian<'w>,
 }
 
-impl<'w, 'd, D: Density> CvtHessianObjective<'w, 'd, D> {
+impl<'w, 'd, D: Density, E: Executor> CvtHessianObjective<'w, 'd, D, E> {
     /// `objective`, with Hessian storage `hessian`.
     ///
     /// # Errors
     /// [`Error::TooManySites`] if `hessian` holds fewer sites than the objective has.
-    pub fn new(objective: CvtObjective<'w, 'd, D>, hessian: Hessian<'w>) -> Result<Self, Error> {
+    pub fn new(objective: CvtObjective<'w, 'd, D, E>, hessian: Hessian<'w>) -> Result<Self, Error> {
         if objective.n > hessian.capacity() {
             return Err(Error::TooManySites {
                 n: objective.n,
@@ -243,12 +274,12 @@ impl<'w, 'd, D: Density> CvtHessianObjective<'w, 'd, D> {
     }
 
     /// The first-order objective inside (its workspace holds the last evaluation's cells).
-    pub fn first_order(&self) -> &CvtObjective<'w, 'd, D> {
+    pub fn first_order(&self) -> &CvtObjective<'w, 'd, D, E> {
         &self.inner
     }
 
     /// The first-order objective inside, mutably (to run L-BFGS on the same storage).
-    pub fn first_order_mut(&mut self) -> &mut CvtObjective<'w, 'd, D> {
+    pub fn first_order_mut(&mut self) -> &mut CvtObjective<'w, 'd, D, E> {
         &mut self.inner
     }
 
@@ -268,7 +299,7 @@ impl<'w, 'd, D: Density> CvtHessianObjective<'w, 'd, D> {
     }
 }
 
-impl<D: Density> Objective for CvtHessianObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Objective for CvtHessianObjective<'_, '_, D, E> {
     fn dim(&self) -> usize {
         self.inner.dim()
     }
@@ -294,7 +325,7 @@ impl<D: Density> Objective for CvtHessianObjective<'_, '_, D> {
     }
 }
 
-impl<D: Density> HessianObjective for CvtHessianObjective<'_, '_, D> {
+impl<D: Density, E: Executor> HessianObjective for CvtHessianObjective<'_, '_, D, E> {
     fn evaluate_hessian(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
         self.inner.evaluate_into(x, grad, Some(&mut self.hessian))
     }

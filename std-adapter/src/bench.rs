@@ -1,10 +1,12 @@
 //! Benchmarks that print machine-readable JSON lines (`gersho bench …`).
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use gersho_core::Domain;
 
 use crate::problem::{random_sites, DensityKind, Evaluator};
+use crate::threads::Threads;
 
 /// One `bench eval` measurement.
 #[derive(Debug, Clone, Copy)]
@@ -29,9 +31,10 @@ impl EvalBench {
         self.median_s * 1e9 / self.n as f64
     }
 
-    /// The JSON line.
-    pub fn json(&self) -> String {
-        serde_json::json!({
+    /// The JSON line; with `baseline` (the same size on other threads, measured in the same
+    /// run) also the speed-up over it.
+    pub fn json(&self, baseline: Option<&EvalBench>) -> String {
+        let mut line = serde_json::json!({
             "bench": "eval",
             "n": self.n,
             "threads": self.threads,
@@ -40,8 +43,12 @@ impl EvalBench {
             "median_s": self.median_s,
             "reps": self.reps,
             "energy": self.energy,
-        })
-        .to_string()
+        });
+        if let Some(b) = baseline {
+            line["speedup"] = (b.median_s / self.median_s).into();
+            line["speedup_over_threads"] = b.threads.into();
+        }
+        line.to_string()
     }
 }
 
@@ -56,19 +63,20 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Times full evaluations of `n` uniform random sites in `unit` (seed 1): one warm-up, then
-/// at least `min_reps` repetitions and at least about one second in all.
+/// Times full evaluations of `n` uniform random sites in `unit` (seed 1) on `threads`: one
+/// warm-up, then at least `min_reps` repetitions and at least about one second in all.
 ///
-/// # Panics
-/// Never on valid `n > 0`; an evaluation error is returned as `Err`.
+/// # Errors
+/// An evaluation error.
 pub fn bench_eval(
     n: usize,
     density: DensityKind,
     min_reps: usize,
+    threads: &Arc<Threads>,
 ) -> Result<EvalBench, gersho_core::Error> {
     let domain = Domain::unit();
     let sites = random_sites(&domain, n, 1);
-    let mut ev = Evaluator::new(n);
+    let mut ev = Evaluator::new(n).with_threads(Arc::clone(threads));
     let e = ev.evaluate(&domain, density, &sites)?;
     let mut times = Vec::new();
     let start = Instant::now();
@@ -80,7 +88,7 @@ pub fn bench_eval(
     }
     Ok(EvalBench {
         n,
-        threads: 1,
+        threads: threads.count(),
         density,
         median_s: median(times.clone()),
         reps: times.len(),
@@ -424,7 +432,8 @@ pub fn bench_reminimize(
         }
         for (m, &(_, method, switch)) in methods.iter().enumerate() {
             let mut sites = perturbed.clone();
-            let out = crate::local::minimize_sites_switch(
+            let out = crate::local::minimize_sites_on(
+                &Arc::new(Threads::single()),
                 &domain,
                 density,
                 method,

@@ -319,7 +319,7 @@ pub fn global_runs(
             GlobalStart::Random(s) => start_sites(&domain_ref, density, n, seed, s),
             GlobalStart::Given(x) => x.to_vec(),
         };
-        let mut run_settings = *settings;
+        let mut run_settings = settings.clone();
         run_settings.seed = seed;
         let t = Instant::now();
         let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut ())

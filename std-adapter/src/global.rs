@@ -6,6 +6,7 @@
 //! draws further on), so the two streams never overlap and the start does not depend on the
 //! method.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use gersho_core::mcm::{
@@ -21,6 +22,7 @@ use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::problem::DensityKind;
+use crate::threads::Threads;
 
 /// The global methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,7 +122,7 @@ impl Search {
 }
 
 /// Settings of a global run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct GlobalSettings {
     /// The method.
     pub method: GlobalMethod,
@@ -130,6 +132,8 @@ pub struct GlobalSettings {
     pub config: McmConfig,
     /// Seed of the method's stream (see the module documentation).
     pub seed: u64,
+    /// Threads computing the cells of each evaluation (same bits whatever their number).
+    pub threads: Arc<Threads>,
 }
 
 impl GlobalSettings {
@@ -142,6 +146,7 @@ impl GlobalSettings {
             search: Search::Lbfgs,
             config,
             seed,
+            threads: Arc::new(Threads::single()),
         }
     }
 }
@@ -230,7 +235,8 @@ fn run<D: Density, B: Observer>(
         ws,
         &mut scratch,
         n,
-    )?;
+    )?
+    .with_executor(&*settings.threads);
     let mut config = settings.config;
     config.acceptance = match settings.method {
         GlobalMethod::Descent => Acceptance::Descent,
@@ -314,8 +320,9 @@ fn run<D: Density, B: Observer>(
         }
     };
     let wall_s = start.elapsed().as_secs_f64();
-    let (evaluation, quality) =
-        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
+    let (evaluation, quality) = crate::problem::Evaluator::new(n)
+        .with_threads(Arc::clone(&settings.threads))
+        .evaluate_quality(domain, kind, sites)?;
     Ok(GlobalOutcome {
         report,
         evaluation,

@@ -23,8 +23,10 @@ pub mod local;
 pub mod output;
 pub mod problem;
 pub mod sites_io;
+pub mod threads;
 
 pub use gersho_core as core;
 pub use global::{global_sites, GlobalMethod, GlobalOutcome, GlobalSettings};
 pub use local::{minimize_sites, LocalMethod, LocalOutcome, Tolerances};
 pub use problem::{density_sites, random_sites, DensityKind, DomainSpec, Evaluator, SpecError};
+pub use threads::Threads;

@@ -1,5 +1,6 @@
 //! Local minimisation with owned buffers: L-BFGS or Lloyd from given or random sites.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use gersho_core::{
@@ -9,6 +10,7 @@ use gersho_core::{
 };
 
 use crate::problem::DensityKind;
+use crate::threads::Threads;
 
 /// The local methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,7 +87,8 @@ pub fn minimize_sites<B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<LocalOutcome, Error> {
-    minimize_sites_switch(
+    minimize_sites_on(
+        &Arc::new(Threads::single()),
         domain,
         density,
         method,
@@ -96,11 +99,14 @@ pub fn minimize_sites<B: Observer>(
     )
 }
 
-/// [`minimize_sites`], with [`LocalMethod::Hybrid`] handing over to Newton at ε ≤ `switch`.
+/// [`minimize_sites`] with the cells computed on `threads` (same bits whatever their number),
+/// [`LocalMethod::Hybrid`] handing over to Newton at ε ≤ `switch`.
 ///
 /// # Errors
 /// The core's [`Error`].
-pub fn minimize_sites_switch<B: Observer>(
+#[allow(clippy::too_many_arguments)]
+pub fn minimize_sites_on<B: Observer>(
+    threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: DensityKind,
     method: LocalMethod,
@@ -112,14 +118,21 @@ pub fn minimize_sites_switch<B: Observer>(
     gersho_core::validate_sites(domain, sites)?;
     let (m, t) = (method, tolerances);
     match density {
-        DensityKind::Uniform => run(domain, Uniform, density, m, switch, t, sites, observer),
-        DensityKind::Rho1 => run(domain, Rho1, density, m, switch, t, sites, observer),
-        DensityKind::Rho2 => run(domain, Rho2, density, m, switch, t, sites, observer),
+        DensityKind::Uniform => run(
+            threads, domain, Uniform, density, m, switch, t, sites, observer,
+        ),
+        DensityKind::Rho1 => run(
+            threads, domain, Rho1, density, m, switch, t, sites, observer,
+        ),
+        DensityKind::Rho2 => run(
+            threads, domain, Rho2, density, m, switch, t, sites, observer,
+        ),
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 fn run<D: Density, B: Observer>(
+    threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
     kind: DensityKind,
@@ -135,7 +148,8 @@ fn run<D: Density, B: Observer>(
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
     let rule = QuadratureRule::default();
     let ws = Workspace::new(&mut f, &mut u);
-    let mut objective = CvtObjective::new(*domain, density, rule.clone(), ws, &mut scratch, n)?;
+    let mut objective = CvtObjective::new(*domain, density, rule.clone(), ws, &mut scratch, n)?
+        .with_executor(&**threads);
     let start = Instant::now();
     let report = match method {
         LocalMethod::Lbfgs => {
@@ -184,8 +198,9 @@ fn run<D: Density, B: Observer>(
             };
             second.canonical(sites);
             let wall_s = start.elapsed().as_secs_f64();
-            let (evaluation, quality) =
-                crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
+            let (evaluation, quality) = crate::problem::Evaluator::new(n)
+                .with_threads(Arc::clone(threads))
+                .evaluate_quality(domain, kind, sites)?;
             return Ok(LocalOutcome {
                 report,
                 evaluation,
@@ -197,8 +212,9 @@ fn run<D: Density, B: Observer>(
     let wall_s = start.elapsed().as_secs_f64();
     objective.canonical(sites);
     // A fresh evaluation of exactly the sites that are returned (and written).
-    let (evaluation, quality) =
-        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, sites)?;
+    let (evaluation, quality) = crate::problem::Evaluator::new(n)
+        .with_threads(Arc::clone(threads))
+        .evaluate_quality(domain, kind, sites)?;
     Ok(LocalOutcome {
         report,
         evaluation,
@@ -230,11 +246,28 @@ pub fn multilevel_sites<B: Observer>(
     tolerances: Tolerances,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    let t = tolerances;
+    let single = Arc::new(Threads::single());
+    multilevel_sites_on(&single, domain, density, n, seed, tolerances, observer)
+}
+
+/// [`multilevel_sites`] with the cells computed on `threads` (same bits).
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn multilevel_sites_on<B: Observer>(
+    threads: &Arc<Threads>,
+    domain: &Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    seed: u64,
+    tolerances: Tolerances,
+    observer: &mut B,
+) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    let (t, p) = (tolerances, threads);
     match density {
-        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, None, observer),
-        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, None, observer),
-        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, None, observer),
+        DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, None, observer),
+        DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, None, observer),
+        DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, None, observer),
     }
 }
 
@@ -253,16 +286,17 @@ pub fn multilevel_newton_sites<B: Observer>(
     switch_eps: f64,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    let (t, s) = (tolerances, Some(switch_eps));
+    let (t, s, p) = (tolerances, Some(switch_eps), &Arc::new(Threads::single()));
     match density {
-        DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, s, observer),
-        DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, s, observer),
-        DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, s, observer),
+        DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, s, observer),
+        DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, s, observer),
+        DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, s, observer),
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 fn multilevel<D: Density + Copy, B: Observer>(
+    threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
     kind: DensityKind,
@@ -272,7 +306,7 @@ fn multilevel<D: Density + Copy, B: Observer>(
     newton_from: Option<f64>,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    use gersho_core::hierarchy::{hierarchical, HierarchyBuffers, HierarchyConfig};
+    use gersho_core::hierarchy::{hierarchical_on, HierarchyBuffers, HierarchyConfig};
     use rand_core::SeedableRng;
     let mut config = HierarchyConfig::new();
     config.finest.tol_eps = tol.eps;
@@ -296,7 +330,8 @@ fn multilevel<D: Density + Copy, B: Observer>(
         lbfgs: &mut lbfgs,
     };
     let start = Instant::now();
-    let mut report = hierarchical(
+    let mut report = hierarchical_on(
+        &**threads,
         domain,
         density,
         &QuadratureRule::default(),
@@ -309,7 +344,8 @@ fn multilevel<D: Density + Copy, B: Observer>(
     if newton_from.is_some() {
         let ws = Workspace::new(&mut f, &mut u);
         let rule = QuadratureRule::default();
-        let objective = CvtObjective::new(*domain, density, rule, ws, &mut scratch, n)?;
+        let objective = CvtObjective::new(*domain, density, rule, ws, &mut scratch, n)?
+            .with_executor(&**threads);
         let mut hf = vec![0.0; Hessian::f64_len(n)];
         let mut hu = vec![0; Hessian::u32_len(n)];
         let mut second = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
@@ -330,8 +366,9 @@ fn multilevel<D: Density + Copy, B: Observer>(
         };
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let (evaluation, quality) =
-        crate::problem::Evaluator::new(n).evaluate_quality(domain, kind, &sites)?;
+    let (evaluation, quality) = crate::problem::Evaluator::new(n)
+        .with_threads(Arc::clone(threads))
+        .evaluate_quality(domain, kind, &sites)?;
     Ok((
         sites,
         LocalOutcome {

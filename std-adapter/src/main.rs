@@ -91,6 +91,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "gersho-out")]
         out: PathBuf,
+        /// Threads computing the cells of each evaluation (0 = every core). The results are
+        /// the same bits for every thread count.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
@@ -264,9 +268,10 @@ enum BenchCommand {
         /// Density: uniform, rho1, rho2.
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Threads (the core evaluation is single-threaded in this version).
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
+        /// Thread counts to time, comma-separated (0 = all cores); every count must give the
+        /// same energy bits, and each line after the first count's carries the speed-up.
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize])]
+        threads: Vec<usize>,
         /// Minimum repetitions per size.
         #[arg(long, default_value_t = 5)]
         reps: usize,
@@ -307,6 +312,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             start,
             init,
             out,
+            threads,
         } => {
             let global = GlobalArgs {
                 k,
@@ -321,7 +327,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             };
             run_method(
                 &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
-                init, &out,
+                init, &out, threads,
             )
         }
         Command::Eval {
@@ -467,9 +473,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 threads,
                 reps,
             } => {
-                if threads != 1 {
-                    return Err("bench eval: only --threads 1 exists in this version (parallel evaluation comes with the std-adapter threads work)".into());
-                }
+                let pools = threads
+                    .iter()
+                    .map(|&t| gersho::Threads::new(t).map(std::sync::Arc::new))
+                    .collect::<Result<Vec<_>, _>>()?;
                 let density = DensityKind::parse(&density)?;
                 let sizes = if n.is_empty() {
                     vec![1_000, 10_000, 100_000, 1_000_000]
@@ -480,8 +487,21 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     if n == 0 {
                         return Err("bench eval: n must be positive".into());
                     }
-                    let b = bench::bench_eval(n, density, reps.max(5))?;
-                    println!("{}", b.json());
+                    let mut first: Option<bench::EvalBench> = None;
+                    for pool in &pools {
+                        let b = bench::bench_eval(n, density, reps.max(5), pool)?;
+                        if let Some(f) = &first {
+                            if f.energy.to_bits() != b.energy.to_bits() {
+                                return Err(format!(
+                                    "bench eval: n = {n}: {} threads gave energy {:e}, {} gave {:e}",
+                                    f.threads, f.energy, b.threads, b.energy
+                                )
+                                .into());
+                            }
+                        }
+                        println!("{}", b.json(first.as_ref()));
+                        first.get_or_insert(b);
+                    }
                 }
                 Ok(())
             }
@@ -532,6 +552,7 @@ fn run_method(
     start: &str,
     init: Option<PathBuf>,
     out: &std::path::Path,
+    threads: usize,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
@@ -542,6 +563,7 @@ fn run_method(
     non_negative("--update-tol-grad", global.update_tol_grad)?;
     non_negative("--h", global.h)?;
     non_negative("--t0", global.t0)?;
+    let pool = std::sync::Arc::new(gersho::Threads::new(threads)?);
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
@@ -550,6 +572,7 @@ fn run_method(
             Some(g) => {
                 let mut settings = gersho::GlobalSettings::lu(g, density, seed);
                 settings.search = gersho::global::Search::parse(&global.search)?;
+                settings.threads = std::sync::Arc::clone(&pool);
                 let c = &mut settings.config;
                 c.updates = global.k;
                 if let Some(h) = global.h {
@@ -632,10 +655,12 @@ fn run_method(
     let mut trace = None;
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
-            let r = gersho::minimize_sites(
+            let r = gersho::local::minimize_sites_on(
+                &pool,
                 &spec.domain(),
                 density,
                 *m,
+                gersho::local::HYBRID_SWITCH_EPS,
                 tolerances,
                 &mut sites,
                 &mut (),
@@ -651,7 +676,8 @@ fn run_method(
             )
         }
         Method::Multilevel => {
-            let (built, r) = gersho::local::multilevel_sites(
+            let (built, r) = gersho::local::multilevel_sites_on(
+                &pool,
                 &spec.domain(),
                 density,
                 n,
@@ -732,7 +758,7 @@ fn run_method(
         "interior_irregular": e.interior_irregular,
         "boundary_sites": e.boundary_sites,
         "wall_s": wall_s,
-        "threads": 1,
+        "threads": pool.count(),
         "tol": tol,
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),

@@ -1,13 +1,17 @@
 //! Named domains and densities, and an evaluator that owns its buffers.
 
 use std::fmt;
+use std::sync::Arc;
 
 use gersho_core::{
-    evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern, PeriodicDomain,
-    PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform, Workspace,
+    evaluate_on, evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern,
+    PeriodicDomain, PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform,
+    Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::threads::Threads;
 
 /// A domain or density name that could not be understood.
 #[derive(Debug, Clone, PartialEq)]
@@ -276,6 +280,7 @@ pub struct Evaluator {
     u: Vec<u32>,
     grad: Vec<f64>,
     rule: QuadratureRule,
+    threads: Arc<Threads>,
 }
 
 impl Evaluator {
@@ -286,7 +291,15 @@ impl Evaluator {
             u: vec![0; Workspace::u32_len(n)],
             grad: vec![0.0; 2 * n],
             rule: QuadratureRule::default(),
+            threads: Arc::new(Threads::single()),
         }
+    }
+
+    /// The same evaluator computing cells on `threads` (same bits, see [`crate::threads`]);
+    /// evaluations that visit every cell still run on the caller's thread.
+    pub fn with_threads(mut self, threads: Arc<Threads>) -> Self {
+        self.threads = threads;
+        self
     }
 
     fn reserve(&mut self, n: usize) {
@@ -311,7 +324,8 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
     ) -> Result<Evaluation, Error> {
-        self.evaluate_with(domain, density, sites, |_, _| {})
+        self.run(domain, density, sites, false, None)
+            .map(|(e, _)| e)
     }
 
     /// [`Evaluator::evaluate`], calling `visit` with every cell as it is computed.
@@ -323,9 +337,10 @@ impl Evaluator {
         domain: &Domain<'_>,
         density: DensityKind,
         sites: &[f64],
-        visit: impl FnMut(&Cell<'_>, DensityKind),
+        mut visit: impl FnMut(&Cell<'_>, DensityKind),
     ) -> Result<Evaluation, Error> {
-        self.run(domain, density, sites, false, visit)
+        let mut v = |c: &Cell<'_>| visit(c, density);
+        self.run(domain, density, sites, false, Some(&mut v))
             .map(|(e, _)| e)
     }
 
@@ -340,7 +355,7 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
     ) -> Result<(Evaluation, Quality), Error> {
-        self.run(domain, density, sites, true, |_, _| {})
+        self.run(domain, density, sites, true, None)
     }
 
     fn run(
@@ -349,7 +364,7 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
         with_quality: bool,
-        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+        visit: Option<&mut dyn FnMut(&Cell<'_>)>,
     ) -> Result<(Evaluation, Quality), Error> {
         let n = sites.len() / 2;
         self.reserve(n);
@@ -359,10 +374,14 @@ impl Evaluator {
             d: &D,
             sites: &[f64],
             with_quality: bool,
-            visit: &mut dyn FnMut(&Cell<'_>),
+            visit: Option<&mut dyn FnMut(&Cell<'_>)>,
         ) -> Result<(Evaluation, Quality), Error> {
             let mut ws = Workspace::new(&mut s.f, &mut s.u);
-            let e = evaluate_with(domain, d, &s.rule, sites, &mut ws, &mut s.grad, visit)?;
+            let (rule, grad) = (&s.rule, &mut s.grad);
+            let e = match visit {
+                Some(visit) => evaluate_with(domain, d, rule, sites, &mut ws, grad, visit)?,
+                None => evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad)?,
+            };
             let q = if with_quality {
                 gersho_core::topology::quality(domain, sites, &ws)
             } else {
@@ -370,11 +389,10 @@ impl Evaluator {
             };
             Ok((e, q))
         }
-        let mut v = |c: &Cell<'_>| visit(c, density);
         match density {
-            DensityKind::Uniform => run(self, domain, &Uniform, sites, with_quality, &mut v),
-            DensityKind::Rho1 => run(self, domain, &Rho1, sites, with_quality, &mut v),
-            DensityKind::Rho2 => run(self, domain, &Rho2, sites, with_quality, &mut v),
+            DensityKind::Uniform => run(self, domain, &Uniform, sites, with_quality, visit),
+            DensityKind::Rho1 => run(self, domain, &Rho1, sites, with_quality, visit),
+            DensityKind::Rho2 => run(self, domain, &Rho2, sites, with_quality, visit),
         }
     }
 

@@ -266,3 +266,70 @@ fn every_command_has_help() {
         assert!(text.contains("Usage"), "{args:?}: {text}");
     }
 }
+
+/// `--threads 1`, `2` and `4` write byte-identical sites and the same energies (local and
+/// global methods, on problems large enough for the cells to be split into jobs).
+#[test]
+fn thread_count_does_not_change_a_single_bit() {
+    let dir = temp("threads");
+    let cases: [&[&str]; 3] = [
+        &["--domain", "oct", "--n", "3000", "--tol", "1e-4"],
+        &[
+            "--domain",
+            "hexpat:30x30",
+            "--n",
+            "1500",
+            "--method",
+            "multilevel",
+            "--tol",
+            "1e-4",
+        ],
+        &[
+            "--domain",
+            "unit",
+            "--n",
+            "1200",
+            "--density",
+            "rho2",
+            "--method",
+            "mcm",
+            "--k",
+            "2",
+            "--update-tol",
+            "1e-3",
+            "--tol",
+            "1e-4",
+            "--tol-grad",
+            "0",
+        ],
+    ];
+    for (c, args) in cases.iter().enumerate() {
+        let mut first: Option<(Vec<u8>, serde_json::Value)> = None;
+        for threads in ["1", "2", "4"] {
+            let out = dir.join(format!("case{c}-t{threads}"));
+            let o = gersho()
+                .arg("run")
+                .args(*args)
+                .args(["--seed", "3", "--threads", threads, "--out"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let sites = std::fs::read(out.join("sites.csv")).unwrap();
+            let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+            assert_eq!(report["threads"].as_u64(), Some(threads.parse().unwrap()));
+            match &first {
+                None => first = Some((sites, report)),
+                Some((s1, r1)) => {
+                    assert!(
+                        *s1 == sites,
+                        "case {c}: sites.csv differs on {threads} threads"
+                    );
+                    for key in ["energy", "eps", "grad_rel", "iterations", "evaluations"] {
+                        assert_eq!(r1[key], report[key], "case {c}: {key} on {threads} threads");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,10 +1,32 @@
 //! The same input gives the same bits: twice in one workspace, in a fresh workspace, in a
-//! larger workspace, and through `evaluate_with`.
+//! larger workspace, through `evaluate_with`, and with the cells computed on 2, 3 or 4 threads
+//! (`evaluate_on`), in any order.
 
+use gersho::Threads;
 use gersho_core::{
-    evaluate, evaluate_with, Density, Domain, QuadratureRule, Rho1, Rho2, Uniform, Workspace,
+    evaluate, evaluate_on, evaluate_with, Density, Domain, Error, Executor, QuadratureRule, Rho1,
+    Rho2, Uniform, Workspace,
 };
 use gersho_tests::{named_domains, random_sites};
+
+/// One scoped thread per job, started in reverse order: jobs finish in whatever order the
+/// scheduler likes, the opposite of the sequential loop's.
+struct Reversed;
+
+impl Executor for Reversed {
+    fn parallelism(&self) -> usize {
+        3
+    }
+
+    fn for_each<T: Send, F: Fn(&mut T) + Sync>(&self, items: &mut [T], f: F) {
+        std::thread::scope(|s| {
+            for item in items.iter_mut().rev() {
+                let f = &f;
+                s.spawn(move || f(item));
+            }
+        });
+    }
+}
 
 /// Everything an evaluation writes, as bits.
 fn fingerprint<D: Density>(
@@ -29,6 +51,26 @@ fn fingerprint<D: Density>(
     if with_visitor {
         assert_eq!(visited, n, "every cell visited once");
     }
+    bits(&e, &grad, ws)
+}
+
+/// [`fingerprint`] of an evaluation whose cells are jobs of `executor`.
+fn fingerprint_on<D: Density, E: Executor>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: &D,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+) -> Vec<u64> {
+    let mut grad = vec![0.0; sites.len()];
+    let rule = QuadratureRule::default();
+    let e =
+        evaluate_on(executor, domain, density, &rule, sites, ws, &mut grad).expect("evaluation");
+    bits(&e, &grad, ws)
+}
+
+fn bits(e: &gersho_core::Evaluation, grad: &[f64], ws: &Workspace<'_>) -> Vec<u64> {
+    let n = e.n;
     let mut out = vec![
         e.energy.to_bits(),
         e.mass.to_bits(),
@@ -104,6 +146,125 @@ fn same_input_same_bits() {
         check(&format!("{name} rho1"), &domain, &Rho1, &sites);
         check(&format!("{name} rho2"), &domain, &Rho2, &sites);
     }
+}
+
+/// The cells computed as jobs on 2, 3 (in reverse order) or 4 threads give the same bits as on
+/// one: energies, gradients, moments, flags and neighbour lists (n large enough to be split).
+#[test]
+fn threads_give_the_same_bits() {
+    let pools = [2, 4].map(|t| Threads::new(t).expect("threads"));
+    for (name, domain, _) in named_domains() {
+        let n = 2600;
+        let sites = random_sites(&domain, n, 77);
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut f, &mut u);
+        for (dname, d) in [("uniform", &Uniform as &dyn DensityBits), ("rho2", &Rho2)] {
+            let one = d.plain(&domain, &sites, &mut ws);
+            for pool in &pools {
+                let many = d.on(pool, &domain, &sites, &mut ws);
+                assert!(
+                    one == many,
+                    "{name} {dname}: {} threads differ",
+                    pool.count()
+                );
+            }
+            let reversed = d.on_reversed(&domain, &sites, &mut ws);
+            assert!(
+                one == reversed,
+                "{name} {dname}: jobs in reverse order differ"
+            );
+        }
+    }
+}
+
+/// Object-safe access to the fingerprints of one density (the executor methods are generic).
+trait DensityBits {
+    fn plain(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64>;
+    fn on(
+        &self,
+        t: &Threads,
+        domain: &Domain<'_>,
+        sites: &[f64],
+        ws: &mut Workspace<'_>,
+    ) -> Vec<u64>;
+    fn on_reversed(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64>;
+}
+
+impl<D: Density> DensityBits for D {
+    fn plain(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64> {
+        fingerprint(domain, self, sites, ws, false)
+    }
+    fn on(
+        &self,
+        t: &Threads,
+        domain: &Domain<'_>,
+        sites: &[f64],
+        ws: &mut Workspace<'_>,
+    ) -> Vec<u64> {
+        fingerprint_on(t, domain, self, sites, ws)
+    }
+    fn on_reversed(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64> {
+        fingerprint_on(&Reversed, domain, self, sites, ws)
+    }
+}
+
+/// A threaded evaluation fails with the error the sequential loop meets first, in slot order:
+/// a duplicate site far into the last job, and a density that turns negative in one corner.
+#[test]
+fn threads_give_the_same_error() {
+    let domain = Domain::unit();
+    let n = 3000;
+    let mut sites = random_sites(&domain, n, 9);
+    let rule = QuadratureRule::default();
+    let (mut f, mut u) = (
+        vec![0.0; Workspace::f64_len(n)],
+        vec![0u32; Workspace::u32_len(n)],
+    );
+    let mut ws = Workspace::new(&mut f, &mut u);
+    let mut grad = vec![0.0; 2 * n];
+    let pool = Threads::new(3).expect("threads");
+    // Two pairs of duplicates: the error names the one met first.
+    sites[2 * 2999] = sites[2 * 17];
+    sites[2 * 2999 + 1] = sites[2 * 17 + 1];
+    sites[2 * 1500] = sites[2 * 2998];
+    sites[2 * 1500 + 1] = sites[2 * 2998 + 1];
+    let one = evaluate(&domain, &Uniform, &rule, &sites, &mut ws, &mut grad).unwrap_err();
+    assert!(matches!(one, Error::DuplicateSites { .. }), "{one:?}");
+    for _ in 0..5 {
+        let many = evaluate_on(&pool, &domain, &Uniform, &rule, &sites, &mut ws, &mut grad);
+        assert_eq!(many.unwrap_err(), one);
+        let rev = evaluate_on(
+            &Reversed, &domain, &Uniform, &rule, &sites, &mut ws, &mut grad,
+        );
+        assert_eq!(rev.unwrap_err(), one);
+    }
+
+    struct NegativeCorners;
+    impl Density for NegativeCorners {
+        fn value(&self, p: gersho_core::DVec2) -> f64 {
+            if (p.x > 0.97 && p.y > 0.97) || (p.x < 0.03 && p.y < 0.03) {
+                -1.0
+            } else {
+                1.0
+            }
+        }
+    }
+    let sites = random_sites(&domain, n, 10);
+    let one = evaluate(&domain, &NegativeCorners, &rule, &sites, &mut ws, &mut grad).unwrap_err();
+    assert!(matches!(one, Error::BadDensity { .. }), "{one:?}");
+    let many = evaluate_on(
+        &pool,
+        &domain,
+        &NegativeCorners,
+        &rule,
+        &sites,
+        &mut ws,
+        &mut grad,
+    );
+    assert_eq!(many.unwrap_err(), one);
 }
 
 /// The sampler is deterministic too: the same seed gives the same sites.

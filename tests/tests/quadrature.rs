@@ -209,27 +209,29 @@ fn oversized_rules_are_refused() {
     assert_eq!(QuadratureRule::default().order(), 6);
 }
 
-/// Records the bounding box of the points a density is evaluated at.
+/// Records the bounding box of the points a density is evaluated at (behind a mutex, since a
+/// density is `Sync`).
 struct Probe<D> {
     inner: D,
-    lo: std::cell::Cell<DVec2>,
-    hi: std::cell::Cell<DVec2>,
+    lo: std::sync::Mutex<DVec2>,
+    hi: std::sync::Mutex<DVec2>,
 }
 
 impl<D: Density> Probe<D> {
     fn new(inner: D) -> Self {
         Probe {
             inner,
-            lo: std::cell::Cell::new(DVec2::splat(f64::INFINITY)),
-            hi: std::cell::Cell::new(DVec2::splat(f64::NEG_INFINITY)),
+            lo: std::sync::Mutex::new(DVec2::splat(f64::INFINITY)),
+            hi: std::sync::Mutex::new(DVec2::splat(f64::NEG_INFINITY)),
         }
     }
 }
 
 impl<D: Density> Density for Probe<D> {
     fn value(&self, p: DVec2) -> f64 {
-        self.lo.set(self.lo.get().min(p));
-        self.hi.set(self.hi.get().max(p));
+        let (mut lo, mut hi) = (self.lo.lock().unwrap(), self.hi.lock().unwrap());
+        *lo = lo.min(p);
+        *hi = hi.max(p);
         self.inner.value(p)
     }
     fn length_scale(&self) -> f64 {
@@ -265,7 +267,7 @@ fn density_is_evaluated_on_the_domain_only() {
         let probe = Probe::new(Rho2);
         eval(&d, &probe, &sites);
         let b = d.bounding_box();
-        let (lo, hi) = (probe.lo.get(), probe.hi.get());
+        let (lo, hi) = (*probe.lo.lock().unwrap(), *probe.hi.lock().unwrap());
         let tol = 1e-12 * d.extent();
         assert!(
             lo.x >= b.min.x - tol
