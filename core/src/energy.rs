@@ -11,7 +11,7 @@ use crate::cell::{Cell, CellBuilder};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
-use crate::executor::Executor;
+use crate::executor::{Executor, Sequential};
 use crate::geometry::coordinate_ok;
 use crate::grid::SiteGrid;
 use crate::quadrature::QuadratureRule;
@@ -127,7 +127,7 @@ pub fn evaluate_with<D: Density>(
     grad: &mut [f64],
     mut visit: impl FnMut(&Cell<'_>),
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(domain, sites, ws, grad, |cells| {
+    evaluate_cells(&Sequential, domain, sites, ws, grad, |cells| {
         cells.build_sequential(density, rule, &mut visit)
     })
 }
@@ -150,7 +150,7 @@ pub fn evaluate_on<D: Density, E: Executor>(
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(domain, sites, ws, grad, |cells| {
+    evaluate_cells(executor, domain, sites, ws, grad, |cells| {
         cells.build_parallel(executor, density, rule)
     })
 }
@@ -302,9 +302,7 @@ impl CellOutputs<'_, '_, '_> {
         density: &D,
         rule: &QuadratureRule,
     ) -> Result<usize, Error> {
-        let jobs = (4 * executor.parallelism())
-            .min(self.n / MIN_CELLS_PER_JOB)
-            .min(MAX_JOBS);
+        let jobs = job_count(executor, self.n);
         if jobs <= 1 {
             return self.build_sequential(density, rule, &mut |_| {});
         }
@@ -348,9 +346,20 @@ impl CellOutputs<'_, '_, '_> {
     }
 }
 
+/// Jobs to split `n` cells into: a few per thread, so that uneven runs even out, none smaller
+/// than [`MIN_CELLS_PER_JOB`]; one on a single thread.
+fn job_count<E: Executor>(executor: &E, n: usize) -> usize {
+    match executor.parallelism() {
+        0 | 1 => 1,
+        p => (4 * p).min(n / MIN_CELLS_PER_JOB).clamp(1, MAX_JOBS),
+    }
+}
+
 /// Validates, builds the grid, runs `build_cells` over the workspace's per-slot arrays, then
-/// moves the results to site order and sums them (in site order).
-fn evaluate_cells(
+/// makes the neighbour relation symmetric (marking on `executor`), moves the results to site
+/// order and sums them (in site order).
+fn evaluate_cells<E: Executor>(
+    executor: &E,
     domain: &Domain<'_>,
     sites: &[f64],
     ws: &mut Workspace<'_>,
@@ -413,7 +422,10 @@ fn evaluate_cells(
         used = build_cells(&mut outputs)?;
     }
     nbr_start[n] = used as u32;
-    symmetrize_neighbours(nbr_start, pool, n);
+    // `slot_of_site` is filled only at the end: until then it holds the mutual-edge masks.
+    let masks = &mut slot_of_site[..n];
+    mark_mutual_neighbours(executor, nbr_start, pool, masks);
+    symmetrize_neighbours(nbr_start, pool, masks);
     // The site counts in slot order (they do not depend on the order), where the neighbour
     // lists are stored: by site, each lookup was a cache miss at 1e6 sites.
     let (mut boundary_sites, mut interior_irregular) = (0, 0);
@@ -533,28 +545,80 @@ impl CompensatedSum {
     }
 }
 
+/// A cell's mask of mutual edges whose list is too long for one: decided when compacting.
+const LONG_LIST: u32 = u32::MAX;
+
+/// For each slot `s`, bit `k` of `masks[s]` says whether its `k`-th recorded neighbour `t`
+/// lists `s` too ([`LONG_LIST`] for lists of more than 31). The lists are only read, so the
+/// slots are split into jobs of `executor`; this is the random-access half of
+/// [`symmetrize_neighbours`] (each lookup reads a nearby cell's list).
+fn mark_mutual_neighbours<E: Executor>(
+    executor: &E,
+    starts: &[u32],
+    pool: &[u32],
+    masks: &mut [u32],
+) {
+    let n = masks.len();
+    let jobs = job_count(executor, n);
+    let mut runs: heapless::Vec<(usize, &mut [u32]), MAX_JOBS> = heapless::Vec::new();
+    let (mut rest, mut start) = (masks, 0);
+    for j in 0..jobs {
+        let end = n * (j + 1) / jobs;
+        let (run, tail) = core::mem::take(&mut rest).split_at_mut(end - start);
+        if runs.push((start, run)).is_err() {
+            unreachable!("jobs ≤ MAX_JOBS");
+        }
+        (rest, start) = (tail, end);
+    }
+    executor.for_each(&mut runs, |(first, masks)| {
+        for (k, mask) in masks.iter_mut().enumerate() {
+            let s = *first + k;
+            let (a, b) = (starts[s] as usize, starts[s + 1] as usize);
+            *mask = if b - a > 31 {
+                LONG_LIST
+            } else {
+                pool[a..b].iter().enumerate().fold(0, |m, (bit, &t)| {
+                    let t = t as usize;
+                    let mutual = t == s || {
+                        let (ta, tb) = (starts[t] as usize, starts[t + 1] as usize);
+                        list_contains(pool, ta, tb, s as u32)
+                    };
+                    m | (u32::from(mutual) << bit)
+                })
+            };
+        }
+    });
+}
+
 /// Keeps a neighbour `t` of slot `s` only if `s` is a neighbour of `t` too, compacting the
-/// lists (by slot, of slots) in place.
+/// lists (by slot, of slots) in place, as [`mark_mutual_neighbours`] marked them.
 ///
 /// Each cell decides its edges on its own, and at slivers a rounding error wide (nearly
 /// coincident or co-circular sites) one side can keep an edge that the other snapped away:
-/// the relation reported is the one both cells agree on. Checking against a list compacted
-/// earlier gives the same answer as against the original: `s` was dropped from `t`'s list
-/// only if `t` was not in `s`'s. In slot space the lists looked up are those of nearby cells,
-/// stored close by; by site index they were a cache miss each at 1e5 sites.
-fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], n: usize) {
+/// the relation reported is the one both cells agree on. Lists too long for a mask are checked
+/// here, against lists compacted earlier: that gives the same answer as against the original,
+/// since `s` was dropped from `t`'s list only if `t` was not in `s`'s. In slot space the lists
+/// looked up are those of nearby cells, stored close by; by site index they were a cache miss
+/// each at 1e5 sites.
+fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], masks: &[u32]) {
+    let n = masks.len();
     let mut write = 0u32;
     let mut read = starts[0];
     for s in 0..n {
         let end = starts[s + 1];
         starts[s] = write;
+        let mask = masks[s];
         for k in read..end {
             let t = pool[k as usize] as usize;
-            let mutual = t == s || {
-                // Slots before `s` are compacted already, later ones not yet: either way
-                // `starts` delimits the list.
-                let (a, b) = (starts[t] as usize, starts[t + 1] as usize);
-                list_contains(pool, a, b, s as u32)
+            let mutual = if mask != LONG_LIST {
+                mask >> (k - read) & 1 != 0
+            } else {
+                t == s || {
+                    // Slots before `s` are compacted already, later ones not yet: either way
+                    // `starts` delimits the list.
+                    let (a, b) = (starts[t] as usize, starts[t + 1] as usize);
+                    list_contains(pool, a, b, s as u32)
+                }
             };
             if mutual {
                 pool[write as usize] = t as u32;
@@ -625,18 +689,25 @@ mod tests {
         let mut grad = vec![0.0; 2 * n];
         let rule = QuadratureRule::default();
         let mut lists = Vec::new();
-        let r = evaluate_cells(&Domain::unit(), sites, &mut ws, &mut grad, |cells| {
-            let pool = core::mem::take(&mut cells.pool);
-            cells.pool = &mut pool[..limit];
-            let used = if threaded {
-                cells.build_parallel(&Scoped, &Uniform, &rule)
-            } else {
-                cells.build_sequential(&Uniform, &rule, &mut |_| {})
-            }?;
-            lists.extend_from_slice(&cells.nbr_start[..n]);
-            lists.extend_from_slice(&cells.pool[..used]);
-            Ok(used)
-        });
+        let r = evaluate_cells(
+            &Scoped,
+            &Domain::unit(),
+            sites,
+            &mut ws,
+            &mut grad,
+            |cells| {
+                let pool = core::mem::take(&mut cells.pool);
+                cells.pool = &mut pool[..limit];
+                let used = if threaded {
+                    cells.build_parallel(&Scoped, &Uniform, &rule)
+                } else {
+                    cells.build_sequential(&Uniform, &rule, &mut |_| {})
+                }?;
+                lists.extend_from_slice(&cells.nbr_start[..n]);
+                lists.extend_from_slice(&cells.pool[..used]);
+                Ok(used)
+            },
+        );
         (r, lists)
     }
 
@@ -671,5 +742,42 @@ mod tests {
             seq.0
         );
         assert_eq!(par.0, seq.0);
+    }
+
+    /// A list too long for a mask (the centre of a ring of 40) is checked while compacting:
+    /// the relation is still symmetric and complete.
+    #[test]
+    fn long_neighbour_lists_are_symmetrized_too() {
+        let ring = 40;
+        let mut sites = vec![0.5, 0.5];
+        for k in 0..ring {
+            let a = 2.0 * core::f64::consts::PI * k as f64 / ring as f64;
+            sites.extend([0.5 + 0.3 * libm::cos(a), 0.5 + 0.3 * libm::sin(a)]);
+        }
+        let n = sites.len() / 2;
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut f, &mut u);
+        let mut grad = vec![0.0; 2 * n];
+        evaluate(
+            &Domain::unit(),
+            &Uniform,
+            &QuadratureRule::default(),
+            &sites,
+            &mut ws,
+            &mut grad,
+        )
+        .unwrap();
+        assert_eq!(ws.neighbours(0).len(), ring);
+        for i in 0..n {
+            for &j in ws.neighbours(i) {
+                assert!(ws.neighbours(j as usize).contains(&(i as u32)), "{i} → {j}");
+            }
+        }
+        for i in 1..n {
+            assert!(ws.neighbours(i).contains(&0));
+        }
     }
 }

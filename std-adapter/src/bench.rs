@@ -63,38 +63,105 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Times full evaluations of `n` uniform random sites in `unit` (seed 1) on `threads`: one
-/// warm-up, then at least `min_reps` repetitions and at least about one second in all.
+/// Times full evaluations of `n` uniform random sites in `unit` (seed 1) on each pool of
+/// `pools`: one warm-up each, then rounds of one evaluation per pool in turn (so that a load
+/// change on a shared machine hits every pool alike), at least `min_reps` rounds and about one
+/// second in all. Every pool must give the same energy bits.
 ///
 /// # Errors
-/// An evaluation error.
+/// An evaluation error, or energies that differ between pools (reported as
+/// [`BenchError::Mismatch`]).
 pub fn bench_eval(
     n: usize,
     density: DensityKind,
     min_reps: usize,
-    threads: &Arc<Threads>,
-) -> Result<EvalBench, gersho_core::Error> {
+    pools: &[Arc<Threads>],
+) -> Result<Vec<EvalBench>, BenchError> {
     let domain = Domain::unit();
     let sites = random_sites(&domain, n, 1);
-    let mut ev = Evaluator::new(n).with_threads(Arc::clone(threads));
-    let e = ev.evaluate(&domain, density, &sites)?;
-    let mut times = Vec::new();
-    let start = Instant::now();
-    while times.len() < min_reps || (start.elapsed().as_secs_f64() < 1.0 && times.len() < 1000) {
-        let t = Instant::now();
-        let e2 = ev.evaluate(&domain, density, &sites)?;
-        times.push(t.elapsed().as_secs_f64());
-        debug_assert_eq!(e2.energy.to_bits(), e.energy.to_bits());
+    let mut evaluators: Vec<Evaluator> = pools
+        .iter()
+        .map(|p| Evaluator::new(n).with_threads(Arc::clone(p)))
+        .collect();
+    let mut energies = Vec::new();
+    for ev in &mut evaluators {
+        energies.push(ev.evaluate(&domain, density, &sites)?.energy);
     }
-    Ok(EvalBench {
-        n,
-        threads: threads.count(),
-        density,
-        median_s: median(times.clone()),
-        reps: times.len(),
-        energy: e.energy,
-    })
+    let mut times = vec![Vec::new(); pools.len()];
+    let start = Instant::now();
+    while times[0].len() < min_reps
+        || (start.elapsed().as_secs_f64() < pools.len() as f64 && times[0].len() < 1000)
+    {
+        for (k, ev) in evaluators.iter_mut().enumerate() {
+            let t = Instant::now();
+            let e = ev.evaluate(&domain, density, &sites)?;
+            times[k].push(t.elapsed().as_secs_f64());
+            if e.energy.to_bits() != energies[0].to_bits() {
+                return Err(BenchError::Mismatch {
+                    n,
+                    threads: pools[k].count(),
+                    energy: e.energy,
+                    expected: energies[0],
+                });
+            }
+        }
+    }
+    Ok(pools
+        .iter()
+        .zip(times)
+        .map(|(p, t)| EvalBench {
+            n,
+            threads: p.count(),
+            density,
+            median_s: median(t.clone()),
+            reps: t.len(),
+            energy: energies[0],
+        })
+        .collect())
 }
+
+/// Why a benchmark stopped.
+#[derive(Debug)]
+pub enum BenchError {
+    /// An evaluation failed.
+    Eval(gersho_core::Error),
+    /// Two thread counts gave different energies (a determinism bug).
+    Mismatch {
+        /// Sites.
+        n: usize,
+        /// The thread count that differed.
+        threads: usize,
+        /// Its energy.
+        energy: f64,
+        /// The first pool's energy.
+        expected: f64,
+    },
+}
+
+impl From<gersho_core::Error> for BenchError {
+    fn from(e: gersho_core::Error) -> Self {
+        BenchError::Eval(e)
+    }
+}
+
+impl std::fmt::Display for BenchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BenchError::Eval(e) => write!(f, "{e}"),
+            BenchError::Mismatch {
+                n,
+                threads,
+                energy,
+                expected,
+            } => write!(
+                f,
+                "n = {n}: {threads} threads gave energy {energy:e}, the first pool {expected:e}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BenchError {}
 
 /// One `bench lbfgs` measurement: a local method from uniform random sites in `unit` (seed 1)
 /// to a residual tolerance, checked by a fresh evaluation of the result.

@@ -487,20 +487,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     if n == 0 {
                         return Err("bench eval: n must be positive".into());
                     }
-                    let mut first: Option<bench::EvalBench> = None;
-                    for pool in &pools {
-                        let b = bench::bench_eval(n, density, reps.max(5), pool)?;
-                        if let Some(f) = &first {
-                            if f.energy.to_bits() != b.energy.to_bits() {
-                                return Err(format!(
-                                    "bench eval: n = {n}: {} threads gave energy {:e}, {} gave {:e}",
-                                    f.threads, f.energy, b.threads, b.energy
-                                )
-                                .into());
-                            }
-                        }
-                        println!("{}", b.json(first.as_ref()));
-                        first.get_or_insert(b);
+                    let results = bench::bench_eval(n, density, reps.max(5), &pools)?;
+                    for b in &results {
+                        let baseline = (!std::ptr::eq(b, &results[0])).then(|| &results[0]);
+                        println!("{}", b.json(baseline));
                     }
                 }
                 Ok(())
