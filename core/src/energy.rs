@@ -12,7 +12,7 @@ use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
 use crate::executor::{Executor, Sequential};
-use crate::geometry::coordinate_ok;
+use crate::geometry::{coordinate_ok, Aabb};
 use crate::grid::SiteGrid;
 use crate::quadrature::QuadratureRule;
 use crate::workspace::Workspace;
@@ -127,9 +127,15 @@ pub fn evaluate_with<D: Density>(
     grad: &mut [f64],
     mut visit: impl FnMut(&Cell<'_>),
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(&Sequential, domain, sites, ws, grad, |cells| {
-        cells.build_sequential(density, rule, &mut visit)
-    })
+    evaluate_cells(
+        &Sequential,
+        domain,
+        domain.bounding_box(),
+        sites,
+        ws,
+        grad,
+        |cells| cells.build_sequential(density, rule, &mut visit),
+    )
 }
 
 /// [`evaluate`] with the cells computed as jobs of `executor` (the std adapter's threads).
@@ -150,8 +156,31 @@ pub fn evaluate_on<D: Density, E: Executor>(
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(executor, domain, sites, ws, grad, |cells| {
-        cells.build_parallel(executor, density, rule)
+    evaluate_cells(
+        executor,
+        domain,
+        domain.bounding_box(),
+        sites,
+        ws,
+        grad,
+        |cells| cells.build_parallel(executor, density, rule),
+    )
+}
+
+/// [`evaluate`] of sites that all lie in `grid_box`, a part of the domain: the spatial grid
+/// covers that box only, so a few hundred sites of a region (the `region` module) are indexed
+/// as finely as if they filled the domain. The cells are those of these sites alone.
+pub(crate) fn evaluate_in_box<D: Density>(
+    domain: &Domain<'_>,
+    grid_box: Aabb,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+) -> Result<Evaluation, Error> {
+    evaluate_cells(&Sequential, domain, grid_box, sites, ws, grad, |cells| {
+        cells.build_sequential(density, rule, &mut |_| {})
     })
 }
 
@@ -361,6 +390,7 @@ fn job_count<E: Executor>(executor: &E, n: usize) -> usize {
 fn evaluate_cells<E: Executor>(
     executor: &E,
     domain: &Domain<'_>,
+    grid_box: Aabb,
     sites: &[f64],
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
@@ -397,7 +427,7 @@ fn evaluate_cells<E: Executor>(
     let used;
     {
         let grid = SiteGrid::build(
-            domain.bounding_box(),
+            grid_box,
             domain.period(),
             sites,
             buckets,
@@ -523,14 +553,14 @@ fn record_neighbours(cell: &Cell<'_>, pool: &mut [u32], start: usize) -> Result<
 /// Neumaier's compensated summation (Kahan–Babuška): the sum of `n` terms to within about
 /// one ulp, independent of `n`.
 #[derive(Clone, Copy, Debug, Default)]
-struct CompensatedSum {
+pub(crate) struct CompensatedSum {
     sum: f64,
     compensation: f64,
 }
 
 impl CompensatedSum {
     #[inline]
-    fn add(&mut self, x: f64) {
+    pub(crate) fn add(&mut self, x: f64) {
         let t = self.sum + x;
         if libm::fabs(self.sum) >= libm::fabs(x) {
             self.compensation += (self.sum - t) + x;
@@ -540,7 +570,7 @@ impl CompensatedSum {
         self.sum = t;
     }
 
-    fn value(&self) -> f64 {
+    pub(crate) fn value(&self) -> f64 {
         self.sum + self.compensation
     }
 }
@@ -692,6 +722,7 @@ mod tests {
         let r = evaluate_cells(
             &Scoped,
             &Domain::unit(),
+            Domain::unit().bounding_box(),
             sites,
             &mut ws,
             &mut grad,

@@ -140,6 +140,13 @@ pub enum Error {
         /// The setting's name.
         name: &'static str,
     },
+    /// In a region-restricted minimisation, a free site's cell came to share an edge with a
+    /// site whose cell is not evaluated (the frame around the free sites is too thin for the
+    /// move): the region's energy would no longer be the whole energy's change.
+    RegionFrameBreached {
+        /// Position of the free site in the region.
+        site: usize,
+    },
 }
 
 impl fmt::Display for Error {
@@ -175,6 +182,10 @@ impl fmt::Display for Error {
             }
             Self::InvalidDomain(e) => write!(f, "invalid domain: {e}"),
             Self::InvalidParameter { name } => write!(f, "invalid setting: {name}"),
+            Self::RegionFrameBreached { site } => write!(
+                f,
+                "free site {site} of the region reached beyond its frame (make the frame thicker)"
+            ),
         }
     }
 }

@@ -514,11 +514,15 @@ fn trial<O: Objective>(
             f,
             df: dot(gt, d),
         }),
-        Ok(_) | Err(Error::DuplicateSites { .. }) => Ok(Sample {
-            alpha,
-            f: f64::INFINITY,
-            df: f64::NAN,
-        }),
+        // A trial that makes two sites coincide, or carries a site of a region beyond its
+        // frame, is a step too long: the line search backs off.
+        Ok(_) | Err(Error::DuplicateSites { .. } | Error::RegionFrameBreached { .. }) => {
+            Ok(Sample {
+                alpha,
+                f: f64::INFINITY,
+                df: f64::NAN,
+            })
+        }
         Err(e) => Err(e),
     }
 }

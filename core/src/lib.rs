@@ -57,6 +57,7 @@ pub mod objective;
 pub mod observer;
 pub mod polygon;
 pub mod quadrature;
+pub mod region;
 pub mod sampling;
 pub mod topology;
 pub mod workspace;
@@ -82,6 +83,10 @@ pub use objective::{CvtHessianObjective, CvtObjective, HessianObjective, Objecti
 pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;
+pub use region::{
+    minimize_region, select_region, RegionBuffers, RegionCounts, RegionObjective, RegionRadii,
+    RegionReport,
+};
 pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 

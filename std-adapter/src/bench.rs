@@ -536,3 +536,170 @@ pub fn bench_reminimize(
         })
         .collect())
 }
+
+/// One `bench region` measurement: region-restricted L-BFGS around several centres of a
+/// perturbed hexagonal lattice in `unit`.
+#[derive(Debug, Clone)]
+pub struct RegionBench {
+    /// Sites of the whole problem.
+    pub n: usize,
+    /// Regions minimised.
+    pub centres: usize,
+    /// Median free sites per region.
+    pub free: usize,
+    /// Median evaluated (free + frame) sites.
+    pub evaluated: usize,
+    /// Median sites of the region (with the context).
+    pub len: usize,
+    /// Median L-BFGS iterations.
+    pub iterations: usize,
+    /// Median wall time of one region minimisation (selection, L-BFGS, write-back), seconds.
+    pub median_s: f64,
+    /// Median of the whole energy's decrease over the region's own figure, minus one (0 when
+    /// the region's energy accounts for the whole change; checked on the first centre).
+    pub accounting_error: f64,
+}
+
+impl RegionBench {
+    /// The JSON line.
+    pub fn json(&self) -> String {
+        serde_json::json!({
+            "bench": "region",
+            "n": self.n,
+            "centres": self.centres,
+            "free": self.free,
+            "evaluated": self.evaluated,
+            "region": self.len,
+            "iterations": self.iterations,
+            "median_s": self.median_s,
+            "accounting_error": self.accounting_error,
+            "threads": 1,
+        })
+        .to_string()
+    }
+}
+
+/// A hexagonal lattice of about `n` sites filling `unit`, each site moved by up to `jitter`
+/// lattice spacings in x and y (from `seed`), as a repaired configuration's neighbourhood looks
+/// before a local minimisation.
+pub fn jittered_lattice(n: usize, jitter: f64, seed: u64) -> Vec<f64> {
+    use rand_core::{Rng, SeedableRng};
+    let d = gersho_core::RegionRadii::spacing(1.0, n);
+    let dy = d * 3f64.sqrt() / 2.0;
+    let (cols, rows) = ((1.0 / d) as usize, (1.0 / dy) as usize);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut u = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    let mut sites = Vec::with_capacity(2 * cols * rows);
+    for r in 0..rows {
+        for c in 0..cols {
+            let x = (c as f64 + 0.25 + 0.5 * (r % 2) as f64) / cols as f64;
+            let y = (r as f64 + 0.5) / rows as f64;
+            let jx = jitter * d * (2.0 * u() - 1.0);
+            let jy = jitter * d * (2.0 * u() - 1.0);
+            sites.push((x + jx).clamp(0.0, 1.0 - 1e-12));
+            sites.push((y + jy).clamp(0.0, 1.0 - 1e-12));
+        }
+    }
+    sites
+}
+
+/// Minimises `centres` regions of a jittered lattice (0.3 spacings) of about `n` sites in
+/// `unit`, free sites within `inner_r`·r of each centre (r = half the spacing; Ye's `R_inner` is
+/// 7r), the frame 3r beyond, to region ε ≤ 1e-6; each from the same configuration (the graph
+/// of one full evaluation, not timed).
+///
+/// # Errors
+/// The core's error.
+pub fn bench_region(
+    n: usize,
+    centres: usize,
+    inner_r: f64,
+) -> Result<RegionBench, gersho_core::Error> {
+    use gersho_core::{
+        minimize_region, LbfgsConfig, QuadratureRule, RegionBuffers, RegionRadii, Uniform,
+        Workspace,
+    };
+    let domain = Domain::unit();
+    let sites = jittered_lattice(n, 0.3, 1);
+    let n = sites.len() / 2;
+    let mut ev = Evaluator::new(n);
+    let f0 = ev.evaluate(&domain, DensityKind::Uniform, &sites)?.energy;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut grad = vec![0.0; 2 * n];
+    let mut graph = Workspace::new(&mut f, &mut u);
+    let rule = QuadratureRule::default();
+    gersho_core::evaluate(&domain, &Uniform, &rule, &sites, &mut graph, &mut grad)?;
+    let spacing = RegionRadii::spacing(1.0, n);
+    let r = 0.5 * spacing;
+    let radii = RegionRadii {
+        inner: inner_r * r,
+        outer: (inner_r + 3.0) * r,
+        context: (inner_r + 3.0) * r + 3.0 * spacing,
+    };
+    let mut config = LbfgsConfig::new();
+    config.tol_eps = 1e-6;
+    let cap = 4096;
+    let mut marks = vec![0u32; n];
+    let mut index = vec![0u32; cap];
+    let (mut rf, mut ru) = (
+        vec![0.0; Workspace::f64_len(cap)],
+        vec![0; Workspace::u32_len(cap)],
+    );
+    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.memory)];
+    let (mut times, mut free, mut evaluated, mut len, mut iterations) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut accounting_error = f64::NAN;
+    for k in 0..centres {
+        // Centres spread over the middle of the square (away from its sides).
+        let t = (k as f64 + 0.5) / centres as f64;
+        let target = (0.25 + 0.5 * t, 0.25 + 0.5 * ((7.0 * t) % 1.0));
+        let centre = (0..n)
+            .min_by(|&a, &b| {
+                let d = |i: usize| {
+                    (sites[2 * i] - target.0).powi(2) + (sites[2 * i + 1] - target.1).powi(2)
+                };
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap_or(0);
+        let mut moved = sites.clone();
+        let start = Instant::now();
+        let report = minimize_region(
+            &domain,
+            Uniform,
+            &rule,
+            &mut moved,
+            &graph,
+            centre,
+            radii,
+            &config,
+            RegionBuffers {
+                marks: &mut marks,
+                index: &mut index,
+                workspace_f64: &mut rf,
+                workspace_u32: &mut ru,
+                scratch: &mut scratch,
+            },
+            &mut (),
+        )?;
+        times.push(start.elapsed().as_secs_f64());
+        free.push(report.counts.free as f64);
+        evaluated.push(report.counts.evaluated as f64);
+        len.push(report.counts.len as f64);
+        iterations.push(report.lbfgs.iterations as f64);
+        if k == 0 {
+            let f1 = ev.evaluate(&domain, DensityKind::Uniform, &moved)?.energy;
+            accounting_error = (f1 - f0) / (report.lbfgs.energy - report.energy_before) - 1.0;
+        }
+    }
+    Ok(RegionBench {
+        n,
+        centres,
+        free: median(free) as usize,
+        evaluated: median(evaluated) as usize,
+        len: median(len) as usize,
+        iterations: median(iterations) as usize,
+        median_s: median(times),
+        accounting_error,
+    })
+}

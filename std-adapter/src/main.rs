@@ -260,6 +260,19 @@ enum BenchCommand {
         #[arg(long, default_value = "lbfgs")]
         method: String,
     },
+    /// Region-restricted minimisation (about 100 free sites) inside ever larger problems: the
+    /// time per region should not grow with n.
+    Region {
+        /// Site counts of the whole problem (default 1e4, 1e5, 1e6).
+        #[arg(long, value_delimiter = ',')]
+        n: Vec<usize>,
+        /// Regions minimised per size.
+        #[arg(long, default_value_t = 10)]
+        centres: usize,
+        /// Radius of the free sites in units of r (half the spacing; Ye's R_inner is 7).
+        #[arg(long, default_value_t = 11.0)]
+        inner: f64,
+    },
     /// Full energy + gradient evaluations of uniform random sites in `unit`.
     Eval {
         /// Site counts (default 1e3, 1e4, 1e5, 1e6).
@@ -464,6 +477,23 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                             );
                         }
                     }
+                }
+                Ok(())
+            }
+            BenchCommand::Region { n, centres, inner } => {
+                let sizes = if n.is_empty() {
+                    vec![10_000, 100_000, 1_000_000]
+                } else {
+                    n
+                };
+                if centres == 0 || !(inner > 0.0 && inner.is_finite()) {
+                    return Err("bench region: --centres and --inner must be positive".into());
+                }
+                for n in sizes {
+                    if n < 100 {
+                        return Err("bench region: n must be at least 100".into());
+                    }
+                    println!("{}", bench::bench_region(n, centres, inner)?.json());
                 }
                 Ok(())
             }
