@@ -20,9 +20,13 @@ pub mod bench;
 pub mod experiment;
 pub mod global;
 pub mod local;
+pub mod mesh;
 pub mod output;
+pub mod pictures;
 pub mod problem;
 pub mod sites_io;
+pub mod svg;
+pub mod tessellation;
 
 pub use gersho_core as core;
 pub use global::{global_sites, GlobalMethod, GlobalOutcome, GlobalSettings};

@@ -19,7 +19,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
-    /// OUT/sites.csv and OUT/report.json and prints a summary.
+    /// OUT/sites.csv, OUT/report.json, the dual mesh OUT/dual.obj and the pictures
+    /// OUT/cells.svg, OUT/angles.svg and OUT/energy.svg, and prints a summary.
     Run {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
@@ -91,6 +92,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "gersho-out")]
         out: PathBuf,
+        /// Skip the SVG pictures (cells.svg, angles.svg, energy.svg), e.g. for big runs;
+        /// dual.obj is still written.
+        #[arg(long)]
+        no_pictures: bool,
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
@@ -109,6 +114,13 @@ enum Command {
         /// Site file: `x,y` a line, optional header.
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
+        /// Also write the dual mesh and the pictures (dual.obj, cells.svg, angles.svg) into
+        /// this directory.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// With --out: skip the SVG pictures.
+        #[arg(long, requires = "out")]
+        no_pictures: bool,
     },
     /// Presets reproducing the papers' tables; each prints our figures beside the paper's.
     Experiment {
@@ -307,6 +319,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             start,
             init,
             out,
+            no_pictures,
         } => {
             let global = GlobalArgs {
                 k,
@@ -320,8 +333,19 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 t0,
             };
             run_method(
-                &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
-                init, &out,
+                &domain,
+                n,
+                &density,
+                &method,
+                seed,
+                tol,
+                tol_grad,
+                max_iter,
+                &global,
+                &start,
+                init,
+                &out,
+                !no_pictures,
             )
         }
         Command::Eval {
@@ -330,6 +354,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             random,
             seed,
             sites,
+            out,
+            no_pictures,
         } => {
             let spec = DomainSpec::parse(&domain)?;
             let density = DensityKind::parse(&density)?;
@@ -368,6 +394,14 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 "boundary_sites": e.boundary_sites,
                 "quality": gersho::output::quality_json(&quality),
             });
+            if let Some(dir) = &out {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                let t =
+                    gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+                let caption = caption("eval", spec.name(), density, &t.evaluation);
+                gersho::pictures::write_all(dir, &t, &caption, None, !no_pictures)
+                    .map_err(|e| format!("{}: {e}", dir.display()))?;
+            }
             println!("{line}");
             Ok(())
         }
@@ -532,6 +566,7 @@ fn run_method(
     start: &str,
     init: Option<PathBuf>,
     out: &std::path::Path,
+    pictures: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
@@ -630,6 +665,22 @@ fn run_method(
     };
     let mut extra = serde_json::Map::new();
     let mut trace = None;
+    // The energy after each iteration of a local method (of the finest level of multilevel,
+    // whose iteration count restarts at every level), for energy.svg.
+    let mut energies: Vec<f64> = Vec::new();
+    let mut watch = |event: &gersho::core::Event| {
+        if let gersho::core::Event::Iteration {
+            iteration, energy, ..
+        } = *event
+        {
+            if iteration <= energies.len() {
+                energies.clear();
+            }
+            energies.push(energy);
+        }
+        std::ops::ControlFlow::Continue(())
+    };
+    let mut energy_plot = None;
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
             let r = gersho::minimize_sites(
@@ -638,7 +689,7 @@ fn run_method(
                 *m,
                 tolerances,
                 &mut sites,
-                &mut (),
+                &mut watch,
             )?;
             (
                 m.name(),
@@ -657,7 +708,7 @@ fn run_method(
                 n,
                 seed,
                 tolerances,
-                &mut (),
+                &mut watch,
             )?;
             sites = built;
             (
@@ -697,6 +748,17 @@ fn run_method(
                 extra = m;
             }
             trace = Some(gersho::global::format_trace(&r.trace));
+            energy_plot = Some(gersho::pictures::global_energy_plot(
+                &r.trace,
+                rep.start_energy,
+                &format!(
+                    "{} on {} ({}), n = {n}, K = {}: energy per update",
+                    settings.method.name(),
+                    spec.name(),
+                    density.name(),
+                    c.updates
+                ),
+            ));
             (
                 settings.method.name(),
                 r.evaluation,
@@ -740,6 +802,21 @@ fn run_method(
     if let serde_json::Value::Object(m) = &mut report {
         m.extend(extra);
     }
+    if energy_plot.is_none() && !energies.is_empty() {
+        let level = if matches!(method, Method::Multilevel) {
+            " (finest level)"
+        } else {
+            ""
+        };
+        energy_plot = Some(gersho::pictures::local_energy_plot(
+            &energies,
+            &format!(
+                "{method_name} on {} ({}), n = {n}: energy per iteration{level}",
+                spec.name(),
+                density.name()
+            ),
+        ));
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     gersho::output::write_atomic(
         &out.join("sites.csv"),
@@ -747,6 +824,23 @@ fn run_method(
     )?;
     if let Some(trace) = &trace {
         gersho::output::write_atomic(&out.join("energy.csv"), trace.as_bytes())?;
+    }
+    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+    let files = gersho::pictures::write_all(
+        out,
+        &t,
+        &caption(method_name, spec.name(), density, &e),
+        energy_plot.as_ref(),
+        pictures,
+    )
+    .map_err(|err| format!("{}: {err}", out.display()))?;
+    let mut listed = vec!["sites.csv", "report.json"];
+    if trace.is_some() {
+        listed.push("energy.csv");
+    }
+    listed.extend(files);
+    if let serde_json::Value::Object(m) = &mut report {
+        m.insert("files".into(), serde_json::json!(listed));
     }
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
@@ -770,6 +864,21 @@ fn run_method(
         out.display()
     );
     Ok(())
+}
+
+/// The caption of the pictures: what was run and its energy.
+fn caption(what: &str, domain: &str, density: DensityKind, e: &gersho::core::Evaluation) -> String {
+    let r = if density == DensityKind::Uniform {
+        format!(", R = {:.6}", e.ratio())
+    } else {
+        String::new()
+    };
+    format!(
+        "{what} on {domain} ({}), n = {}: F = {:.6e}{r}",
+        density.name(),
+        e.n,
+        e.energy
+    )
 }
 
 /// The largest site count the command line accepts (site indices are u32 in the core; the

@@ -325,7 +325,7 @@ impl Evaluator {
         sites: &[f64],
         visit: impl FnMut(&Cell<'_>, DensityKind),
     ) -> Result<Evaluation, Error> {
-        self.run(domain, density, sites, false, visit)
+        self.run(domain, density, sites, false, visit, |_| {})
             .map(|(e, _)| e)
     }
 
@@ -340,7 +340,25 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
     ) -> Result<(Evaluation, Quality), Error> {
-        self.run(domain, density, sites, true, |_, _| {})
+        self.run(domain, density, sites, true, |_, _| {}, |_| {})
+    }
+
+    /// [`Evaluator::evaluate_with`], then `inspect` with the workspace of the evaluation (its
+    /// symmetric neighbour lists, cell energies and boundary flags: what
+    /// [`gersho_core::topology`] reads).
+    ///
+    /// # Errors
+    /// The core's [`Error`].
+    pub fn evaluate_inspect(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+        visit: impl FnMut(&Cell<'_>, DensityKind),
+        inspect: impl FnOnce(&Workspace<'_>),
+    ) -> Result<Evaluation, Error> {
+        self.run(domain, density, sites, false, visit, inspect)
+            .map(|(e, _)| e)
     }
 
     fn run(
@@ -350,6 +368,7 @@ impl Evaluator {
         sites: &[f64],
         with_quality: bool,
         mut visit: impl FnMut(&Cell<'_>, DensityKind),
+        inspect: impl FnOnce(&Workspace<'_>),
     ) -> Result<(Evaluation, Quality), Error> {
         let n = sites.len() / 2;
         self.reserve(n);
@@ -360,6 +379,7 @@ impl Evaluator {
             sites: &[f64],
             with_quality: bool,
             visit: &mut dyn FnMut(&Cell<'_>),
+            inspect: impl FnOnce(&Workspace<'_>),
         ) -> Result<(Evaluation, Quality), Error> {
             let mut ws = Workspace::new(&mut s.f, &mut s.u);
             let e = evaluate_with(domain, d, &s.rule, sites, &mut ws, &mut s.grad, visit)?;
@@ -368,13 +388,15 @@ impl Evaluator {
             } else {
                 Quality::default()
             };
+            inspect(&ws);
             Ok((e, q))
         }
         let mut v = |c: &Cell<'_>| visit(c, density);
+        let (wq, i) = (with_quality, inspect);
         match density {
-            DensityKind::Uniform => run(self, domain, &Uniform, sites, with_quality, &mut v),
-            DensityKind::Rho1 => run(self, domain, &Rho1, sites, with_quality, &mut v),
-            DensityKind::Rho2 => run(self, domain, &Rho2, sites, with_quality, &mut v),
+            DensityKind::Uniform => run(self, domain, &Uniform, sites, wq, &mut v, i),
+            DensityKind::Rho1 => run(self, domain, &Rho1, sites, wq, &mut v, i),
+            DensityKind::Rho2 => run(self, domain, &Rho2, sites, wq, &mut v, i),
         }
     }
 
