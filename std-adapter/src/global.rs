@@ -20,6 +20,7 @@ use gersho_core::{
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use crate::image::ImageDensity;
 use crate::problem::DensityKind;
 
 /// The global methods.
@@ -61,6 +62,8 @@ pub fn lu_h(density: DensityKind) -> f64 {
         DensityKind::Uniform => 0.8,
         DensityKind::Rho1 => 1.2,
         DensityKind::Rho2 => 0.6,
+        // A picture has no paper value: the uniform one (ρ spans [ε, 1 + ε]).
+        DensityKind::Image(_) => 0.8,
     }
 }
 
@@ -207,6 +210,10 @@ pub fn global_sites<B: Observer>(
         DensityKind::Uniform => run(domain, Uniform, density, settings, sites, observer),
         DensityKind::Rho1 => run(domain, Rho1, density, settings, sites, observer),
         DensityKind::Rho2 => run(domain, Rho2, density, settings, sites, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            run(domain, d, density, settings, sites, observer)
+        }
     }
 }
 

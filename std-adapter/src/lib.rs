@@ -19,6 +19,7 @@
 pub mod bench;
 pub mod experiment;
 pub mod global;
+pub mod image;
 pub mod local;
 pub mod mesh;
 pub mod output;

@@ -8,6 +8,7 @@ use gersho_core::{
     NewtonMemory, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
 };
 
+use crate::image::ImageDensity;
 use crate::problem::DensityKind;
 
 /// The local methods.
@@ -115,6 +116,10 @@ pub fn minimize_sites_switch<B: Observer>(
         DensityKind::Uniform => run(domain, Uniform, density, m, switch, t, sites, observer),
         DensityKind::Rho1 => run(domain, Rho1, density, m, switch, t, sites, observer),
         DensityKind::Rho2 => run(domain, Rho2, density, m, switch, t, sites, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            run(domain, d, density, m, switch, t, sites, observer)
+        }
     }
 }
 
@@ -235,6 +240,10 @@ pub fn multilevel_sites<B: Observer>(
         DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, None, observer),
         DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, None, observer),
         DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, None, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            multilevel(domain, &d, density, n, seed, t, None, observer)
+        }
     }
 }
 
@@ -258,6 +267,10 @@ pub fn multilevel_newton_sites<B: Observer>(
         DensityKind::Uniform => multilevel(domain, Uniform, density, n, seed, t, s, observer),
         DensityKind::Rho1 => multilevel(domain, Rho1, density, n, seed, t, s, observer),
         DensityKind::Rho2 => multilevel(domain, Rho2, density, n, seed, t, s, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            multilevel(domain, &d, density, n, seed, t, s, observer)
+        }
     }
 }
 

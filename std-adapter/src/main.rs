@@ -28,7 +28,8 @@ enum Command {
         /// Number of sites (ignored with --init).
         #[arg(long, default_value_t = 1000)]
         n: usize,
-        /// Density: uniform, rho1, rho2.
+        /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
+        /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
         /// Method: lbfgs, lloyd, multilevel (coarse to fine from ~n/4^k sites, refined at
@@ -102,7 +103,8 @@ enum Command {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH.
         #[arg(long, default_value = "unit")]
         domain: String,
-        /// Density: uniform, rho1, rho2.
+        /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
+        /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
         /// Use N uniform random sites instead of a file.
@@ -358,7 +360,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             no_pictures,
         } => {
             let spec = DomainSpec::parse(&domain)?;
-            let density = DensityKind::parse(&density)?;
+            let density = DensityKind::from_arg(&density)?;
             let sites = match (random, sites) {
                 (Some(n), _) => {
                     if n == 0 {
@@ -504,7 +506,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 if threads != 1 {
                     return Err("bench eval: only --threads 1 exists in this version (parallel evaluation comes with the std-adapter threads work)".into());
                 }
-                let density = DensityKind::parse(&density)?;
+                let density = DensityKind::from_arg(&density)?;
                 let sizes = if n.is_empty() {
                     vec![1_000, 10_000, 100_000, 1_000_000]
                 } else {
@@ -570,7 +572,7 @@ fn run_method(
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
-    let density = DensityKind::parse(density)?;
+    let density = DensityKind::from_arg(density)?;
     non_negative("--tol", tol)?;
     non_negative("--tol-grad", tol_grad)?;
     non_negative("--update-tol", global.update_tol)?;
@@ -799,6 +801,17 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
+    if let DensityKind::Image(h) = density {
+        extra.insert(
+            "density_image".into(),
+            serde_json::json!({
+                "width": h.image().width(),
+                "height": h.image().height(),
+                "epsilon": gersho::image::IMAGE_EPSILON,
+                "mapping": "rho = epsilon + 1 - grey/maxval, bilinear between pixel centres, stretched over the domain's bounding box",
+            }),
+        );
+    }
     if let serde_json::Value::Object(m) = &mut report {
         m.extend(extra);
     }

@@ -7,6 +7,9 @@ use gersho_core::{
     PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
+use std::sync::Arc;
+
+use crate::image::{GreyImage, ImageDensity};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// A domain or density name that could not be understood.
@@ -207,6 +210,53 @@ pub enum DensityKind {
     Rho1,
     /// ρ2 = e^{−10(x²+y²)}.
     Rho2,
+    /// A picture, darker denser, stretched over the domain's bounding box
+    /// ([`crate::image`]).
+    Image(ImageHandle),
+}
+
+/// A picture read for [`DensityKind::Image`], kept until the process ends.
+///
+/// `DensityKind` is a small `Copy` name that every run, experiment and benchmark passes by
+/// value; a picture is read once per command, so [`DensityKind::from_arg`] leaks it (one
+/// allocation per call) rather than making every one of those signatures borrow or clone. A
+/// long-lived program reading many pictures should use [`ImageDensity`] directly, which owns
+/// its pixels through an `Arc`.
+#[derive(Clone, Copy)]
+pub struct ImageHandle(&'static LoadedImage);
+
+struct LoadedImage {
+    name: String,
+    image: Arc<GreyImage>,
+}
+
+impl ImageHandle {
+    /// The densities.
+    pub fn image(&self) -> &Arc<GreyImage> {
+        &self.0.image
+    }
+
+    /// `image:FILE`, as given.
+    pub fn name(&self) -> &'static str {
+        &self.0.name
+    }
+}
+
+impl PartialEq for ImageHandle {
+    /// The same reading of a file (two readings of one file are different densities only
+    /// in name; comparing pixels here would cost a pass over the picture).
+    fn eq(&self, other: &Self) -> bool {
+        std::ptr::eq(self.0, other.0)
+    }
+}
+
+impl Eq for ImageHandle {}
+
+impl fmt::Debug for ImageHandle {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let img = &self.0.image;
+        write!(f, "{} ({}×{})", self.0.name, img.width(), img.height())
+    }
 }
 
 impl DensityKind {
@@ -220,8 +270,28 @@ impl DensityKind {
             "rho1" => Ok(Self::Rho1),
             "rho2" => Ok(Self::Rho2),
             _ => Err(SpecError(format!(
-                "unknown density '{s}' (expected uniform, rho1 or rho2)"
+                "unknown density '{s}' (expected uniform, rho1, rho2 or image:FILE)"
             ))),
+        }
+    }
+
+    /// Parses a command-line density: the names of [`DensityKind::parse`], or `image:FILE`
+    /// (a PGM or PNG file, read now).
+    ///
+    /// # Errors
+    /// [`SpecError`] naming the file and its [`crate::image::ImageError`], or an unknown
+    /// name.
+    pub fn from_arg(s: &str) -> Result<Self, SpecError> {
+        match s.strip_prefix("image:") {
+            Some(path) => {
+                let image = GreyImage::load(std::path::Path::new(path))
+                    .map_err(|e| SpecError(format!("{s}: {e}")))?;
+                Ok(Self::Image(ImageHandle(Box::leak(Box::new(LoadedImage {
+                    name: s.to_string(),
+                    image: Arc::new(image),
+                })))))
+            }
+            None => Self::parse(s),
         }
     }
 
@@ -231,6 +301,15 @@ impl DensityKind {
             Self::Uniform => "uniform",
             Self::Rho1 => "rho1",
             Self::Rho2 => "rho2",
+            Self::Image(h) => h.name(),
+        }
+    }
+
+    /// An image density stretched over `domain`'s bounding box (`None` for the others).
+    pub fn image_on(&self, domain: &Domain<'_>) -> Option<ImageDensity> {
+        match self {
+            Self::Image(h) => Some(ImageDensity::new(h.image().clone(), domain.bounding_box())),
+            _ => None,
         }
     }
 }
@@ -255,6 +334,11 @@ pub fn sample_by_density<R: rand_core::Rng + ?Sized>(
         DensityKind::Uniform => Some(gersho_core::sampling::uniform_sites(domain, rng, out)),
         DensityKind::Rho1 => gersho_core::sampling::density_sites(domain, &Rho1, 1.05, rng, out),
         DensityKind::Rho2 => gersho_core::sampling::density_sites(domain, &Rho2, 1.0, rng, out),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            let max = h.image().max_density();
+            gersho_core::sampling::density_sites(domain, &d, max, rng, out)
+        }
     };
     debug_assert!(
         drawn.is_some(),
@@ -397,6 +481,10 @@ impl Evaluator {
             DensityKind::Uniform => run(self, domain, &Uniform, sites, wq, &mut v, i),
             DensityKind::Rho1 => run(self, domain, &Rho1, sites, wq, &mut v, i),
             DensityKind::Rho2 => run(self, domain, &Rho2, sites, wq, &mut v, i),
+            DensityKind::Image(h) => {
+                let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+                run(self, domain, &d, sites, wq, &mut v, i)
+            }
         }
     }
 

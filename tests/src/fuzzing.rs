@@ -591,9 +591,19 @@ fn fuzz_domain(which: usize) -> Domain<'static> {
     }
 }
 
-/// Fuzz target `parsers`: the adapter's site and polygon files and domain names: typed errors
-/// only, and parsed sites written back read as the same bits.
+/// Fuzz target `parsers`: the adapter's site, polygon and picture (PGM, PNG) files and domain
+/// names: typed errors only, parsed sites written back read as the same bits, and a parsed
+/// picture's densities within [ε, 1 + ε].
 pub fn parsers(data: &[u8]) {
+    if let Ok(img) = gersho::image::GreyImage::from_bytes(data) {
+        let eps = gersho::image::IMAGE_EPSILON;
+        for r in 0..img.height() {
+            for c in 0..img.width() {
+                let rho = img.pixel(c, r).expect("inside");
+                assert!((eps..=1.0 + eps).contains(&rho), "{rho} at ({c}, {r})");
+            }
+        }
+    }
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
