@@ -199,16 +199,20 @@ pub fn cells_svg(t: &Tessellation, caption: &str) -> String {
         ),
     );
     svg.raw("</g>\n");
+    // Dots a tenth of the mean spacing, but no wider than a fifth of their own cell's: under
+    // a varying density the small cells would otherwise be all dot.
     let r = (0.1 * spacing).clamp(0.45, 3.0);
     svg.raw("<g id=\"sites\" fill=\"black\">\n");
-    let rs = num(r);
     for cell in &t.cells {
+        let area: f64 = cell.rings.iter().map(|ring| ring_area(ring)).sum();
+        let ri = r.min(0.2 * frame.scale * area.sqrt()).max(0.35);
         let (x, y) = frame.px(cell.site);
         let _ = writeln!(
             svg_raw(&mut svg),
-            "<circle cx=\"{}\" cy=\"{}\" r=\"{rs}\"/>",
+            "<circle cx=\"{}\" cy=\"{}\" r=\"{}\"/>",
             num(x),
-            num(y)
+            num(y),
+            num(ri)
         );
     }
     svg.raw("</g>\n");
@@ -242,6 +246,13 @@ pub fn colour_range((lo, hi): (f64, f64)) -> (f64, f64) {
     let mid = 0.5 * (lo + hi);
     let half = (0.5 * (hi - lo)).max(0.005 * mid.abs());
     (mid - half, mid + half)
+}
+
+/// The area of a polygon (shoelace, either orientation).
+fn ring_area(ring: &[DVec2]) -> f64 {
+    let n = ring.len();
+    let twice: f64 = (0..n).map(|k| ring[k].perp_dot(ring[(k + 1) % n])).sum();
+    0.5 * twice.abs()
 }
 
 /// The colour bar and the grey swatch, right of the domain.
