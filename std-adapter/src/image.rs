@@ -638,6 +638,28 @@ mod tests {
     }
 
     #[test]
+    fn palettes_and_one_bit_pngs_are_expanded() {
+        use png::{BitDepth, ColorType};
+        // 1-bit grey: 0 black, 1 white (scaled to 255, not 1/255).
+        let one_bit = png_of(2, 1, ColorType::Grayscale, BitDepth::One, &[0b0100_0000]);
+        let img = GreyImage::from_bytes(&one_bit).unwrap();
+        assert_eq!(img.pixel(0, 0), Some(1.0 + IMAGE_EPSILON));
+        assert_eq!(img.pixel(1, 0), Some(IMAGE_EPSILON));
+        // A palette of white and mid grey.
+        let mut out = Vec::new();
+        let mut e = png::Encoder::new(&mut out, 2, 1);
+        e.set_color(ColorType::Indexed);
+        e.set_depth(BitDepth::Eight);
+        e.set_palette(vec![255, 255, 255, 51, 51, 51]);
+        let mut w = e.write_header().unwrap();
+        w.write_image_data(&[1, 0]).unwrap();
+        w.finish().unwrap();
+        let img = GreyImage::from_bytes(&out).unwrap();
+        assert_eq!(img.pixel(0, 0), Some(IMAGE_EPSILON + 0.8));
+        assert_eq!(img.pixel(1, 0), Some(IMAGE_EPSILON));
+    }
+
+    #[test]
     fn truncated_png_is_an_error() {
         use png::{BitDepth, ColorType};
         let full = png_of(8, 8, ColorType::Grayscale, BitDepth::Eight, &[7; 64]);
