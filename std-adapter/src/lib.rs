@@ -19,10 +19,15 @@
 pub mod bench;
 pub mod experiment;
 pub mod global;
+pub mod image;
 pub mod local;
+pub mod mesh;
 pub mod output;
+pub mod pictures;
 pub mod problem;
 pub mod sites_io;
+pub mod svg;
+pub mod tessellation;
 pub mod threads;
 
 pub use gersho_core as core;

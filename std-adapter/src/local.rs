@@ -9,6 +9,7 @@ use gersho_core::{
     NewtonMemory, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
 };
 
+use crate::image::ImageDensity;
 use crate::problem::DensityKind;
 use crate::threads::Threads;
 
@@ -127,6 +128,10 @@ pub fn minimize_sites_on<B: Observer>(
         DensityKind::Rho2 => run(
             threads, domain, Rho2, density, m, switch, t, sites, observer,
         ),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            run(threads, domain, d, density, m, switch, t, sites, observer)
+        }
     }
 }
 
@@ -268,6 +273,10 @@ pub fn multilevel_sites_on<B: Observer>(
         DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, None, observer),
         DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, None, observer),
         DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, None, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            multilevel(p, domain, &d, density, n, seed, t, None, observer)
+        }
     }
 }
 
@@ -291,6 +300,10 @@ pub fn multilevel_newton_sites<B: Observer>(
         DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, s, observer),
         DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, s, observer),
         DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, s, observer),
+        DensityKind::Image(h) => {
+            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+            multilevel(p, domain, &d, density, n, seed, t, s, observer)
+        }
     }
 }
 

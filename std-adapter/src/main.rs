@@ -19,7 +19,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
-    /// OUT/sites.csv and OUT/report.json and prints a summary.
+    /// OUT/sites.csv, OUT/report.json, the dual mesh OUT/dual.obj and the pictures
+    /// OUT/cells.svg, OUT/angles.svg and OUT/energy.svg, and prints a summary.
     Run {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
@@ -27,7 +28,8 @@ enum Command {
         /// Number of sites (ignored with --init).
         #[arg(long, default_value_t = 1000)]
         n: usize,
-        /// Density: uniform, rho1, rho2.
+        /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
+        /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
         /// Method: lbfgs, lloyd, multilevel (coarse to fine from ~n/4^k sites, refined at
@@ -95,13 +97,18 @@ enum Command {
         /// the same bits for every thread count.
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Skip the SVG pictures (cells.svg, angles.svg, energy.svg), e.g. for big runs;
+        /// dual.obj is still written.
+        #[arg(long)]
+        no_pictures: bool,
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH.
         #[arg(long, default_value = "unit")]
         domain: String,
-        /// Density: uniform, rho1, rho2.
+        /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
+        /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
         /// Use N uniform random sites instead of a file.
@@ -113,6 +120,13 @@ enum Command {
         /// Site file: `x,y` a line, optional header.
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
+        /// Also write the dual mesh and the pictures (dual.obj, cells.svg, angles.svg) into
+        /// this directory.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// With --out: skip the SVG pictures.
+        #[arg(long, requires = "out")]
+        no_pictures: bool,
     },
     /// Presets reproducing the papers' tables; each prints our figures beside the paper's.
     Experiment {
@@ -326,6 +340,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             init,
             out,
             threads,
+            no_pictures,
         } => {
             let global = GlobalArgs {
                 k,
@@ -339,8 +354,20 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 t0,
             };
             run_method(
-                &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
-                init, &out, threads,
+                &domain,
+                n,
+                &density,
+                &method,
+                seed,
+                tol,
+                tol_grad,
+                max_iter,
+                &global,
+                &start,
+                init,
+                &out,
+                threads,
+                !no_pictures,
             )
         }
         Command::Eval {
@@ -349,9 +376,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             random,
             seed,
             sites,
+            out,
+            no_pictures,
         } => {
             let spec = DomainSpec::parse(&domain)?;
-            let density = DensityKind::parse(&density)?;
+            let density = DensityKind::from_arg(&density)?;
             let sites = match (random, sites) {
                 (Some(n), _) => {
                     if n == 0 {
@@ -387,6 +416,14 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 "boundary_sites": e.boundary_sites,
                 "quality": gersho::output::quality_json(&quality),
             });
+            if let Some(dir) = &out {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                let t =
+                    gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+                let caption = caption("eval", spec.name(), density, &t.evaluation);
+                gersho::pictures::write_all(dir, &t, &caption, None, !no_pictures)
+                    .map_err(|e| format!("{}: {e}", dir.display()))?;
+            }
             println!("{line}");
             Ok(())
         }
@@ -507,7 +544,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     .iter()
                     .map(|&t| gersho::Threads::new(t).map(std::sync::Arc::new))
                     .collect::<Result<Vec<_>, _>>()?;
-                let density = DensityKind::parse(&density)?;
+                let density = DensityKind::from_arg(&density)?;
                 let sizes = if n.is_empty() {
                     vec![1_000, 10_000, 100_000, 1_000_000]
                 } else {
@@ -573,10 +610,11 @@ fn run_method(
     init: Option<PathBuf>,
     out: &std::path::Path,
     threads: usize,
+    pictures: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
-    let density = DensityKind::parse(density)?;
+    let density = DensityKind::from_arg(density)?;
     non_negative("--tol", tol)?;
     non_negative("--tol-grad", tol_grad)?;
     non_negative("--update-tol", global.update_tol)?;
@@ -673,6 +711,22 @@ fn run_method(
     };
     let mut extra = serde_json::Map::new();
     let mut trace = None;
+    // The energy after each iteration of a local method (of the finest level of multilevel,
+    // whose iteration count restarts at every level), for energy.svg.
+    let mut energies: Vec<f64> = Vec::new();
+    let mut watch = |event: &gersho::core::Event| {
+        if let gersho::core::Event::Iteration {
+            iteration, energy, ..
+        } = *event
+        {
+            if iteration <= energies.len() {
+                energies.clear();
+            }
+            energies.push(energy);
+        }
+        std::ops::ControlFlow::Continue(())
+    };
+    let mut energy_plot = None;
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
             let r = gersho::local::minimize_sites_on(
@@ -683,7 +737,7 @@ fn run_method(
                 gersho::local::HYBRID_SWITCH_EPS,
                 tolerances,
                 &mut sites,
-                &mut (),
+                &mut watch,
             )?;
             (
                 m.name(),
@@ -703,7 +757,7 @@ fn run_method(
                 n,
                 seed,
                 tolerances,
-                &mut (),
+                &mut watch,
             )?;
             sites = built;
             (
@@ -743,6 +797,17 @@ fn run_method(
                 extra = m;
             }
             trace = Some(gersho::global::format_trace(&r.trace));
+            energy_plot = Some(gersho::pictures::global_energy_plot(
+                &r.trace,
+                rep.start_energy,
+                &format!(
+                    "{} on {} ({}), n = {n}, K = {}: energy per update",
+                    settings.method.name(),
+                    spec.name(),
+                    density.name(),
+                    c.updates
+                ),
+            ));
             (
                 settings.method.name(),
                 r.evaluation,
@@ -783,8 +848,34 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
+    if let DensityKind::Image(h) = density {
+        extra.insert(
+            "density_image".into(),
+            serde_json::json!({
+                "width": h.image().width(),
+                "height": h.image().height(),
+                "epsilon": gersho::image::IMAGE_EPSILON,
+                "mapping": "rho = epsilon + 1 - grey/maxval, bilinear between pixel centres, stretched over the domain's bounding box",
+            }),
+        );
+    }
     if let serde_json::Value::Object(m) = &mut report {
         m.extend(extra);
+    }
+    if energy_plot.is_none() && !energies.is_empty() {
+        let level = if matches!(method, Method::Multilevel) {
+            " (finest level)"
+        } else {
+            ""
+        };
+        energy_plot = Some(gersho::pictures::local_energy_plot(
+            &energies,
+            &format!(
+                "{method_name} on {} ({}), n = {n}: energy per iteration{level}",
+                spec.name(),
+                density.name()
+            ),
+        ));
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     gersho::output::write_atomic(
@@ -793,6 +884,23 @@ fn run_method(
     )?;
     if let Some(trace) = &trace {
         gersho::output::write_atomic(&out.join("energy.csv"), trace.as_bytes())?;
+    }
+    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+    let files = gersho::pictures::write_all(
+        out,
+        &t,
+        &caption(method_name, spec.name(), density, &e),
+        energy_plot.as_ref(),
+        pictures,
+    )
+    .map_err(|err| format!("{}: {err}", out.display()))?;
+    let mut listed = vec!["sites.csv", "report.json"];
+    if trace.is_some() {
+        listed.push("energy.csv");
+    }
+    listed.extend(files);
+    if let serde_json::Value::Object(m) = &mut report {
+        m.insert("files".into(), serde_json::json!(listed));
     }
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
@@ -816,6 +924,21 @@ fn run_method(
         out.display()
     );
     Ok(())
+}
+
+/// The caption of the pictures: what was run and its energy.
+fn caption(what: &str, domain: &str, density: DensityKind, e: &gersho::core::Evaluation) -> String {
+    let r = if density == DensityKind::Uniform {
+        format!(", R = {:.6}", e.ratio())
+    } else {
+        String::new()
+    };
+    format!(
+        "{what} on {domain} ({}), n = {}: F = {:.6e}{r}",
+        density.name(),
+        e.n,
+        e.energy
+    )
 }
 
 /// The largest site count the command line accepts (site indices are u32 in the core; the
