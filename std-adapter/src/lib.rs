@@ -21,6 +21,7 @@ pub mod experiment;
 pub mod global;
 pub mod local;
 pub mod output;
+pub mod presets;
 pub mod problem;
 pub mod sites_io;
 

@@ -18,8 +18,9 @@ struct Cli {
 #[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
-    /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
-    /// OUT/sites.csv and OUT/report.json and prints a summary.
+    /// Minimise the CVT energy from a random or given start, locally (L-BFGS, Lloyd,
+    /// multilevel) or globally (MCM, descent, multistart); writes OUT/sites.csv and
+    /// OUT/report.json (global methods also OUT/energy.csv) and prints a summary.
     Run {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
@@ -79,13 +80,15 @@ enum Command {
         /// MCM: neighbouring minimisers of the start sampled to calibrate T0 (Lu §4.2).
         #[arg(long, default_value_t = 10)]
         calibration: usize,
-        /// MCM: the initial temperature T0 itself instead of the calibration.
+        /// MCM: the initial temperature T0 itself instead of the calibration (default: none,
+        /// T0 is calibrated).
         #[arg(long)]
         t0: Option<f64>,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
-        /// Start from these sites (x,y a line) instead of a random start.
+        /// Start from these sites (x,y a line) instead of a random start (default: none, the
+        /// random start of --seed and --start).
         #[arg(long, value_name = "SITES.csv")]
         init: Option<PathBuf>,
         /// Output directory.
@@ -94,13 +97,13 @@ enum Command {
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
-        /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH.
+        /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
         domain: String,
         /// Density: uniform, rho1, rho2.
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Use N uniform random sites instead of a file.
+        /// Use N uniform random sites instead of a file (default: none, read SITES).
         #[arg(long, value_name = "N", conflicts_with = "sites")]
         random: Option<usize>,
         /// Seed of the random sites (Xoshiro256PlusPlus::seed_from_u64).
@@ -110,7 +113,8 @@ enum Command {
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
     },
-    /// Presets reproducing the papers' tables; each prints our figures beside the paper's.
+    /// Presets reproducing the papers' tables and figures; each prints our figures beside the
+    /// paper's (`gersho experiment list` names them all with their commands).
     Experiment {
         #[command(subcommand)]
         which: ExperimentCommand,
@@ -124,6 +128,8 @@ enum Command {
 
 #[derive(Subcommand)]
 enum ExperimentCommand {
+    /// List every preset: the table or figure it reproduces and the exact command it runs.
+    List,
     /// Lu 2012 Table 3, column F_local: mean local-minimum energy over random starts (L-BFGS
     /// to Lu's ‖∇F‖/‖X‖ ≤ 1e-12) for the 7 rows, beside Lu's values and times.
     LuLocal {
@@ -372,6 +378,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             Ok(())
         }
         Command::Experiment { which } => match which {
+            ExperimentCommand::List => {
+                print!("{}", gersho::presets::listing());
+                Ok(())
+            }
             ExperimentCommand::LuLocal {
                 runs,
                 rows,

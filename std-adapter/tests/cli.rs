@@ -243,26 +243,290 @@ fn eval_names_the_malformed_line() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The help text of `gersho ARGS --help`.
+fn help_of(path: &[&str]) -> String {
+    let o = gersho().args(path).arg("--help").output().unwrap();
+    assert!(o.status.success(), "{path:?} --help failed");
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The entries of a help section (`Commands:` or `Options:`): the first word of each entry
+/// and its description (the rest of its line and its continuation lines).
+fn section(help: &str, title: &str) -> Vec<(String, String)> {
+    let mut entries: Vec<(String, String)> = Vec::new();
+    let mut inside = false;
+    for line in help.lines() {
+        if line == title {
+            inside = true;
+            continue;
+        }
+        if !inside {
+            continue;
+        }
+        if line.is_empty() || !line.starts_with(' ') {
+            break;
+        }
+        let trimmed = line.trim_start();
+        let indent = line.len() - trimmed.len();
+        // Entries are indented by 2 (commands, `-h, --help`) or 6 (long options); their
+        // continuation lines by 10.
+        if indent <= 6 {
+            let words: Vec<&str> = trimmed.split_whitespace().collect();
+            let (name, skip) = match words.as_slice() {
+                [short, long, ..] if short.ends_with(',') => (long.to_string(), 2),
+                [first, ..] => (first.to_string(), 1),
+                [] => continue,
+            };
+            // A value name (`<N>`) belongs to the option; the description follows it.
+            let rest: Vec<&str> = words[skip..]
+                .iter()
+                .skip_while(|w| w.starts_with('<'))
+                .copied()
+                .collect();
+            let takes_value = words[skip..].first().is_some_and(|w| w.starts_with('<'));
+            let name = if takes_value {
+                format!("{name}=")
+            } else {
+                name
+            };
+            entries.push((name, rest.join(" ")));
+        } else if let Some(last) = entries.last_mut() {
+            last.1.push(' ');
+            last.1.push_str(trimmed);
+        }
+    }
+    entries
+}
+
+/// Every subcommand path under `path`, found by walking the help texts.
+fn subcommands(path: Vec<&'static str>, all: &mut Vec<Vec<&'static str>>) {
+    let help = help_of(&path);
+    all.push(path.clone());
+    for (name, _) in section(&help, "Commands:") {
+        if name == "help" {
+            continue;
+        }
+        let mut sub = path.clone();
+        sub.push(Box::leak(name.into_boxed_str()));
+        subcommands(sub, all);
+    }
+}
+
 #[test]
-fn every_command_has_help() {
-    for args in [
-        vec!["--help"],
-        vec!["run", "--help"],
-        vec!["eval", "--help"],
-        vec!["bench", "--help"],
-        vec!["bench", "eval", "--help"],
-        vec!["bench", "lbfgs", "--help"],
-        vec!["experiment", "--help"],
-        vec!["experiment", "lu-local", "--help"],
-        vec!["experiment", "lu-table3", "--help"],
-        vec!["experiment", "lu-table2", "--help"],
-        vec!["experiment", "lu-fig11", "--help"],
-        vec!["experiment", "hexpat", "--help"],
-        vec!["experiment", "lu-fig1", "--help"],
+fn every_command_has_complete_help() {
+    // The options each subcommand must document ("=" marks an option taking a value).
+    let expected: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (vec![], vec![]),
+        (
+            vec!["run"],
+            vec![
+                "--domain=",
+                "--n=",
+                "--density=",
+                "--method=",
+                "--seed=",
+                "--tol=",
+                "--tol-grad=",
+                "--max-iter=",
+                "--k=",
+                "--h=",
+                "--cooling=",
+                "--full",
+                "--update-tol-grad=",
+                "--update-tol=",
+                "--search=",
+                "--calibration=",
+                "--t0=",
+                "--start=",
+                "--init=",
+                "--out=",
+            ],
+        ),
+        (
+            vec!["eval"],
+            vec!["--domain=", "--density=", "--random=", "--seed="],
+        ),
+        (vec!["experiment"], vec![]),
+        (vec!["experiment", "list"], vec![]),
+        (
+            vec!["experiment", "lu-local"],
+            vec!["--runs=", "--rows=", "--start=", "--threads=", "--json="],
+        ),
+        (
+            vec!["experiment", "lu-table3"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--rows=",
+                "--full",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-table2"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--cases=",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-fig11"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--case=",
+                "--random-starts",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-fig1"],
+            vec!["--runs=", "--threads=", "--search=", "--k=", "--json="],
+        ),
+        (
+            vec!["experiment", "hexpat"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--size=",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (vec!["bench"], vec![]),
+        (
+            vec!["bench", "lbfgs"],
+            vec![
+                "--n=",
+                "--tol=",
+                "--lloyd-max-iter=",
+                "--no-lloyd",
+                "--method=",
+            ],
+        ),
+        (
+            vec!["bench", "eval"],
+            vec!["--n=", "--density=", "--threads=", "--reps="],
+        ),
+    ];
+    let mut found = Vec::new();
+    subcommands(vec![], &mut found);
+    let mut listed: Vec<Vec<&str>> = expected.iter().map(|(p, _)| p.clone()).collect();
+    listed.sort();
+    found.sort();
+    assert_eq!(found, listed, "the subcommands differ from the test's list");
+    for (path, options) in &expected {
+        let help = help_of(path);
+        assert!(help.contains("Usage: gersho"), "{path:?}: {help}");
+        let entries = section(&help, "Options:");
+        for option in options {
+            assert!(
+                entries.iter().any(|(name, _)| name == option),
+                "{path:?} --help does not mention {option}:\n{help}"
+            );
+        }
+        for (name, doc) in &entries {
+            assert!(
+                !doc.trim().is_empty(),
+                "{path:?}: {name} has no description"
+            );
+            // Every option with a value says what it defaults to.
+            if name.ends_with('=') {
+                assert!(
+                    doc.to_lowercase().contains("default"),
+                    "{path:?}: {name} does not give its default: {doc}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn experiment_list_names_every_preset_with_a_command_that_parses() {
+    let o = gersho().args(["experiment", "list"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let presets: Vec<String> = section(&help_of(&["experiment"]), "Commands:")
+        .into_iter()
+        .map(|(name, _)| name)
+        .filter(|n| n != "help" && n != "list")
+        .collect();
+    assert_eq!(presets.len(), 6, "{presets:?}");
+    let commands: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.trim_start().strip_prefix("gersho "))
+        .collect();
+    for p in &presets {
+        assert!(
+            text.lines().any(|l| l.starts_with(&format!("{p}: "))),
+            "experiment list lacks {p}:\n{text}"
+        );
+        assert!(
+            commands
+                .iter()
+                .any(|c| c.starts_with(&format!("experiment {p} "))),
+            "experiment list gives no command for {p}"
+        );
+    }
+    for table in [
+        "Table 3",
+        "Table 2",
+        "Fig. 11",
+        "Fig. 12",
+        "Fig. 13",
+        "Figs. 9–10",
+        "Fig. 1:",
     ] {
-        let o = gersho().args(&args).output().unwrap();
-        assert!(o.status.success(), "{args:?}");
-        let text = String::from_utf8_lossy(&o.stdout);
-        assert!(text.contains("Usage"), "{args:?}: {text}");
+        assert!(
+            text.contains(table),
+            "experiment list does not reproduce {table}"
+        );
+    }
+    for (line, command) in text.lines().zip(text.lines().skip(1)) {
+        let Some(command) = command.trim_start().strip_prefix("gersho ") else {
+            continue;
+        };
+        let args: Vec<&str> = command.split_whitespace().collect();
+        // clap reads the arguments in order, so an unknown option or a malformed value
+        // before `--help` is an error: the command parses.
+        let o = gersho().args(&args).arg("--help").output().unwrap();
+        assert!(
+            o.status.success(),
+            "{command}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        if line.contains("(variant)") {
+            continue;
+        }
+        // A default preset spells out the subcommand's own defaults.
+        let options = section(&String::from_utf8(o.stdout).unwrap(), "Options:");
+        for pair in args[2..].windows(2) {
+            let (Some(name), value) = (pair[0].strip_prefix("--"), pair[1]) else {
+                continue;
+            };
+            if value.starts_with("--") {
+                continue;
+            }
+            let doc = &options
+                .iter()
+                .find(|(n, _)| n == &format!("--{name}="))
+                .unwrap_or_else(|| panic!("{command}: --{name} is not an option"))
+                .1;
+            if let Some(d) = doc.split("[default: ").nth(1) {
+                assert_eq!(
+                    d.trim_end_matches(']'),
+                    value,
+                    "{command}: --{name} is not the default"
+                );
+            }
+        }
     }
 }
