@@ -5,6 +5,7 @@ use std::time::Instant;
 use crate::global::{global_sites, GlobalSettings};
 use crate::local::{minimize_sites, LocalMethod, Tolerances};
 use crate::problem::{density_sites, random_sites, DensityKind, DomainSpec};
+use crate::progress::{Measure, Progress, Watch};
 
 /// One row of Lu 2012 Table 3 (SPEC §3): the problem and Lu's local-minimiser figures.
 #[derive(Debug, Clone, Copy)]
@@ -192,10 +193,12 @@ pub fn lu_local_row(
     runs: usize,
     start: Start,
     threads: usize,
+    progress: &Progress,
 ) -> Result<Vec<LocalRun>, String> {
     let spec = DomainSpec::parse(row.domain).map_err(|e| e.to_string())?;
     let seeds: Vec<u64> = (1..=runs as u64).collect();
-    parallel_map(&seeds, threads, |&seed| {
+    progress.begin(&format!("{} sites, {}", row.n, row.domain), runs as u64);
+    let result = parallel_map(&seeds, threads, |&seed| {
         let domain = spec.domain();
         let mut sites = start_sites(&domain, row.density, row.n, seed, start);
         let tol = Tolerances {
@@ -213,7 +216,7 @@ pub fn lu_local_row(
             &mut (),
         )
         .map_err(|e| format!("{} n={} seed {seed}: {e}", row.domain, row.n))?;
-        Ok(LocalRun {
+        let run = LocalRun {
             seed,
             energy: out.evaluation.energy,
             grad_rel: out.evaluation.grad_rel,
@@ -221,8 +224,12 @@ pub fn lu_local_row(
             iterations: out.report.iterations,
             termination: out.report.termination.name(),
             wall_s: t.elapsed().as_secs_f64(),
-        })
-    })
+        };
+        progress.advance(1);
+        Ok(run)
+    });
+    progress.clear();
+    result
 }
 
 /// A random start of `n` sites from `seed`.
@@ -298,7 +305,8 @@ pub enum GlobalStart<'a> {
 }
 
 /// Runs a global method once per seed on `threads` threads; each run's start and stream are
-/// set by its seed alone, so the results do not depend on the thread count.
+/// set by its seed alone, so the results do not depend on the thread count. `progress`
+/// counts the updates of all runs.
 ///
 /// # Errors
 /// A message naming the failed run.
@@ -311,9 +319,14 @@ pub fn global_runs(
     start: GlobalStart<'_>,
     seeds: &[u64],
     threads: usize,
+    progress: &Progress,
 ) -> Result<Vec<GlobalRun>, String> {
     let spec = DomainSpec::parse(domain).map_err(|e| e.to_string())?;
-    parallel_map(seeds, threads, |&seed| {
+    progress.begin(
+        &format!("{} sites, {domain}, {} runs", n, seeds.len()),
+        (seeds.len() * settings.config.updates) as u64,
+    );
+    let result = parallel_map(seeds, threads, |&seed| {
         let domain_ref = spec.domain();
         let mut sites = match start {
             GlobalStart::Random(s) => start_sites(&domain_ref, density, n, seed, s),
@@ -322,7 +335,8 @@ pub fn global_runs(
         let mut run_settings = *settings;
         run_settings.seed = seed;
         let t = Instant::now();
-        let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut ())
+        let mut watch = Watch::new(progress, None, Measure::Shared);
+        let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut watch)
             .map_err(|e| format!("{domain} n={n} seed {seed}: {e}"))?;
         Ok(GlobalRun {
             seed,
@@ -338,7 +352,9 @@ pub fn global_runs(
             best_trace: out.trace.iter().map(|r| r.best).collect(),
             sites,
         })
-    })
+    });
+    progress.clear();
+    result
 }
 
 /// Mean, best and mean wall time of a set of runs.

@@ -23,6 +23,7 @@ pub mod local;
 pub mod output;
 pub mod presets;
 pub mod problem;
+pub mod progress;
 pub mod sites_io;
 
 pub use gersho_core as core;

@@ -4,12 +4,16 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use gersho::progress::{Measure, Progress, Watch};
 use gersho::{bench, sites_io, DensityKind, DomainSpec, Evaluator};
 
 /// Centroidal Voronoi tessellations with low energy.
 #[derive(Parser)]
 #[command(name = "gersho", version, about, long_about = None)]
 struct Cli {
+    /// Draw no progress bar (by default one is drawn on stderr when stderr is a terminal).
+    #[arg(long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -282,6 +286,8 @@ enum BenchCommand {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
+        // The shells' status of a run ended by SIGINT (128 + 2); its outputs are written.
+        Ok(()) if gersho::progress::interrupted() => ExitCode::from(130),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gersho: error: {e}");
@@ -291,6 +297,8 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    let progress = Progress::on_stderr(cli.quiet);
+    let progress = &progress;
     match cli.command {
         Command::Run {
             domain,
@@ -327,7 +335,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             };
             run_method(
                 &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
-                init, &out,
+                init, &out, progress,
             )
         }
         Command::Eval {
@@ -388,33 +396,33 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 start,
                 threads,
                 json,
-            } => lu_local(runs, &rows, &start, threads, &json),
+            } => lu_local(runs, &rows, &start, threads, &json, progress),
             ExperimentCommand::LuTable3 {
                 common,
                 rows,
                 full,
                 json,
-            } => lu_table3(&common, &rows, full, &json),
+            } => lu_table3(&common, &rows, full, &json, progress),
             ExperimentCommand::LuTable2 {
                 common,
                 cases,
                 k,
                 json,
-            } => lu_table2(&common, &cases, &k, &json),
+            } => lu_table2(&common, &cases, &k, &json, progress),
             ExperimentCommand::LuFig11 {
                 common,
                 case,
                 random_starts,
                 k,
                 json,
-            } => lu_fig11(&common, &case, random_starts, k, &json),
-            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json),
+            } => lu_fig11(&common, &case, random_starts, k, &json, progress),
+            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress),
             ExperimentCommand::Hexpat {
                 common,
                 size,
                 k,
                 json,
-            } => hexpat(&common, &size, k, &json),
+            } => hexpat(&common, &size, k, &json, progress),
         },
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
@@ -542,6 +550,7 @@ fn run_method(
     start: &str,
     init: Option<PathBuf>,
     out: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
@@ -640,6 +649,17 @@ fn run_method(
     };
     let mut extra = serde_json::Map::new();
     let mut trace = None;
+    // Without a handler (it cannot be installed twice) the run is only not interruptible.
+    let stop = gersho::progress::interrupt_flag().ok();
+    let (measure, steps) = match &method {
+        Method::Global(s) => (Measure::Updates, s.config.updates),
+        _ => (Measure::Eps(tol), 0),
+    };
+    progress.begin(
+        &format!("{n} sites"),
+        gersho::progress::steps(measure, steps),
+    );
+    let mut watch = Watch::new(progress, stop, measure);
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
             let r = gersho::minimize_sites(
@@ -648,7 +668,7 @@ fn run_method(
                 *m,
                 tolerances,
                 &mut sites,
-                &mut (),
+                &mut watch,
             )?;
             (
                 m.name(),
@@ -667,7 +687,7 @@ fn run_method(
                 n,
                 seed,
                 tolerances,
-                &mut (),
+                &mut watch,
             )?;
             sites = built;
             (
@@ -681,7 +701,8 @@ fn run_method(
             )
         }
         Method::Global(settings) => {
-            let r = gersho::global_sites(&spec.domain(), density, settings, &mut sites, &mut ())?;
+            let r =
+                gersho::global_sites(&spec.domain(), density, settings, &mut sites, &mut watch)?;
             let c = &settings.config;
             let rep = &r.report;
             let fields = serde_json::json!({
@@ -718,6 +739,7 @@ fn run_method(
             )
         }
     };
+    progress.clear();
     let ratio = if density == DensityKind::Uniform {
         serde_json::json!(e.ratio())
     } else {
@@ -739,6 +761,8 @@ fn run_method(
         "iterations": iterations,
         "evaluations": evaluations,
         "termination": termination,
+        // Stopped by Ctrl-C (the global methods say so in their own field below).
+        "interrupted": termination == "interrupted",
         "interior_irregular": e.interior_irregular,
         "boundary_sites": e.boundary_sites,
         "wall_s": wall_s,
@@ -761,6 +785,12 @@ fn run_method(
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
     gersho::output::write_atomic(&out.join("report.json"), text.as_bytes())?;
+    if gersho::progress::interrupted() {
+        eprintln!(
+            "gersho: interrupted; the best result so far is in {}",
+            out.display()
+        );
+    }
     let r = if density == DensityKind::Uniform {
         format!(" R = {:.6}", e.ratio())
     } else {
@@ -792,6 +822,7 @@ fn lu_local(
     start: &str,
     threads: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{lu_local_row, Start, LU_TABLE3};
     let start = match start {
@@ -820,7 +851,7 @@ fn lu_local(
     let mut report = Vec::new();
     for &r in &chosen {
         let row = &LU_TABLE3[r - 1];
-        let runs_out = lu_local_row(row, runs, start, threads)?;
+        let runs_out = lu_local_row(row, runs, start, threads, progress)?;
         let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / runs as f64;
         let best = runs_out
             .iter()
@@ -879,6 +910,7 @@ fn lu_table3(
     rows: &[usize],
     full: bool,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
     let seeds = seeds(common)?;
@@ -925,6 +957,7 @@ fn lu_table3(
             GlobalStart::Random(Start::Density),
             &seeds,
             common.threads,
+            progress,
         )?;
         let (mean, best, t) = summary(&runs);
         let (lu_f, lu_t) = if full {
@@ -969,6 +1002,7 @@ fn lu_table2(
     cases: &[String],
     ks: &[usize],
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE2_K};
     let seeds = seeds(common)?;
@@ -1013,6 +1047,7 @@ fn lu_table2(
                 GlobalStart::Random(Start::Density),
                 &seeds,
                 common.threads,
+                progress,
             )?;
             let (mean, best, t) = summary(&runs);
             let lu = LU_TABLE2_K
@@ -1045,6 +1080,7 @@ fn lu_fig11(
     random_starts: bool,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, start_sites, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1115,6 +1151,7 @@ fn lu_fig11(
             start,
             &seeds,
             common.threads,
+            progress,
         )?;
         let (mean, best, t) = summary(&runs);
         let lu = case.methods[i];
@@ -1143,6 +1180,7 @@ fn hexpat(
     size: &str,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1164,6 +1202,7 @@ fn hexpat(
         GlobalStart::Random(Start::Uniform),
         &seeds,
         common.threads,
+        progress,
     )?;
     let (mean, best, t) = summary(&runs);
     println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
@@ -1196,6 +1235,7 @@ fn lu_fig1(
     common: &GlobalCommon,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, parallel_map, start_sites, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1231,6 +1271,7 @@ fn lu_fig1(
         GlobalStart::Random(Start::Density),
         &seeds,
         common.threads,
+        progress,
     )?;
     println!("Lu 2012 Fig. 1: {n} sites in {domain}, regular = interior sites of valence 6 (Lu: 1631 after local search, 1767 after MCM, of 1849 interior)");
     println!(

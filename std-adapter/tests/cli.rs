@@ -530,3 +530,78 @@ fn experiment_list_names_every_preset_with_a_command_that_parses() {
         }
     }
 }
+
+/// Waits for `child` at most `secs` seconds (a hung run fails the test instead of hanging it).
+fn wait_for(child: &mut std::process::Child, secs: u64) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the run did not end within {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn without_a_terminal_a_run_draws_no_progress() {
+    let dir = temp("quiet");
+    let o = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "30", "--method", "mcm", "--k", "5", "--out",
+        ])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn ctrl_c_stops_a_run_and_writes_its_best_so_far() {
+    let dir = temp("sigint");
+    let out = dir.join("out");
+    let mut child = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "100000", "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = wait_for(&mut child, 60);
+    assert_eq!(status.code(), Some(130), "exit status {status:?}");
+    let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], true);
+    let updates = report["updates"].as_u64().unwrap();
+    assert!(updates > 0 && updates < 100_000, "{updates} updates");
+    // The best so far was still polished, and the written sites are what the report says.
+    assert!(report["grad_rel"].as_f64().unwrap() <= 1e-11);
+    let e = gersho()
+        .args(["eval", "--domain", "sq1"])
+        .arg(out.join("sites.csv"))
+        .output()
+        .unwrap();
+    assert!(e.status.success());
+    let fresh = json_of(&String::from_utf8_lossy(&e.stdout));
+    assert_eq!(fresh["n"], 40);
+    assert_eq!(fresh["energy"], report["energy"]);
+    let trace = std::fs::read_to_string(out.join("energy.csv")).unwrap();
+    assert_eq!(trace.lines().count() as u64, updates + 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
