@@ -17,6 +17,12 @@
 //! A perturbed site that would leave Ω is redrawn (up to [`MAX_REDRAWS`] times, then left
 //! where it was), so a proposal never stacks sites on the boundary by projection.
 //! Every random number comes from the caller's RNG, in a fixed order: same seed, same bits.
+//!
+//! A run can be saved between two updates and resumed ([`mcm_checkpointed`],
+//! [`multistart_checkpointed`]): a [`Checkpoint`] sees the run's [`McmState`], its
+//! [`McmMemory`] (current and best minimisers, scales) and the RNG after the start and after
+//! every update; a run resumed from them (and from the RNG in the same state) performs the
+//! same floating-point operations as the uninterrupted one, so it ends with the same bits.
 
 use core::ops::ControlFlow;
 
@@ -288,6 +294,73 @@ impl<'a> McmMemory<'a> {
         let (best, rest) = rest.split_at_mut(self.dim);
         (current, best, &mut rest[..self.dim / 2])
     }
+
+    /// The current minimiser (`dim` values).
+    pub fn current(&self) -> &[f64] {
+        &self.buf[..self.dim]
+    }
+
+    /// The best minimiser seen (`dim` values).
+    pub fn best(&self) -> &[f64] {
+        &self.buf[self.dim..2 * self.dim]
+    }
+
+    /// The perturbation scales `w_i` of the current minimiser (`dim / 2` values).
+    pub fn scales(&self) -> &[f64] {
+        &self.buf[2 * self.dim..2 * self.dim + self.dim / 2]
+    }
+
+    /// The current minimiser, the best one and the scales, to restore a saved run before
+    /// [`mcm_checkpointed`] resumes it.
+    pub fn parts_mut(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        self.split()
+    }
+}
+
+/// Where a run of [`mcm_checkpointed`] or [`multistart_checkpointed`] stands between two
+/// updates: with the [`McmMemory`] and the RNG, everything needed to resume it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McmState {
+    /// Updates done.
+    pub updates: usize,
+    /// Proposals accepted so far.
+    pub accepted: usize,
+    /// The update that found the best minimiser (0: the start's).
+    pub best_update: usize,
+    /// Energy of the start's local minimiser.
+    pub start_energy: f64,
+    /// Energy of the current minimiser.
+    pub current_energy: f64,
+    /// Lowest energy seen.
+    pub best_energy: f64,
+    /// `T_0` (0 for descent and multistart).
+    pub initial_temperature: f64,
+    /// L-BFGS iterations so far.
+    pub iterations: usize,
+    /// Objective evaluations so far.
+    pub evaluations: usize,
+    /// Proposals that could not be evaluated so far.
+    pub failed: usize,
+}
+
+/// Saves a run between two updates (see [`mcm_checkpointed`]); returning
+/// `ControlFlow::Break(())` stops the run there (the best so far is still polished).
+/// Implemented for `()` (saves nothing) and for closures.
+pub trait Checkpoint<R: ?Sized> {
+    /// Called after the start's minimisation and `T_0`'s calibration, and after every update
+    /// that was not interrupted, with the state, the memory and the RNG as a resumed run must
+    /// find them.
+    fn save(&mut self, _state: &McmState, _memory: &McmMemory<'_>, _rng: &R) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+impl<R: ?Sized> Checkpoint<R> for () {}
+
+impl<R: ?Sized, F: FnMut(&McmState, &McmMemory<'_>, &R) -> ControlFlow<()>> Checkpoint<R> for F {
+    fn save(&mut self, state: &McmState, memory: &McmMemory<'_>, rng: &R) -> ControlFlow<()> {
+        self(state, memory, rng)
+    }
 }
 
 /// What a run of [`mcm`] or [`multistart`] did.
@@ -404,6 +477,47 @@ pub fn mcm<O: Perturbable, L: LocalSearch<O>, R: Rng + ?Sized, B: Observer>(
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error> {
+    mcm_checkpointed(
+        objective,
+        x,
+        config,
+        rng,
+        search,
+        memory,
+        None,
+        observer,
+        &mut (),
+    )
+}
+
+/// [`mcm`] with checkpoints: `checkpoint` is offered the run's state after the start (and
+/// the calibration of `T_0`) and after every update. With `resume` = a saved state, the start
+/// and the calibration are skipped and the updates go on from that state: `memory` must then
+/// hold the saved current and best minimisers and scales ([`McmMemory::parts_mut`]), `rng`
+/// must be in the saved state, and `config` the same as the saved run's; `x` need only have
+/// the right length. The resumed run ends with the same bits as the uninterrupted one.
+///
+/// # Errors
+/// As [`mcm`].
+#[allow(clippy::too_many_arguments)]
+pub fn mcm_checkpointed<O, L, R, B, C>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    rng: &mut R,
+    search: &mut L,
+    memory: &mut McmMemory<'_>,
+    resume: Option<&McmState>,
+    observer: &mut B,
+    checkpoint: &mut C,
+) -> Result<McmReport, Error>
+where
+    O: Perturbable,
+    L: LocalSearch<O>,
+    R: Rng + ?Sized,
+    B: Observer,
+    C: Checkpoint<R>,
+{
     let h = config.h;
     drive(
         objective,
@@ -417,7 +531,9 @@ pub fn mcm<O: Perturbable, L: LocalSearch<O>, R: Rng + ?Sized, B: Observer>(
         |o: &O, scales: &mut [f64]| o.perturbation_scales(scales),
         search,
         memory,
+        resume,
         observer,
+        checkpoint,
     )
 }
 
@@ -435,13 +551,52 @@ pub fn multistart<O: Objective, L: LocalSearch<O>, R: Rng + ?Sized, S, B: Observ
     x: &mut [f64],
     config: &McmConfig,
     rng: &mut R,
-    mut sample: S,
+    sample: S,
     search: &mut L,
     memory: &mut McmMemory<'_>,
     observer: &mut B,
 ) -> Result<McmReport, Error>
 where
     S: FnMut(&mut R, &mut [f64]),
+{
+    multistart_checkpointed(
+        objective,
+        x,
+        config,
+        rng,
+        sample,
+        search,
+        memory,
+        None,
+        observer,
+        &mut (),
+    )
+}
+
+/// [`multistart`] with checkpoints and resumption, as [`mcm_checkpointed`].
+///
+/// # Errors
+/// As [`multistart`].
+#[allow(clippy::too_many_arguments)]
+pub fn multistart_checkpointed<O, L, R, S, B, C>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    rng: &mut R,
+    mut sample: S,
+    search: &mut L,
+    memory: &mut McmMemory<'_>,
+    resume: Option<&McmState>,
+    observer: &mut B,
+    checkpoint: &mut C,
+) -> Result<McmReport, Error>
+where
+    O: Objective,
+    L: LocalSearch<O>,
+    R: Rng + ?Sized,
+    S: FnMut(&mut R, &mut [f64]),
+    B: Observer,
+    C: Checkpoint<R>,
 {
     drive(
         objective,
@@ -453,26 +608,27 @@ where
         |_: &O, _: &mut [f64]| {},
         search,
         memory,
+        resume,
         observer,
+        checkpoint,
     )
 }
 
-/// The update loop shared by MCM, descent and multistart: `propose(objective, current,
-/// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
-/// minimiser (the objective's last evaluation is at it).
+/// The start of a run: minimises the start `x` and calibrates `T_0`. Returns the state after
+/// it and whether the observer interrupted it.
 #[allow(clippy::too_many_arguments)]
-fn drive<O, L, R, P, S, B>(
+fn begin<O, L, R, P, S, B>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
     acceptance: Acceptance,
     rng: &mut R,
-    mut propose: P,
-    rescale: S,
+    propose: &mut P,
+    rescale: &S,
     search: &mut L,
     memory: &mut McmMemory<'_>,
     observer: &mut B,
-) -> Result<McmReport, Error>
+) -> Result<(McmState, bool), Error>
 where
     O: Objective,
     L: LocalSearch<O>,
@@ -481,8 +637,6 @@ where
     S: Fn(&O, &mut [f64]),
     B: Observer,
 {
-    config.validate()?;
-    check_sizes(objective, x, memory)?;
     let (current, best, scales) = memory.split();
     let mut tally = Tally {
         iterations: 0,
@@ -495,9 +649,8 @@ where
     current.copy_from_slice(x);
     best.copy_from_slice(x);
     rescale(objective, scales);
-    let mut f_current = start.energy;
+    let f_current = start.energy;
     let mut f_best = start.energy;
-    let mut best_update = 0;
 
     let t0 = match (acceptance, config.initial_temperature) {
         (Acceptance::Descent, _) => 0.0,
@@ -541,11 +694,89 @@ where
             -mean / libm::log(config.p0)
         }
     };
+    let state = McmState {
+        updates: 0,
+        accepted: 0,
+        best_update: 0,
+        start_energy: start.energy,
+        current_energy: f_current,
+        best_energy: f_best,
+        initial_temperature: t0,
+        iterations: tally.iterations,
+        evaluations: tally.evaluations,
+        failed: tally.failed,
+    };
+    Ok((state, interrupted))
+}
 
-    let mut accepted = 0;
-    let mut updates = 0;
-    while updates < config.updates && !interrupted {
-        let temperature = config.cooling.temperature(t0, updates, config.updates);
+/// The update loop shared by MCM, descent and multistart: `propose(objective, current,
+/// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
+/// minimiser (the objective's last evaluation is at it). It starts with [`begin`], or from
+/// `resume`.
+#[allow(clippy::too_many_arguments)]
+fn drive<O, L, R, P, S, B, C>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    acceptance: Acceptance,
+    rng: &mut R,
+    mut propose: P,
+    rescale: S,
+    search: &mut L,
+    memory: &mut McmMemory<'_>,
+    resume: Option<&McmState>,
+    observer: &mut B,
+    checkpoint: &mut C,
+) -> Result<McmReport, Error>
+where
+    O: Objective,
+    L: LocalSearch<O>,
+    R: Rng + ?Sized,
+    P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
+    S: Fn(&O, &mut [f64]),
+    B: Observer,
+    C: Checkpoint<R>,
+{
+    config.validate()?;
+    check_sizes(objective, x, memory)?;
+    let (mut state, mut interrupted) = match resume {
+        Some(saved) => {
+            if saved.updates > config.updates {
+                return Err(Error::InvalidParameter { name: "resume" });
+            }
+            (*saved, false)
+        }
+        None => {
+            let (state, interrupted) = begin(
+                objective,
+                x,
+                config,
+                acceptance,
+                rng,
+                &mut propose,
+                &rescale,
+                search,
+                memory,
+                observer,
+            )?;
+            if !interrupted && checkpoint.save(&state, memory, rng).is_break() {
+                (state, true)
+            } else {
+                (state, interrupted)
+            }
+        }
+    };
+    let t0 = state.initial_temperature;
+    let mut tally = Tally {
+        iterations: state.iterations,
+        evaluations: state.evaluations,
+        failed: state.failed,
+    };
+    while state.updates < config.updates && !interrupted {
+        let (current, best, scales) = memory.split();
+        let temperature = config
+            .cooling
+            .temperature(t0, state.updates, config.updates);
         propose(objective, current, scales, rng, x);
         let outcome = local(
             objective,
@@ -555,7 +786,7 @@ where
             observer,
             &mut tally,
         )?;
-        updates += 1;
+        state.updates += 1;
         let energy = match outcome {
             Some(r) if r.termination == Termination::Interrupted => {
                 interrupted = true;
@@ -565,55 +796,51 @@ where
             None => f64::INFINITY,
         };
         // Lu §4: decreases always; increases with probability exp(−ΔF/T_k).
-        let df = energy - f_current;
+        let df = energy - state.current_energy;
         let take = df < 0.0
             || (acceptance == Acceptance::Metropolis
                 && energy.is_finite()
                 && temperature > 0.0
                 && libm::exp(-df / temperature) > unit_f64(rng));
         if take {
-            accepted += 1;
+            state.accepted += 1;
             current.copy_from_slice(x);
-            f_current = energy;
+            state.current_energy = energy;
             rescale(objective, scales);
         }
-        if energy < f_best {
-            f_best = energy;
+        if energy < state.best_energy {
+            state.best_energy = energy;
             best.copy_from_slice(x);
-            best_update = updates;
+            state.best_update = state.updates;
         }
         let event = Event::Update {
-            update: updates,
+            update: state.updates,
             temperature,
             energy,
             accepted: take,
-            current: f_current,
-            best: f_best,
+            current: state.current_energy,
+            best: state.best_energy,
         };
         if observer.observe(&event).is_break() {
             interrupted = true;
         }
+        state.iterations = tally.iterations;
+        state.evaluations = tally.evaluations;
+        state.failed = tally.failed;
+        // An update cut short by the observer is no state to resume from.
+        if !interrupted && checkpoint.save(&state, memory, rng).is_break() {
+            interrupted = true;
+        }
     }
-    x.copy_from_slice(best);
+    x.copy_from_slice(memory.best());
     finish(
         objective,
         x,
         config,
         search,
         &mut tally,
-        McmReport {
-            updates,
-            accepted,
-            best_update,
-            start_energy: start.energy,
-            best_energy: f_best,
-            initial_temperature: t0,
-            failed: 0,
-            iterations: 0,
-            evaluations: 0,
-            polish: start,
-            interrupted,
-        },
+        &state,
+        interrupted,
     )
 }
 
@@ -640,15 +867,24 @@ fn finish<O: Objective, L: LocalSearch<O>>(
     config: &McmConfig,
     search: &mut L,
     tally: &mut Tally,
-    mut report: McmReport,
+    state: &McmState,
+    interrupted: bool,
 ) -> Result<McmReport, Error> {
     let polish = search.minimize_stage(objective, x, &config.polish, &mut |_: &Event| {
         ControlFlow::Continue(())
     })?;
     tally.add(&polish);
-    report.polish = polish;
-    report.failed = tally.failed;
-    report.iterations = tally.iterations;
-    report.evaluations = tally.evaluations;
-    Ok(report)
+    Ok(McmReport {
+        updates: state.updates,
+        accepted: state.accepted,
+        best_update: state.best_update,
+        start_energy: state.start_energy,
+        best_energy: state.best_energy,
+        initial_temperature: state.initial_temperature,
+        failed: tally.failed,
+        iterations: tally.iterations,
+        evaluations: tally.evaluations,
+        polish,
+        interrupted,
+    })
 }

@@ -456,3 +456,193 @@ fn the_hybrid_local_search_runs_the_same_driver_and_repeats_its_bits() {
         a.polish.energy
     );
 }
+
+/// A run saved at an update: its state, its memory (current, best, scales) and its RNG.
+#[derive(Clone)]
+struct Saved {
+    state: gersho_core::mcm::McmState,
+    memory: Vec<f64>,
+    rng: Xoshiro256PlusPlus,
+}
+
+/// Runs `driver` from `sites` (or, with `resume`, from a saved run), stopping at the
+/// checkpoint after update `stop_at` if given; returns the report, the final sites, the
+/// updates seen, and the saved run at `stop_at`.
+fn checkpointed_run(
+    domain: Domain<'static>,
+    sites: &[f64],
+    config: &McmConfig,
+    seed: u64,
+    driver: &Driver,
+    stop_at: Option<usize>,
+    resume: Option<&Saved>,
+) -> (Outcome, Option<Saved>) {
+    use gersho_core::mcm::{mcm_checkpointed, multistart_checkpointed, McmState};
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let ws = Workspace::new(&mut f, &mut u);
+    let rule = QuadratureRule::default();
+    let mut objective = CvtObjective::new(domain, Uniform, rule, ws, &mut scratch, n).unwrap();
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, 7).unwrap();
+    let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut memory = McmMemory::new(&mut buf, 2 * n).unwrap();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    if let Some(saved) = resume {
+        let (current, best, scales) = memory.parts_mut();
+        current.copy_from_slice(&saved.memory[..2 * n]);
+        best.copy_from_slice(&saved.memory[2 * n..4 * n]);
+        scales.copy_from_slice(&saved.memory[4 * n..]);
+        rng = saved.rng.clone();
+    }
+    let mut x = sites.to_vec();
+    let mut updates = Vec::new();
+    let mut observer = |e: &Event| {
+        if let Event::Update {
+            update,
+            temperature,
+            energy,
+            accepted,
+            current,
+            best,
+        } = *e
+        {
+            updates.push((update, temperature, energy, accepted, current, best));
+        }
+        ControlFlow::Continue(())
+    };
+    let mut saved = None;
+    let mut checkpoint = |state: &McmState, m: &McmMemory<'_>, rng: &Xoshiro256PlusPlus| {
+        if Some(state.updates) != stop_at {
+            return ControlFlow::Continue(());
+        }
+        let memory = [m.current(), m.best(), m.scales()].concat();
+        saved = Some(Saved {
+            state: *state,
+            memory,
+            rng: rng.clone(),
+        });
+        ControlFlow::Break(())
+    };
+    let state = resume.map(|s| &s.state);
+    let report = match driver {
+        Driver::Mcm => mcm_checkpointed(
+            &mut objective,
+            &mut x,
+            config,
+            &mut rng,
+            &mut lbfgs,
+            &mut memory,
+            state,
+            &mut observer,
+            &mut checkpoint,
+        ),
+        Driver::Multistart => multistart_checkpointed(
+            &mut objective,
+            &mut x,
+            config,
+            &mut rng,
+            |rng: &mut Xoshiro256PlusPlus, out: &mut [f64]| {
+                gersho_core::sampling::uniform_sites(&domain, rng, out);
+            },
+            &mut lbfgs,
+            &mut memory,
+            state,
+            &mut observer,
+            &mut checkpoint,
+        ),
+    }
+    .unwrap();
+    objective.canonical(&mut x);
+    let outcome = Outcome {
+        report,
+        sites: x,
+        updates,
+    };
+    (outcome, saved)
+}
+
+#[test]
+fn a_run_stopped_at_an_update_and_resumed_ends_with_the_same_bits() {
+    let torus = Domain::Periodic(PeriodicDomain::new(1.0, 1.0).unwrap());
+    let cases = [
+        (Domain::sq1(), Driver::Mcm, 0),
+        (Domain::sq1(), Driver::Mcm, 7),
+        (torus, Driver::Mcm, 5),
+        (Domain::oct(), Driver::Multistart, 4),
+    ];
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for (domain, driver, stop) in &cases {
+        let start = random_sites(domain, 30, 17);
+        let config = small_config(12);
+        let (straight, none) = checkpointed_run(*domain, &start, &config, 5, driver, None, None);
+        assert!(none.is_none());
+        assert!(!straight.report.interrupted);
+        let (stopped, saved) =
+            checkpointed_run(*domain, &start, &config, 5, driver, Some(*stop), None);
+        let saved = saved.expect("the checkpoint at the stop was offered");
+        assert!(stopped.report.interrupted);
+        assert_eq!(stopped.report.updates, *stop);
+        assert_eq!(saved.state.updates, *stop);
+        // Resumed from the state (the start sites are not needed: any of the right length).
+        let scratch_start = vec![0.5; start.len()];
+        let (resumed, _) = checkpointed_run(
+            *domain,
+            &scratch_start,
+            &config,
+            0,
+            driver,
+            None,
+            Some(&saved),
+        );
+        assert_eq!(bits(&resumed.sites), bits(&straight.sites), "{stop}");
+        assert_eq!(resumed.report, straight.report, "{stop}");
+        assert_eq!(&straight.updates[..*stop], &stopped.updates[..]);
+        assert_eq!(&straight.updates[*stop..], &resumed.updates[..]);
+    }
+}
+
+#[test]
+fn a_resumed_state_past_the_budget_is_a_typed_error() {
+    use gersho_core::mcm::{mcm_checkpointed, McmState};
+    let domain = Domain::sq1();
+    let start = random_sites(&domain, 10, 2);
+    let n = 10;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let ws = Workspace::new(&mut f, &mut u);
+    let rule = QuadratureRule::default();
+    let mut objective = CvtObjective::new(domain, Uniform, rule, ws, &mut scratch, n).unwrap();
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, 7).unwrap();
+    let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut memory = McmMemory::new(&mut buf, 2 * n).unwrap();
+    let state = McmState {
+        updates: 13,
+        accepted: 0,
+        best_update: 0,
+        start_energy: 1.0,
+        current_energy: 1.0,
+        best_energy: 1.0,
+        initial_temperature: 1.0,
+        iterations: 0,
+        evaluations: 0,
+        failed: 0,
+    };
+    let mut x = start;
+    let r = mcm_checkpointed(
+        &mut objective,
+        &mut x,
+        &small_config(12),
+        &mut Xoshiro256PlusPlus::seed_from_u64(1),
+        &mut lbfgs,
+        &mut memory,
+        Some(&state),
+        &mut (),
+        &mut (),
+    );
+    assert_eq!(r, Err(Error::InvalidParameter { name: "resume" }));
+}
