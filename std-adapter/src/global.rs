@@ -8,18 +8,20 @@
 
 use std::time::Instant;
 
+use std::cell::RefCell;
+use std::ops::ControlFlow;
+
 use gersho_core::mcm::{
-    mcm, multistart, Acceptance, Cooling, HybridSearch, LocalSearch, McmConfig, McmMemory,
-    McmReport, Perturbable,
+    mcm_checkpointed, multistart_checkpointed, Acceptance, Cooling, HybridSearch, LocalSearch,
+    McmConfig, McmMemory, McmReport, McmState, Perturbable,
 };
 use gersho_core::{
     CvtHessianObjective, CvtObjective, Density, Domain, Error, Evaluation, Event, Hessian,
     LbfgsConfig, LbfgsMemory, NewtonConfig, NewtonMemory, Observer, QuadratureRule, Rho1, Rho2,
     Uniform, Workspace,
 };
-use rand_core::SeedableRng;
-use rand_xoshiro::Xoshiro256PlusPlus;
 
+use crate::checkpoint::{CountingRng, Resume, Snapshot};
 use crate::problem::DensityKind;
 
 /// The global methods.
@@ -202,21 +204,59 @@ pub fn global_sites<B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<GlobalOutcome, Error> {
+    global_sites_checkpointed(
+        domain,
+        density,
+        settings,
+        sites,
+        observer,
+        None,
+        &mut |_| {},
+    )
+}
+
+/// [`global_sites`] with checkpoints: `checkpoint` sees a [`Snapshot`] after the start and
+/// after every update (see [`crate::checkpoint`]). With `resume`, the run goes on from a saved
+/// one instead of from `sites` (which need only be valid sites of the same count): it ends
+/// with the same bits as the run that was saved would have, uninterrupted. The trace of the
+/// outcome includes the saved updates; its wall time is this call's only.
+///
+/// # Errors
+/// As [`global_sites`]; a saved run whose sizes or seed do not match the problem is an
+/// [`Error::InvalidParameter`] named `resume`.
+pub fn global_sites_checkpointed<B: Observer, C: FnMut(&Snapshot<'_>)>(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    settings: &GlobalSettings,
+    sites: &mut [f64],
+    observer: &mut B,
+    resume: Option<&Resume>,
+    checkpoint: &mut C,
+) -> Result<GlobalOutcome, Error> {
     gersho_core::validate_sites(domain, sites)?;
+    if let Some(r) = resume {
+        if r.current.len() != sites.len() || r.seed != settings.seed {
+            return Err(Error::InvalidParameter { name: "resume" });
+        }
+    }
+    let (s, o, c) = (settings, observer, checkpoint);
     match density {
-        DensityKind::Uniform => run(domain, Uniform, density, settings, sites, observer),
-        DensityKind::Rho1 => run(domain, Rho1, density, settings, sites, observer),
-        DensityKind::Rho2 => run(domain, Rho2, density, settings, sites, observer),
+        DensityKind::Uniform => run(domain, Uniform, density, s, sites, o, resume, c),
+        DensityKind::Rho1 => run(domain, Rho1, density, s, sites, o, resume, c),
+        DensityKind::Rho2 => run(domain, Rho2, density, s, sites, o, resume, c),
     }
 }
 
-fn run<D: Density, B: Observer>(
+#[allow(clippy::too_many_arguments)]
+fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     domain: &Domain<'_>,
     density: D,
     kind: DensityKind,
     settings: &GlobalSettings,
     sites: &mut [f64],
     observer: &mut B,
+    resume: Option<&Resume>,
+    checkpoint: &mut C,
 ) -> Result<GlobalOutcome, Error> {
     let n = sites.len() / 2;
     let mut f = vec![0.0; Workspace::f64_len(n)];
@@ -241,9 +281,34 @@ fn run<D: Density, B: Observer>(
     let lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, m)?;
     let mut mcm_buf = vec![0.0; McmMemory::f64_len(2 * n)];
     let mut memory = McmMemory::new(&mut mcm_buf, 2 * n)?;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(settings.seed);
-    rng.jump();
-    let mut trace = Vec::with_capacity(config.updates);
+    let (mut rng, trace) = match resume {
+        Some(r) => {
+            let (current, best, scales) = memory.parts_mut();
+            current.copy_from_slice(&r.current);
+            best.copy_from_slice(&r.best);
+            scales.copy_from_slice(&r.scales);
+            (CountingRng::resume(r.seed, r.draws), r.trace.clone())
+        }
+        None => (
+            CountingRng::new(settings.seed),
+            Vec::with_capacity(config.updates),
+        ),
+    };
+    // Shared by the observer, which records every update, and the checkpoints, which save them.
+    let trace = RefCell::new(trace);
+    let mut save = |state: &McmState, m: &McmMemory<'_>, rng: &CountingRng| {
+        let trace = trace.borrow();
+        checkpoint(&Snapshot {
+            state,
+            current: m.current(),
+            best: m.best(),
+            scales: m.scales(),
+            rng,
+            trace: &trace,
+        });
+        ControlFlow::Continue(())
+    };
+    let state = resume.map(|r| &r.state);
     let mut watch = |event: &Event| {
         if let Event::Update {
             update,
@@ -254,7 +319,7 @@ fn run<D: Density, B: Observer>(
             best,
         } = *event
         {
-            trace.push(UpdateRecord {
+            trace.borrow_mut().push(UpdateRecord {
                 update,
                 temperature,
                 energy,
@@ -280,7 +345,9 @@ fn run<D: Density, B: Observer>(
                 &mut rng,
                 &mut search,
                 &mut memory,
+                state,
                 &mut watch,
+                &mut save,
             )?;
             objective.canonical(sites);
             r
@@ -307,7 +374,9 @@ fn run<D: Density, B: Observer>(
                 &mut rng,
                 &mut search,
                 &mut memory,
+                state,
                 &mut watch,
+                &mut save,
             )?;
             objective.canonical(sites);
             r
@@ -320,40 +389,50 @@ fn run<D: Density, B: Observer>(
         report,
         evaluation,
         quality,
-        trace,
+        trace: trace.into_inner(),
         wall_s,
     })
 }
 
 /// Runs `method` with the local search `search`.
 #[allow(clippy::too_many_arguments)]
-fn drive<O: Perturbable, L: LocalSearch<O>, B: Observer>(
+fn drive<O, L, B, C>(
     method: GlobalMethod,
     kind: DensityKind,
     domain: &Domain<'_>,
     objective: &mut O,
     sites: &mut [f64],
     config: &McmConfig,
-    rng: &mut Xoshiro256PlusPlus,
+    rng: &mut CountingRng,
     search: &mut L,
     memory: &mut McmMemory<'_>,
+    resume: Option<&McmState>,
     observer: &mut B,
-) -> Result<McmReport, Error> {
+    checkpoint: &mut C,
+) -> Result<McmReport, Error>
+where
+    O: Perturbable,
+    L: LocalSearch<O>,
+    B: Observer,
+    C: gersho_core::mcm::Checkpoint<CountingRng>,
+{
     match method {
-        GlobalMethod::Mcm | GlobalMethod::Descent => {
-            mcm(objective, sites, config, rng, search, memory, observer)
-        }
-        GlobalMethod::Multistart => multistart(
+        GlobalMethod::Mcm | GlobalMethod::Descent => mcm_checkpointed(
+            objective, sites, config, rng, search, memory, resume, observer, checkpoint,
+        ),
+        GlobalMethod::Multistart => multistart_checkpointed(
             objective,
             sites,
             config,
             rng,
-            |rng: &mut Xoshiro256PlusPlus, x: &mut [f64]| {
+            |rng: &mut CountingRng, x: &mut [f64]| {
                 crate::problem::sample_by_density(domain, kind, rng, x)
             },
             search,
             memory,
+            resume,
             observer,
+            checkpoint,
         ),
     }
 }

@@ -98,6 +98,17 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "gersho-out")]
         out: PathBuf,
+        /// Global methods: write OUT/checkpoint.json at most every SECONDS (between two
+        /// updates; 0: after every update), for `gersho resume OUT` (default: none).
+        #[arg(long, value_name = "SECONDS")]
+        checkpoint_every: Option<f64>,
+    },
+    /// Continue a global run from the checkpoint in DIR (written by `run --checkpoint-every`):
+    /// it ends with the same sites.csv, energy.csv and energies in report.json as the run
+    /// would have uninterrupted, and keeps checkpointing as it did.
+    Resume {
+        /// The output directory of the run, holding checkpoint.json.
+        dir: PathBuf,
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
@@ -298,8 +309,16 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     let progress = Progress::on_stderr(cli.quiet);
-    let progress = &progress;
-    match cli.command {
+    dispatch(cli.command, &progress, None)
+}
+
+/// Runs `command`; `resume` is the saved run a `gersho resume` continues.
+fn dispatch(
+    command: Command,
+    progress: &Progress,
+    resume: Option<gersho::checkpoint::Saved>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    match command {
         Command::Run {
             domain,
             n,
@@ -321,8 +340,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             start,
             init,
             out,
+            checkpoint_every,
         } => {
             let global = GlobalArgs {
+                checkpoint_every,
                 k,
                 h,
                 cooling,
@@ -335,7 +356,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             };
             run_method(
                 &domain, n, &density, &method, seed, tol, tol_grad, max_iter, &global, &start,
-                init, &out, progress,
+                init, &out, progress, resume,
             )
         }
         Command::Eval {
@@ -384,6 +405,23 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             });
             println!("{line}");
             Ok(())
+        }
+        Command::Resume { dir } => {
+            let saved = gersho::checkpoint::load(&dir)?;
+            // The saved command's relative paths are relative to the directory it ran in.
+            let dir = std::fs::canonicalize(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let args = std::iter::once("gersho".to_string()).chain(saved.args.iter().cloned());
+            let mut stored = Cli::try_parse_from(args)
+                .map_err(|e| format!("{}: the saved command does not parse: {e}", dir.display()))?;
+            match &mut stored.command {
+                Command::Run { out, .. } => *out = dir.clone(),
+                _ => {
+                    return Err(format!("{}: the saved command is not a run", dir.display()).into())
+                }
+            }
+            std::env::set_current_dir(&saved.cwd)
+                .map_err(|e| format!("{}: {e}", saved.cwd.display()))?;
+            dispatch(stored.command, progress, Some(saved))
         }
         Command::Experiment { which } => match which {
             ExperimentCommand::List => {
@@ -509,6 +547,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
 
 /// The options of `gersho run` that only the global methods use.
 struct GlobalArgs {
+    checkpoint_every: Option<f64>,
     k: usize,
     h: Option<f64>,
     cooling: String,
@@ -551,6 +590,7 @@ fn run_method(
     init: Option<PathBuf>,
     out: &std::path::Path,
     progress: &Progress,
+    resume: Option<gersho::checkpoint::Saved>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
@@ -561,6 +601,7 @@ fn run_method(
     non_negative("--update-tol-grad", global.update_tol_grad)?;
     non_negative("--h", global.h)?;
     non_negative("--t0", global.t0)?;
+    non_negative("--checkpoint-every", global.checkpoint_every)?;
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
@@ -602,6 +643,11 @@ fn run_method(
             .into()),
         },
     };
+    if global.checkpoint_every.is_some() && !matches!(method, Method::Global(_)) {
+        return Err(
+            "--checkpoint-every applies to the global methods (mcm, descent, multistart)".into(),
+        );
+    }
     if matches!(method, Method::Multilevel) && init.is_some() {
         return Err("--method multilevel builds its own start: it takes no --init".into());
     }
@@ -701,8 +747,16 @@ fn run_method(
             )
         }
         Method::Global(settings) => {
-            let r =
-                gersho::global_sites(&spec.domain(), density, settings, &mut sites, &mut watch)?;
+            let r = gersho::checkpoint::run_global(
+                &spec.domain(),
+                density,
+                settings,
+                &mut sites,
+                &mut watch,
+                out,
+                global.checkpoint_every,
+                resume.as_ref(),
+            )?;
             let c = &settings.config;
             let rep = &r.report;
             let fields = serde_json::json!({
@@ -785,12 +839,7 @@ fn run_method(
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
     gersho::output::write_atomic(&out.join("report.json"), text.as_bytes())?;
-    if gersho::progress::interrupted() {
-        eprintln!(
-            "gersho: interrupted; the best result so far is in {}",
-            out.display()
-        );
-    }
+    gersho::checkpoint::finish(out, gersho::progress::interrupted())?;
     let r = if density == DensityKind::Uniform {
         format!(" R = {:.6}", e.ratio())
     } else {

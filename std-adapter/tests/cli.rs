@@ -199,6 +199,18 @@ fn bad_arguments_fail_cleanly_without_output() {
             ],
             "nothing would stop",
         ),
+        (
+            vec!["--checkpoint-every".into(), "1".into()],
+            "applies to the global methods",
+        ),
+        (
+            vec![
+                "--method".into(),
+                "mcm".into(),
+                "--checkpoint-every=-1".into(),
+            ],
+            "--checkpoint-every must be",
+        ),
     ];
     for (k, (args, message)) in cases.iter().enumerate() {
         let out = dir.join(format!("out{k}"));
@@ -340,8 +352,10 @@ fn every_command_has_complete_help() {
                 "--start=",
                 "--init=",
                 "--out=",
+                "--checkpoint-every=",
             ],
         ),
+        (vec!["resume"], vec![]),
         (
             vec!["eval"],
             vec!["--domain=", "--density=", "--random=", "--seed="],
@@ -603,5 +617,112 @@ fn ctrl_c_stops_a_run_and_writes_its_best_so_far() {
     assert_eq!(fresh["energy"], report["energy"]);
     let trace = std::fs::read_to_string(out.join("energy.csv")).unwrap();
     assert_eq!(trace.lines().count() as u64, updates + 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_run_resumed_from_its_checkpoint_ends_with_the_same_bits() {
+    let dir = temp("resume");
+    let args = [
+        "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "400", "--seed", "9",
+    ];
+    let straight = dir.join("straight");
+    let o = gersho()
+        .args(args)
+        .arg("--out")
+        .arg(&straight)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!straight.join("checkpoint.json").exists());
+    // Checkpoints after every update; the run is killed (SIGKILL: no chance to clean up)
+    // once one has been written past the start.
+    let killed = dir.join("killed");
+    let mut child = gersho()
+        .args(args)
+        .args(["--checkpoint-every", "0", "--out"])
+        .arg(&killed)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let checkpoint = killed.join("checkpoint.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let saved_at = loop {
+        if let Ok(text) = std::fs::read_to_string(&checkpoint) {
+            let updates = json_of(&text)["state"]["updates"].as_u64().unwrap();
+            if updates > 0 {
+                break updates;
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no checkpoint written"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(saved_at < 400);
+    assert!(
+        !killed.join("report.json").exists(),
+        "the run ended before it was killed: nothing was resumed"
+    );
+    let o = gersho().arg("resume").arg(&killed).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["sites.csv", "energy.csv"] {
+        assert_eq!(
+            std::fs::read(straight.join(f)).unwrap(),
+            std::fs::read(killed.join(f)).unwrap(),
+            "{f} differs from the uninterrupted run's"
+        );
+    }
+    let a = json_of(&std::fs::read_to_string(straight.join("report.json")).unwrap());
+    let mut b = json_of(&std::fs::read_to_string(killed.join("report.json")).unwrap());
+    b["wall_s"] = a["wall_s"].clone();
+    assert_eq!(a, b, "the reports differ beyond the wall time");
+    // A finished run leaves no checkpoint behind, and there is nothing left to resume.
+    assert!(!checkpoint.exists());
+    let o = gersho().arg("resume").arg(&killed).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("checkpoint.json"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_damaged_checkpoint_is_a_clear_error() {
+    let dir = temp("damaged");
+    let out = dir.join("out");
+    let o = gersho()
+        .args([
+            "run",
+            "--domain",
+            "sq1",
+            "--n",
+            "20",
+            "--method",
+            "descent",
+            "--k",
+            "3",
+            "--checkpoint-every",
+            "0",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    // Rebuild a checkpoint the way a crash would leave one, then damage it.
+    let cases = [
+        ("{", "not a checkpoint"),
+        (r#"{"format":"other"}"#, "format"),
+        (r#"{"format":"gersho-checkpoint-1"}"#, "lacks 'args'"),
+    ];
+    for (text, message) in cases {
+        std::fs::write(out.join("checkpoint.json"), text).unwrap();
+        let o = gersho().arg("resume").arg(&out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success());
+        assert!(stderr.contains(message), "{text}: {stderr}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
