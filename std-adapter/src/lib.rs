@@ -4,6 +4,10 @@
 //! benchmarks and the `gersho` command line. The core stays `no_std`; everything here wraps
 //! the same calls.
 //!
+//! Start with [`Problem`] (domain, density and start sites in owned buffers), solved by a
+//! [`Method`] into a [`Solution`]; see [`mod@solve`]. Below it, the modules offer the
+//! pieces one by one:
+//!
 //! ```
 //! use gersho::{DensityKind, DomainSpec, Evaluator};
 //! let domain = DomainSpec::parse("unit")?;
@@ -26,8 +30,10 @@ pub mod presets;
 pub mod problem;
 pub mod progress;
 pub mod sites_io;
+pub mod solve;
 
 pub use gersho_core as core;
 pub use global::{global_sites, GlobalMethod, GlobalOutcome, GlobalSettings};
 pub use local::{minimize_sites, LocalMethod, LocalOutcome, Tolerances};
 pub use problem::{density_sites, random_sites, DensityKind, DomainSpec, Evaluator, SpecError};
+pub use solve::{Method, Problem, Solution, SolveError, Stats};
