@@ -383,11 +383,24 @@ pub fn run_global<B: gersho_core::Observer>(
 ) -> Result<crate::GlobalOutcome, Box<dyn std::error::Error>> {
     let (args, cwd, before) = match resume {
         Some(saved) => (saved.args.clone(), saved.cwd.clone(), saved.elapsed_s),
-        None => (
-            std::env::args().skip(1).collect(),
-            std::env::current_dir()?,
-            0.0,
-        ),
+        // A checkpoint stores text: arguments that are not UTF-8 could not be restored.
+        None if every.is_some() => {
+            let args = std::env::args_os()
+                .skip(1)
+                .map(|a| {
+                    a.into_string().map_err(|a| {
+                        format!("checkpoints need UTF-8 arguments: {}", a.to_string_lossy())
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let cwd = std::env::current_dir()?;
+            if cwd.to_str().is_none() {
+                return Err("checkpoints need a UTF-8 working directory".into());
+            }
+            (args, cwd, 0.0)
+        }
+        // No checkpoints: nothing is recorded.
+        None => (Vec::new(), PathBuf::new(), 0.0),
     };
     if let Some(saved) = resume {
         eprintln!(

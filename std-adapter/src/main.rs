@@ -643,6 +643,9 @@ fn run_method(
             .into()),
         },
     };
+    if resume.is_some() && !matches!(method, Method::Global(_)) {
+        return Err("the saved command is not a global run: nothing to resume".into());
+    }
     if global.checkpoint_every.is_some() && !matches!(method, Method::Global(_)) {
         return Err(
             "--checkpoint-every applies to the global methods (mcm, descent, multistart)".into(),
@@ -699,11 +702,19 @@ fn run_method(
     let stop = gersho::progress::interrupt_flag().ok();
     let (measure, steps) = match &method {
         Method::Global(s) => (Measure::Updates, s.config.updates),
-        _ => (Measure::Eps(tol), 0),
+        _ => (
+            Measure::Local {
+                eps: tol,
+                grad_rel: tol_grad,
+            },
+            0,
+        ),
     };
-    progress.begin(
+    let done = resume.as_ref().map_or(0, |s| s.run.state.updates as u64);
+    progress.begin_at(
         &format!("{n} sites"),
         gersho::progress::steps(measure, steps),
+        done,
     );
     let mut watch = Watch::new(progress, stop, measure);
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {

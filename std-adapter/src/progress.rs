@@ -44,6 +44,12 @@ impl Progress {
 
     /// Starts a stage of `total` steps named `label` (the bar restarts, with a fresh ETA).
     pub fn begin(&self, label: &str, total: u64) {
+        self.begin_at(label, total, 0);
+    }
+
+    /// [`Progress::begin`] with `done` steps already behind (a resumed run), so that the
+    /// ETA is measured from here.
+    pub fn begin_at(&self, label: &str, total: u64, done: u64) {
         if let Some(bar) = &self.bar {
             let template = "{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta}\n  {msg}";
             let style = ProgressStyle::with_template(template)
@@ -51,7 +57,7 @@ impl Progress {
             bar.set_style(style);
             bar.set_prefix(label.to_string());
             bar.set_length(total);
-            bar.set_position(0);
+            bar.set_position(done);
             bar.set_message("");
             bar.reset_eta();
             bar.reset_elapsed();
@@ -91,9 +97,15 @@ impl Progress {
 pub enum Measure {
     /// A global method of this many updates: the bar counts updates (one run of `gersho run`).
     Updates,
-    /// A local method stopping at ε ≤ this tolerance (0: none): the bar follows log ε from
-    /// its first value down to the tolerance.
-    Eps(f64),
+    /// A local method stopping at ε ≤ `eps` or ‖∇F‖/‖X‖ ≤ `grad_rel` (0: not that test): the
+    /// bar follows the logarithm of each from its first value down to its tolerance, and
+    /// shows the one nearer its goal.
+    Local {
+        /// The ε tolerance.
+        eps: f64,
+        /// The ‖∇F‖/‖X‖ tolerance.
+        grad_rel: f64,
+    },
     /// One of many runs sharing the bar: every update advances it by one.
     Shared,
 }
@@ -106,8 +118,21 @@ pub struct Watch<'a> {
     progress: &'a Progress,
     stop: Option<&'a AtomicBool>,
     measure: Measure,
-    first_eps: Option<f64>,
+    /// The first ε and ‖∇F‖/‖X‖ of a local run.
+    first: Option<(f64, f64)>,
     updates_seen: bool,
+}
+
+/// How far `value` has come from `first` towards `goal` on a log scale, in [0, 1]; 0 if there
+/// is no goal below `first`.
+fn log_fraction(first: f64, value: f64, goal: f64) -> f64 {
+    if goal > 0.0 && first > goal && value > 0.0 {
+        ((first / value).ln() / (first / goal).ln()).clamp(0.0, 1.0)
+    } else if goal > 0.0 && value <= goal {
+        1.0
+    } else {
+        0.0
+    }
 }
 
 impl<'a> Watch<'a> {
@@ -117,20 +142,20 @@ impl<'a> Watch<'a> {
             progress,
             stop,
             measure,
-            first_eps: None,
+            first: None,
             updates_seen: false,
         }
     }
 
-    fn iteration(&mut self, iteration: usize, energy: f64, eps: f64) {
+    fn iteration(&mut self, iteration: usize, energy: f64, eps: f64, grad_rel: f64) {
         match self.measure {
-            Measure::Eps(tol) => {
-                let first = *self.first_eps.get_or_insert(eps);
-                let fraction = if tol > 0.0 && first > tol && eps > 0.0 {
-                    ((first / eps).ln() / (first / tol).ln()).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
+            Measure::Local {
+                eps: eps_tol,
+                grad_rel: grad_tol,
+            } => {
+                let (first_eps, first_grad) = *self.first.get_or_insert((eps, grad_rel));
+                let fraction = log_fraction(first_eps, eps, eps_tol)
+                    .max(log_fraction(first_grad, grad_rel, grad_tol));
                 self.progress.set(
                     (fraction * LOCAL_STEPS as f64) as u64,
                     format!("iteration {iteration}  F {energy:.10e}  eps {eps:.2e}"),
@@ -152,8 +177,9 @@ impl Observer for Watch<'_> {
                 iteration,
                 energy,
                 eps,
+                grad_rel,
                 ..
-            } => self.iteration(iteration, energy, eps),
+            } => self.iteration(iteration, energy, eps, grad_rel),
             Event::Update {
                 update,
                 temperature,
@@ -186,7 +212,7 @@ impl Observer for Watch<'_> {
 /// The number of steps of a stage measured by `measure` (`updates` of a global run).
 pub fn steps(measure: Measure, updates: usize) -> u64 {
     match measure {
-        Measure::Eps(_) => LOCAL_STEPS,
+        Measure::Local { .. } => LOCAL_STEPS,
         _ => updates as u64,
     }
 }
@@ -211,4 +237,19 @@ pub fn interrupt_flag() -> Result<&'static AtomicBool, ctrlc::Error> {
 /// True if Ctrl-C was pressed since [`interrupt_flag`] was installed.
 pub fn interrupted() -> bool {
     INTERRUPTED.load(Ordering::SeqCst)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_fraction;
+
+    #[test]
+    fn local_progress_is_the_way_done_on_a_log_scale() {
+        assert_eq!(log_fraction(1e-1, 1e-1, 1e-7), 0.0);
+        assert!((log_fraction(1e-1, 1e-4, 1e-7) - 0.5).abs() < 1e-12);
+        assert_eq!(log_fraction(1e-1, 1e-9, 1e-7), 1.0);
+        // No tolerance, or a start already below it.
+        assert_eq!(log_fraction(1e-1, 1e-3, 0.0), 0.0);
+        assert_eq!(log_fraction(1e-8, 1e-9, 1e-7), 1.0);
+    }
 }

@@ -726,3 +726,65 @@ fn a_damaged_checkpoint_is_a_clear_error() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_run_stopped_by_ctrl_c_keeps_its_checkpoint_and_resumes_to_the_same_bits() {
+    let dir = temp("sigint-resume");
+    let args = [
+        "run", "--domain", "oct", "--n", "40", "--method", "descent", "--k", "400", "--seed", "4",
+    ];
+    let straight = dir.join("straight");
+    let o = gersho()
+        .args(args)
+        .arg("--out")
+        .arg(&straight)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stopped = dir.join("stopped");
+    let mut child = gersho()
+        .args(args)
+        .args(["--checkpoint-every", "0", "--out"])
+        .arg(&stopped)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let checkpoint = stopped.join("checkpoint.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !checkpoint.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no checkpoint written"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = wait_for(&mut child, 60);
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("gersho resume"), "{stderr}");
+    let report = json_of(&std::fs::read_to_string(stopped.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], true);
+    assert!(
+        checkpoint.exists(),
+        "the interrupted run removed its checkpoint"
+    );
+    let o = gersho().arg("resume").arg(&stopped).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["sites.csv", "energy.csv"] {
+        assert_eq!(
+            std::fs::read(straight.join(f)).unwrap(),
+            std::fs::read(stopped.join(f)).unwrap(),
+            "{f} differs from the uninterrupted run's"
+        );
+    }
+    let report = json_of(&std::fs::read_to_string(stopped.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], false);
+    std::fs::remove_dir_all(&dir).ok();
+}
