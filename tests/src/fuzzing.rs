@@ -442,12 +442,18 @@ pub fn lbfgs(data: &[u8]) {
 /// Fuzz target `mcm_step`: a few MCM (or descent, or multistart) updates from arbitrary sites
 /// with arbitrary settings and tiny budgets: a typed error exactly when a setting is out of
 /// range or the start is invalid; otherwise the best never exceeds the start, every figure is
-/// finite, the sites end in Ω, and a second run with the same seed repeats the bits.
+/// finite, the sites end in Ω, and a second run with the same seed, stopped at an arbitrary
+/// checkpoint and resumed from it, repeats the bits.
 pub fn mcm_step(data: &[u8]) {
-    use gersho_core::mcm::{mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory};
+    use gersho_core::mcm::{
+        mcm_checkpointed, multistart_checkpointed, Acceptance, Cooling, McmConfig, McmMemory,
+        McmState,
+    };
     use rand_core::SeedableRng;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+    use std::ops::ControlFlow;
     let mut u = Unstructured::new(data);
-    let Ok((which, s, config, seed, driver)) = (|| -> ArbResult<_> {
+    let Ok((which, s, config, seed, driver, stop)) = (|| -> ArbResult<_> {
         let which = u.int_in_range(0usize..=2)?;
         let domain = fuzz_domain(which);
         let b = domain.bounding_box();
@@ -482,7 +488,15 @@ pub fn mcm_step(data: &[u8]) {
             stage.max_iterations = u.int_in_range(0usize..=15)?;
             stage.max_evaluations = u.int_in_range(1usize..=30)?;
         }
-        Ok((which, s, c, u.arbitrary::<u64>()?, u.arbitrary::<bool>()?))
+        let stop = u.int_in_range(0usize..=c.updates)?;
+        Ok((
+            which,
+            s,
+            c,
+            u.arbitrary::<u64>()?,
+            u.arbitrary::<bool>()?,
+            stop,
+        ))
     })() else {
         return;
     };
@@ -509,7 +523,10 @@ pub fn mcm_step(data: &[u8]) {
         .collect();
     let valid_start = gersho_core::validate_sites(&domain, &projected).is_ok();
     let n = s.len() / 2;
-    let once = || {
+    // A run: straight, stopped at the checkpoint after update `stop_at` (returning what it
+    // saved there), or resumed from such a save.
+    type Save = (McmState, Vec<f64>, Xoshiro256PlusPlus);
+    let once = |stop_at: Option<usize>, resume: Option<&Save>| {
         let mut f = vec![0.0; Workspace::f64_len(n)];
         let mut uu = vec![0; Workspace::u32_len(n)];
         let mut scratch = vec![0.0; 2 * n];
@@ -527,36 +544,60 @@ pub fn mcm_step(data: &[u8]) {
         let mut lbfgs = LbfgsMemory::new(&mut lb, 2 * n, 7).expect("sized");
         let mut mb = vec![0.0; McmMemory::f64_len(2 * n)];
         let mut memory = McmMemory::new(&mut mb, 2 * n).expect("sized");
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        if let Some((_, saved, saved_rng)) = resume {
+            let (current, best, scales) = memory.parts_mut();
+            current.copy_from_slice(&saved[..2 * n]);
+            best.copy_from_slice(&saved[2 * n..4 * n]);
+            scales.copy_from_slice(&saved[4 * n..]);
+            rng = saved_rng.clone();
+        }
+        let mut save = None;
+        let mut checkpoint = |state: &McmState, m: &McmMemory<'_>, rng: &Xoshiro256PlusPlus| {
+            if Some(state.updates) != stop_at {
+                return ControlFlow::Continue(());
+            }
+            save = Some((
+                *state,
+                [m.current(), m.best(), m.scales()].concat(),
+                rng.clone(),
+            ));
+            ControlFlow::Break(())
+        };
+        let state = resume.map(|r| &r.0);
         let mut x = s.clone();
         let r = if driver {
-            mcm(
+            mcm_checkpointed(
                 &mut objective,
                 &mut x,
                 &config,
                 &mut rng,
                 &mut lbfgs,
                 &mut memory,
+                state,
                 &mut (),
+                &mut checkpoint,
             )
         } else {
-            multistart(
+            multistart_checkpointed(
                 &mut objective,
                 &mut x,
                 &config,
                 &mut rng,
-                |rng: &mut rand_xoshiro::Xoshiro256PlusPlus, out: &mut [f64]| {
+                |rng: &mut Xoshiro256PlusPlus, out: &mut [f64]| {
                     gersho_core::sampling::uniform_sites(&domain, rng, out);
                 },
                 &mut lbfgs,
                 &mut memory,
+                state,
                 &mut (),
+                &mut checkpoint,
             )
         };
         objective.canonical(&mut x);
-        (r, x)
+        (r, x, save)
     };
-    let (result, x) = once();
+    let (result, x, _) = once(None, None);
     match result {
         Ok(r) => {
             assert!(valid_settings, "accepted invalid settings {config:?}");
@@ -567,7 +608,14 @@ pub fn mcm_step(data: &[u8]) {
             assert!(r.polish.energy <= r.best_energy * (1.0 + 1e-12), "{r:?}");
             assert!(r.updates <= config.updates && r.accepted <= r.updates);
             gersho_core::validate_sites(&domain, &x).expect("final sites in the domain");
-            let (again, y) = once();
+            let (stopped, _, save) = once(Some(stop), None);
+            let save = save.expect("every update offers a checkpoint");
+            // (Its polish, of another best, may fail where the straight run's did not.)
+            if let Ok(stopped) = stopped {
+                assert_eq!(stopped.updates, stop);
+                assert!(stopped.interrupted);
+            }
+            let (again, y, _) = once(None, Some(&save));
             assert_eq!(again, Ok(r));
             assert!(x.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
