@@ -1302,6 +1302,7 @@ fn lu_fig1(
     let (n, domain, density) = (2000, "oct", DensityKind::Uniform);
     let spec = DomainSpec::parse(domain)?;
     // The local minimisers (Lu's local search, to ‖g‖/‖X‖ ≤ 1e-12) of the same starts MCM uses.
+    progress.begin("local minimisers", seeds.len() as u64);
     let local = parallel_map(&seeds, common.threads, |&seed| {
         let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
         let tol = gersho::Tolerances {
@@ -1317,9 +1318,14 @@ fn lu_fig1(
             &mut sites,
             &mut (),
         )
-        .map(|o| (o.evaluation.energy, o.quality))
+        .map(|o| {
+            progress.advance(1);
+            (o.evaluation.energy, o.quality)
+        })
         .map_err(|e| e.to_string())
-    })?;
+    });
+    progress.clear();
+    let local = local?;
     let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
     settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
