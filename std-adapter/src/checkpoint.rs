@@ -308,7 +308,6 @@ pub struct Saver {
     last: Instant,
     /// The first failure to write, reported once; later checkpoints are not attempted.
     failed: Option<String>,
-    written: usize,
 }
 
 impl Saver {
@@ -331,7 +330,6 @@ impl Saver {
             started: now,
             last: now,
             failed: None,
-            written: 0,
         }
     }
 
@@ -345,16 +343,10 @@ impl Saver {
         let path = self.dir.join(FILE);
         let result = std::fs::create_dir_all(&self.dir)
             .and_then(|()| crate::output::write_atomic(&path, text.as_bytes()));
-        match result {
-            Ok(()) => self.written += 1,
-            Err(e) => self.failed = Some(format!("{}: {e}", path.display())),
+        if let Err(e) = result {
+            self.failed = Some(format!("{}: {e}", path.display()));
         }
         self.last = Instant::now();
-    }
-
-    /// Checkpoints written.
-    pub fn written(&self) -> usize {
-        self.written
     }
 
     /// The failure that stopped the checkpoints, if any.
@@ -481,6 +473,67 @@ pub fn load(dir: &Path) -> Result<Saved, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_checkpoint_reads_back_bit_for_bit_even_infinite_energies() {
+        let state = McmState {
+            updates: 2,
+            accepted: 1,
+            best_update: 1,
+            start_energy: 0.1,
+            current_energy: 0.1 - 1e-17,
+            best_energy: 0.1 - 1e-17,
+            initial_temperature: 3e-300,
+            iterations: 40,
+            evaluations: 52,
+            failed: 1,
+        };
+        let trace = [
+            UpdateRecord {
+                update: 1,
+                temperature: 3e-300,
+                energy: 0.1 - 1e-17,
+                accepted: true,
+                current: 0.1 - 1e-17,
+                best: 0.1 - 1e-17,
+            },
+            // A proposal that could not be evaluated has energy +∞.
+            UpdateRecord {
+                update: 2,
+                temperature: 1e-301,
+                energy: f64::INFINITY,
+                accepted: false,
+                current: 0.1 - 1e-17,
+                best: 0.1 - 1e-17,
+            },
+        ];
+        let mut rng = CountingRng::new(5);
+        rng.next_u64();
+        let (current, best, scales) = ([0.25, -0.0, 1.0, 0.5], [0.3, 0.1, 0.9, 0.6], [0.2, 0.7]);
+        let snapshot = Snapshot {
+            state: &state,
+            current: &current,
+            best: &best,
+            scales: &scales,
+            rng: &rng,
+            trace: &trace,
+        };
+        let args = vec!["run".to_string(), "--k".into(), "4".into()];
+        let text = to_json(&args, Path::new("/tmp/x y"), 1.5, &snapshot);
+        let saved = from_json(&text).unwrap();
+        assert_eq!(saved.args, args);
+        assert_eq!(saved.cwd, Path::new("/tmp/x y"));
+        assert_eq!(saved.run.state, state);
+        assert_eq!(saved.run.trace, trace);
+        assert_eq!((saved.run.seed, saved.run.draws), (5, 1));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&saved.run.current), bits(&current));
+        assert_eq!(bits(&saved.run.best), bits(&best));
+        assert_eq!(bits(&saved.run.scales), bits(&scales));
+        // A trace that does not match the state is refused.
+        let short = text.replace(&format!("{}", f64::INFINITY.to_bits()), "true");
+        assert!(from_json(&short).is_err());
+    }
 
     #[test]
     fn the_counting_stream_is_the_plain_one_and_resumes_at_its_count() {
