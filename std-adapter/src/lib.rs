@@ -4,6 +4,10 @@
 //! benchmarks and the `gersho` command line. The core stays `no_std`; everything here wraps
 //! the same calls.
 //!
+//! Start with [`Problem`] (domain, density and start sites in owned buffers), solved by a
+//! [`Method`] into a [`Solution`]; see [`mod@solve`]. Below it, the modules offer the
+//! pieces one by one:
+//!
 //! ```
 //! use gersho::{DensityKind, DomainSpec, Evaluator};
 //! let domain = DomainSpec::parse("unit")?;
@@ -17,6 +21,7 @@
 #![deny(missing_docs)]
 
 pub mod bench;
+pub mod checkpoint;
 pub mod experiment;
 pub mod global;
 pub mod image;
@@ -24,8 +29,11 @@ pub mod local;
 pub mod mesh;
 pub mod output;
 pub mod pictures;
+pub mod presets;
 pub mod problem;
+pub mod progress;
 pub mod sites_io;
+pub mod solve;
 pub mod svg;
 pub mod tessellation;
 pub mod threads;
@@ -34,4 +42,5 @@ pub use gersho_core as core;
 pub use global::{global_sites, GlobalMethod, GlobalOutcome, GlobalSettings};
 pub use local::{minimize_sites, LocalMethod, LocalOutcome, Tolerances};
 pub use problem::{density_sites, random_sites, DensityKind, DomainSpec, Evaluator, SpecError};
+pub use solve::{Method, Problem, Solution, SolveError, Stats};
 pub use threads::Threads;

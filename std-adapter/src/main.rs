@@ -4,12 +4,16 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use gersho::progress::{Measure, Progress, Watch};
 use gersho::{bench, sites_io, DensityKind, DomainSpec, Evaluator};
 
 /// Centroidal Voronoi tessellations with low energy.
 #[derive(Parser)]
 #[command(name = "gersho", version, about, long_about = None)]
 struct Cli {
+    /// Draw no progress bar (by default one is drawn on stderr when stderr is a terminal).
+    #[arg(long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -18,9 +22,10 @@ struct Cli {
 #[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
-    /// Minimise the CVT energy locally (L-BFGS or Lloyd) from a random or given start; writes
-    /// OUT/sites.csv, OUT/report.json, the dual mesh OUT/dual.obj and the pictures
-    /// OUT/cells.svg, OUT/angles.svg and OUT/energy.svg, and prints a summary.
+    /// Minimise the CVT energy from a random or given start, locally (L-BFGS, Lloyd,
+    /// multilevel) or globally (MCM, descent, multistart); writes OUT/sites.csv,
+    /// OUT/report.json (global methods also OUT/energy.csv), the dual mesh OUT/dual.obj and the
+    /// pictures OUT/cells.svg, OUT/angles.svg and OUT/energy.svg, and prints a summary.
     Run {
         /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
@@ -81,13 +86,15 @@ enum Command {
         /// MCM: neighbouring minimisers of the start sampled to calibrate T0 (Lu §4.2).
         #[arg(long, default_value_t = 10)]
         calibration: usize,
-        /// MCM: the initial temperature T0 itself instead of the calibration.
+        /// MCM: the initial temperature T0 itself instead of the calibration (default: none,
+        /// T0 is calibrated).
         #[arg(long)]
         t0: Option<f64>,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
-        /// Start from these sites (x,y a line) instead of a random start.
+        /// Start from these sites (x,y a line) instead of a random start (default: none, the
+        /// random start of --seed and --start).
         #[arg(long, value_name = "SITES.csv")]
         init: Option<PathBuf>,
         /// Output directory.
@@ -101,17 +108,28 @@ enum Command {
         /// dual.obj is still written.
         #[arg(long)]
         no_pictures: bool,
+        /// Global methods: write OUT/checkpoint.json at most every SECONDS (between two
+        /// updates; 0: after every update), for `gersho resume OUT` (default: none).
+        #[arg(long, value_name = "SECONDS")]
+        checkpoint_every: Option<f64>,
+    },
+    /// Continue a global run from the checkpoint in DIR (written by `run --checkpoint-every`):
+    /// it ends with the same sites.csv, energy.csv and energies in report.json as the run
+    /// would have uninterrupted, and keeps checkpointing as it did.
+    Resume {
+        /// The output directory of the run, holding checkpoint.json.
+        dir: PathBuf,
     },
     /// Evaluate the CVT energy, gradient and topology of a site set; prints one JSON line.
     Eval {
-        /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH.
+        /// Domain: unit, sq1, sq2, oct, hex, hexpat:MxR, periodic:WxH or a polygon file.
         #[arg(long, default_value = "unit")]
         domain: String,
         /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
         /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Use N uniform random sites instead of a file.
+        /// Use N uniform random sites instead of a file (default: none, read SITES).
         #[arg(long, value_name = "N", conflicts_with = "sites")]
         random: Option<usize>,
         /// Seed of the random sites (Xoshiro256PlusPlus::seed_from_u64).
@@ -121,14 +139,15 @@ enum Command {
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
         /// Also write the dual mesh and the pictures (dual.obj, cells.svg, angles.svg) into
-        /// this directory.
+        /// this directory (default: none, only the JSON line).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         /// With --out: skip the SVG pictures.
         #[arg(long, requires = "out")]
         no_pictures: bool,
     },
-    /// Presets reproducing the papers' tables; each prints our figures beside the paper's.
+    /// Presets reproducing the papers' tables and figures; each prints our figures beside the
+    /// paper's (`gersho experiment list` names them all with their commands).
     Experiment {
         #[command(subcommand)]
         which: ExperimentCommand,
@@ -142,6 +161,8 @@ enum Command {
 
 #[derive(Subcommand)]
 enum ExperimentCommand {
+    /// List every preset: the table or figure it reproduces and the exact command it runs.
+    List,
     /// Lu 2012 Table 3, column F_local: mean local-minimum energy over random starts (L-BFGS
     /// to Lu's ‖∇F‖/‖X‖ ≤ 1e-12) for the 7 rows, beside Lu's values and times.
     LuLocal {
@@ -308,6 +329,8 @@ enum BenchCommand {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
+        // The shells' status of a run ended by SIGINT (128 + 2); its outputs are written.
+        Ok(()) if gersho::progress::interrupted() => ExitCode::from(130),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gersho: error: {e}");
@@ -317,7 +340,17 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
-    match cli.command {
+    let progress = Progress::on_stderr(cli.quiet);
+    dispatch(cli.command, &progress, None)
+}
+
+/// Runs `command`; `resume` is the saved run a `gersho resume` continues.
+fn dispatch(
+    command: Command,
+    progress: &Progress,
+    resume: Option<gersho::checkpoint::Saved>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    match command {
         Command::Run {
             domain,
             n,
@@ -341,8 +374,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             out,
             threads,
             no_pictures,
+            checkpoint_every,
         } => {
             let global = GlobalArgs {
+                checkpoint_every,
                 k,
                 h,
                 cooling,
@@ -368,6 +403,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 &out,
                 threads,
                 !no_pictures,
+                progress,
+                resume,
             )
         }
         Command::Eval {
@@ -427,40 +464,61 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             println!("{line}");
             Ok(())
         }
+        Command::Resume { dir } => {
+            let saved = gersho::checkpoint::load(&dir)?;
+            // The saved command's relative paths are relative to the directory it ran in.
+            let dir = std::fs::canonicalize(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let args = std::iter::once("gersho".to_string()).chain(saved.args.iter().cloned());
+            let mut stored = Cli::try_parse_from(args)
+                .map_err(|e| format!("{}: the saved command does not parse: {e}", dir.display()))?;
+            match &mut stored.command {
+                Command::Run { out, .. } => *out = dir.clone(),
+                _ => {
+                    return Err(format!("{}: the saved command is not a run", dir.display()).into())
+                }
+            }
+            std::env::set_current_dir(&saved.cwd)
+                .map_err(|e| format!("{}: {e}", saved.cwd.display()))?;
+            dispatch(stored.command, progress, Some(saved))
+        }
         Command::Experiment { which } => match which {
+            ExperimentCommand::List => {
+                print!("{}", gersho::presets::listing());
+                Ok(())
+            }
             ExperimentCommand::LuLocal {
                 runs,
                 rows,
                 start,
                 threads,
                 json,
-            } => lu_local(runs, &rows, &start, threads, &json),
+            } => lu_local(runs, &rows, &start, threads, &json, progress),
             ExperimentCommand::LuTable3 {
                 common,
                 rows,
                 full,
                 json,
-            } => lu_table3(&common, &rows, full, &json),
+            } => lu_table3(&common, &rows, full, &json, progress),
             ExperimentCommand::LuTable2 {
                 common,
                 cases,
                 k,
                 json,
-            } => lu_table2(&common, &cases, &k, &json),
+            } => lu_table2(&common, &cases, &k, &json, progress),
             ExperimentCommand::LuFig11 {
                 common,
                 case,
                 random_starts,
                 k,
                 json,
-            } => lu_fig11(&common, &case, random_starts, k, &json),
-            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json),
+            } => lu_fig11(&common, &case, random_starts, k, &json, progress),
+            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress),
             ExperimentCommand::Hexpat {
                 common,
                 size,
                 k,
                 json,
-            } => hexpat(&common, &size, k, &json),
+            } => hexpat(&common, &size, k, &json, progress),
         },
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
@@ -568,6 +626,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
 
 /// The options of `gersho run` that only the global methods use.
 struct GlobalArgs {
+    checkpoint_every: Option<f64>,
     k: usize,
     h: Option<f64>,
     cooling: String,
@@ -611,6 +670,8 @@ fn run_method(
     out: &std::path::Path,
     threads: usize,
     pictures: bool,
+    progress: &Progress,
+    resume: Option<gersho::checkpoint::Saved>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // Everything is checked before the output directory is touched.
     let spec = DomainSpec::parse(domain)?;
@@ -622,6 +683,7 @@ fn run_method(
     non_negative("--h", global.h)?;
     non_negative("--t0", global.t0)?;
     let pool = std::sync::Arc::new(gersho::Threads::new(threads)?);
+    non_negative("--checkpoint-every", global.checkpoint_every)?;
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
@@ -664,6 +726,14 @@ fn run_method(
             .into()),
         },
     };
+    if resume.is_some() && !matches!(method, Method::Global(_)) {
+        return Err("the saved command is not a global run: nothing to resume".into());
+    }
+    if global.checkpoint_every.is_some() && !matches!(method, Method::Global(_)) {
+        return Err(
+            "--checkpoint-every applies to the global methods (mcm, descent, multistart)".into(),
+        );
+    }
     if matches!(method, Method::Multilevel) && init.is_some() {
         return Err("--method multilevel builds its own start: it takes no --init".into());
     }
@@ -711,10 +781,29 @@ fn run_method(
     };
     let mut extra = serde_json::Map::new();
     let mut trace = None;
+    // Without a handler (it cannot be installed twice) the run is only not interruptible.
+    let stop = gersho::progress::interrupt_flag().ok();
+    let (measure, steps) = match &method {
+        Method::Global(s) => (Measure::Updates, s.config.updates),
+        _ => (
+            Measure::Local {
+                eps: tol,
+                grad_rel: tol_grad,
+            },
+            0,
+        ),
+    };
+    let done = resume.as_ref().map_or(0, |s| s.run.state.updates as u64);
+    progress.begin_at(
+        &format!("{n} sites"),
+        gersho::progress::steps(measure, steps),
+        done,
+    );
+    let mut watch = Watch::new(progress, stop, measure);
     // The energy after each iteration of a local method (of the finest level of multilevel,
-    // whose iteration count restarts at every level), for energy.svg.
+    // whose iteration count restarts at every level), for energy.svg; then the progress bar.
     let mut energies: Vec<f64> = Vec::new();
-    let mut watch = |event: &gersho::core::Event| {
+    let mut observe = |event: &gersho::core::Event| {
         if let gersho::core::Event::Iteration {
             iteration, energy, ..
         } = *event
@@ -724,7 +813,7 @@ fn run_method(
             }
             energies.push(energy);
         }
-        std::ops::ControlFlow::Continue(())
+        gersho::core::Observer::observe(&mut watch, event)
     };
     let mut energy_plot = None;
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
@@ -737,7 +826,7 @@ fn run_method(
                 gersho::local::HYBRID_SWITCH_EPS,
                 tolerances,
                 &mut sites,
-                &mut watch,
+                &mut observe,
             )?;
             (
                 m.name(),
@@ -757,7 +846,7 @@ fn run_method(
                 n,
                 seed,
                 tolerances,
-                &mut watch,
+                &mut observe,
             )?;
             sites = built;
             (
@@ -771,7 +860,16 @@ fn run_method(
             )
         }
         Method::Global(settings) => {
-            let r = gersho::global_sites(&spec.domain(), density, settings, &mut sites, &mut ())?;
+            let r = gersho::checkpoint::run_global(
+                &spec.domain(),
+                density,
+                settings,
+                &mut sites,
+                &mut observe,
+                out,
+                global.checkpoint_every,
+                resume.as_ref(),
+            )?;
             let c = &settings.config;
             let rep = &r.report;
             let fields = serde_json::json!({
@@ -819,6 +917,7 @@ fn run_method(
             )
         }
     };
+    progress.clear();
     let ratio = if density == DensityKind::Uniform {
         serde_json::json!(e.ratio())
     } else {
@@ -840,6 +939,8 @@ fn run_method(
         "iterations": iterations,
         "evaluations": evaluations,
         "termination": termination,
+        // Stopped by Ctrl-C (the global methods say so in their own field below).
+        "interrupted": termination == "interrupted",
         "interior_irregular": e.interior_irregular,
         "boundary_sites": e.boundary_sites,
         "wall_s": wall_s,
@@ -905,6 +1006,7 @@ fn run_method(
     let mut text = serde_json::to_string_pretty(&report)?;
     text.push('\n');
     gersho::output::write_atomic(&out.join("report.json"), text.as_bytes())?;
+    gersho::checkpoint::finish(out, gersho::progress::interrupted())?;
     let r = if density == DensityKind::Uniform {
         format!(" R = {:.6}", e.ratio())
     } else {
@@ -951,6 +1053,7 @@ fn lu_local(
     start: &str,
     threads: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{lu_local_row, Start, LU_TABLE3};
     let start = match start {
@@ -979,7 +1082,7 @@ fn lu_local(
     let mut report = Vec::new();
     for &r in &chosen {
         let row = &LU_TABLE3[r - 1];
-        let runs_out = lu_local_row(row, runs, start, threads)?;
+        let runs_out = lu_local_row(row, runs, start, threads, progress)?;
         let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / runs as f64;
         let best = runs_out
             .iter()
@@ -1038,6 +1141,7 @@ fn lu_table3(
     rows: &[usize],
     full: bool,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
     let seeds = seeds(common)?;
@@ -1084,6 +1188,7 @@ fn lu_table3(
             GlobalStart::Random(Start::Density),
             &seeds,
             common.threads,
+            progress,
         )?;
         let (mean, best, t) = summary(&runs);
         let (lu_f, lu_t) = if full {
@@ -1128,6 +1233,7 @@ fn lu_table2(
     cases: &[String],
     ks: &[usize],
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE2_K};
     let seeds = seeds(common)?;
@@ -1172,6 +1278,7 @@ fn lu_table2(
                 GlobalStart::Random(Start::Density),
                 &seeds,
                 common.threads,
+                progress,
             )?;
             let (mean, best, t) = summary(&runs);
             let lu = LU_TABLE2_K
@@ -1204,6 +1311,7 @@ fn lu_fig11(
     random_starts: bool,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, start_sites, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1274,6 +1382,7 @@ fn lu_fig11(
             start,
             &seeds,
             common.threads,
+            progress,
         )?;
         let (mean, best, t) = summary(&runs);
         let lu = case.methods[i];
@@ -1302,6 +1411,7 @@ fn hexpat(
     size: &str,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1323,6 +1433,7 @@ fn hexpat(
         GlobalStart::Random(Start::Uniform),
         &seeds,
         common.threads,
+        progress,
     )?;
     let (mean, best, t) = summary(&runs);
     println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
@@ -1355,12 +1466,14 @@ fn lu_fig1(
     common: &GlobalCommon,
     k: usize,
     json: &std::path::Path,
+    progress: &Progress,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, parallel_map, start_sites, GlobalStart, Start};
     let seeds = seeds(common)?;
     let (n, domain, density) = (2000, "oct", DensityKind::Uniform);
     let spec = DomainSpec::parse(domain)?;
     // The local minimisers (Lu's local search, to ‖g‖/‖X‖ ≤ 1e-12) of the same starts MCM uses.
+    progress.begin("local minimisers", seeds.len() as u64);
     let local = parallel_map(&seeds, common.threads, |&seed| {
         let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
         let tol = gersho::Tolerances {
@@ -1376,9 +1489,14 @@ fn lu_fig1(
             &mut sites,
             &mut (),
         )
-        .map(|o| (o.evaluation.energy, o.quality))
+        .map(|o| {
+            progress.advance(1);
+            (o.evaluation.energy, o.quality)
+        })
         .map_err(|e| e.to_string())
-    })?;
+    });
+    progress.clear();
+    let local = local?;
     let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
     settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
@@ -1390,6 +1508,7 @@ fn lu_fig1(
         GlobalStart::Random(Start::Density),
         &seeds,
         common.threads,
+        progress,
     )?;
     println!("Lu 2012 Fig. 1: {n} sites in {domain}, regular = interior sites of valence 6 (Lu: 1631 after local search, 1767 after MCM, of 1849 interior)");
     println!(

@@ -199,6 +199,18 @@ fn bad_arguments_fail_cleanly_without_output() {
             ],
             "nothing would stop",
         ),
+        (
+            vec!["--checkpoint-every".into(), "1".into()],
+            "applies to the global methods",
+        ),
+        (
+            vec![
+                "--method".into(),
+                "mcm".into(),
+                "--checkpoint-every=-1".into(),
+            ],
+            "--checkpoint-every must be",
+        ),
     ];
     for (k, (args, message)) in cases.iter().enumerate() {
         let out = dir.join(format!("out{k}"));
@@ -243,28 +255,551 @@ fn eval_names_the_malformed_line() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-#[test]
-fn every_command_has_help() {
-    for args in [
-        vec!["--help"],
-        vec!["run", "--help"],
-        vec!["eval", "--help"],
-        vec!["bench", "--help"],
-        vec!["bench", "eval", "--help"],
-        vec!["bench", "lbfgs", "--help"],
-        vec!["experiment", "--help"],
-        vec!["experiment", "lu-local", "--help"],
-        vec!["experiment", "lu-table3", "--help"],
-        vec!["experiment", "lu-table2", "--help"],
-        vec!["experiment", "lu-fig11", "--help"],
-        vec!["experiment", "hexpat", "--help"],
-        vec!["experiment", "lu-fig1", "--help"],
-    ] {
-        let o = gersho().args(&args).output().unwrap();
-        assert!(o.status.success(), "{args:?}");
-        let text = String::from_utf8_lossy(&o.stdout);
-        assert!(text.contains("Usage"), "{args:?}: {text}");
+/// The help text of `gersho ARGS --help`.
+fn help_of(path: &[&str]) -> String {
+    let o = gersho().args(path).arg("--help").output().unwrap();
+    assert!(o.status.success(), "{path:?} --help failed");
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The entries of a help section (`Commands:` or `Options:`): the first word of each entry
+/// and its description (the rest of its line and its continuation lines).
+fn section(help: &str, title: &str) -> Vec<(String, String)> {
+    let mut entries: Vec<(String, String)> = Vec::new();
+    let mut inside = false;
+    for line in help.lines() {
+        if line == title {
+            inside = true;
+            continue;
+        }
+        if !inside {
+            continue;
+        }
+        if line.is_empty() || !line.starts_with(' ') {
+            break;
+        }
+        let trimmed = line.trim_start();
+        let indent = line.len() - trimmed.len();
+        // Entries are indented by 2 (commands, `-h, --help`) or 6 (long options); their
+        // continuation lines by 10.
+        if indent <= 6 {
+            let words: Vec<&str> = trimmed.split_whitespace().collect();
+            let (name, skip) = match words.as_slice() {
+                [short, long, ..] if short.ends_with(',') => (long.to_string(), 2),
+                [first, ..] => (first.to_string(), 1),
+                [] => continue,
+            };
+            // A value name (`<N>`) belongs to the option; the description follows it.
+            let rest: Vec<&str> = words[skip..]
+                .iter()
+                .skip_while(|w| w.starts_with('<'))
+                .copied()
+                .collect();
+            let takes_value = words[skip..].first().is_some_and(|w| w.starts_with('<'));
+            let name = if takes_value {
+                format!("{name}=")
+            } else {
+                name
+            };
+            entries.push((name, rest.join(" ")));
+        } else if let Some(last) = entries.last_mut() {
+            last.1.push(' ');
+            last.1.push_str(trimmed);
+        }
     }
+    entries
+}
+
+/// Every subcommand path under `path`, found by walking the help texts.
+fn subcommands(path: Vec<&'static str>, all: &mut Vec<Vec<&'static str>>) {
+    let help = help_of(&path);
+    all.push(path.clone());
+    for (name, _) in section(&help, "Commands:") {
+        if name == "help" {
+            continue;
+        }
+        let mut sub = path.clone();
+        sub.push(Box::leak(name.into_boxed_str()));
+        subcommands(sub, all);
+    }
+}
+
+#[test]
+fn every_command_has_complete_help() {
+    // The options each subcommand must document ("=" marks an option taking a value).
+    let expected: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (vec![], vec![]),
+        (
+            vec!["run"],
+            vec![
+                "--domain=",
+                "--n=",
+                "--density=",
+                "--method=",
+                "--seed=",
+                "--tol=",
+                "--tol-grad=",
+                "--max-iter=",
+                "--k=",
+                "--h=",
+                "--cooling=",
+                "--full",
+                "--update-tol-grad=",
+                "--update-tol=",
+                "--search=",
+                "--calibration=",
+                "--t0=",
+                "--start=",
+                "--init=",
+                "--out=",
+                "--threads=",
+                "--no-pictures",
+                "--checkpoint-every=",
+            ],
+        ),
+        (vec!["resume"], vec![]),
+        (
+            vec!["eval"],
+            vec![
+                "--domain=",
+                "--density=",
+                "--random=",
+                "--seed=",
+                "--out=",
+                "--no-pictures",
+            ],
+        ),
+        (vec!["experiment"], vec![]),
+        (vec!["experiment", "list"], vec![]),
+        (
+            vec!["experiment", "lu-local"],
+            vec!["--runs=", "--rows=", "--start=", "--threads=", "--json="],
+        ),
+        (
+            vec!["experiment", "lu-table3"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--rows=",
+                "--full",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-table2"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--cases=",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-fig11"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--case=",
+                "--random-starts",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-fig1"],
+            vec!["--runs=", "--threads=", "--search=", "--k=", "--json="],
+        ),
+        (
+            vec!["experiment", "hexpat"],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--size=",
+                "--k=",
+                "--json=",
+            ],
+        ),
+        (vec!["bench"], vec![]),
+        (
+            vec!["bench", "lbfgs"],
+            vec![
+                "--n=",
+                "--tol=",
+                "--lloyd-max-iter=",
+                "--no-lloyd",
+                "--method=",
+            ],
+        ),
+        (
+            vec!["bench", "eval"],
+            vec!["--n=", "--density=", "--threads=", "--reps="],
+        ),
+        (
+            vec!["bench", "region"],
+            vec!["--n=", "--centres=", "--inner="],
+        ),
+    ];
+    let mut found = Vec::new();
+    subcommands(vec![], &mut found);
+    let mut listed: Vec<Vec<&str>> = expected.iter().map(|(p, _)| p.clone()).collect();
+    listed.sort();
+    found.sort();
+    assert_eq!(found, listed, "the subcommands differ from the test's list");
+    for (path, options) in &expected {
+        let help = help_of(path);
+        assert!(help.contains("Usage: gersho"), "{path:?}: {help}");
+        let entries = section(&help, "Options:");
+        for option in options {
+            assert!(
+                entries.iter().any(|(name, _)| name == option),
+                "{path:?} --help does not mention {option}:\n{help}"
+            );
+        }
+        for (name, doc) in &entries {
+            assert!(
+                !doc.trim().is_empty(),
+                "{path:?}: {name} has no description"
+            );
+            // Every option with a value says what it defaults to.
+            if name.ends_with('=') {
+                assert!(
+                    doc.to_lowercase().contains("default"),
+                    "{path:?}: {name} does not give its default: {doc}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn experiment_list_names_every_preset_with_a_command_that_parses() {
+    let o = gersho().args(["experiment", "list"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let presets: Vec<String> = section(&help_of(&["experiment"]), "Commands:")
+        .into_iter()
+        .map(|(name, _)| name)
+        .filter(|n| n != "help" && n != "list")
+        .collect();
+    assert_eq!(presets.len(), 6, "{presets:?}");
+    let commands: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.trim_start().strip_prefix("gersho "))
+        .collect();
+    for p in &presets {
+        assert!(
+            text.lines().any(|l| l.starts_with(&format!("{p}: "))),
+            "experiment list lacks {p}:\n{text}"
+        );
+        assert!(
+            commands
+                .iter()
+                .any(|c| c.starts_with(&format!("experiment {p} "))),
+            "experiment list gives no command for {p}"
+        );
+    }
+    for table in [
+        "Table 3",
+        "Table 2",
+        "Fig. 11",
+        "Fig. 12",
+        "Fig. 13",
+        "Figs. 9–10",
+        "Fig. 1:",
+    ] {
+        assert!(
+            text.contains(table),
+            "experiment list does not reproduce {table}"
+        );
+    }
+    for (line, command) in text.lines().zip(text.lines().skip(1)) {
+        let Some(command) = command.trim_start().strip_prefix("gersho ") else {
+            continue;
+        };
+        let args: Vec<&str> = command.split_whitespace().collect();
+        // clap reads the arguments in order, so an unknown option or a malformed value
+        // before `--help` is an error: the command parses.
+        let o = gersho().args(&args).arg("--help").output().unwrap();
+        assert!(
+            o.status.success(),
+            "{command}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        if line.contains("(variant)") {
+            continue;
+        }
+        // A default preset spells out the subcommand's own defaults.
+        let options = section(&String::from_utf8(o.stdout).unwrap(), "Options:");
+        for pair in args[2..].windows(2) {
+            let (Some(name), value) = (pair[0].strip_prefix("--"), pair[1]) else {
+                continue;
+            };
+            if value.starts_with("--") {
+                continue;
+            }
+            let doc = &options
+                .iter()
+                .find(|(n, _)| n == &format!("--{name}="))
+                .unwrap_or_else(|| panic!("{command}: --{name} is not an option"))
+                .1;
+            if let Some(d) = doc.split("[default: ").nth(1) {
+                assert_eq!(
+                    d.trim_end_matches(']'),
+                    value,
+                    "{command}: --{name} is not the default"
+                );
+            }
+        }
+    }
+}
+
+/// Waits for `child` at most `secs` seconds (a hung run fails the test instead of hanging it).
+fn wait_for(child: &mut std::process::Child, secs: u64) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the run did not end within {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn without_a_terminal_a_run_draws_no_progress() {
+    let dir = temp("quiet");
+    let o = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "30", "--method", "mcm", "--k", "5", "--out",
+        ])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn ctrl_c_stops_a_run_and_writes_its_best_so_far() {
+    let dir = temp("sigint");
+    let out = dir.join("out");
+    let mut child = gersho()
+        .args([
+            "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "100000", "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = wait_for(&mut child, 60);
+    assert_eq!(status.code(), Some(130), "exit status {status:?}");
+    let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], true);
+    let updates = report["updates"].as_u64().unwrap();
+    assert!(updates > 0 && updates < 100_000, "{updates} updates");
+    // The best so far was still polished, and the written sites are what the report says.
+    assert!(report["grad_rel"].as_f64().unwrap() <= 1e-11);
+    let e = gersho()
+        .args(["eval", "--domain", "sq1"])
+        .arg(out.join("sites.csv"))
+        .output()
+        .unwrap();
+    assert!(e.status.success());
+    let fresh = json_of(&String::from_utf8_lossy(&e.stdout));
+    assert_eq!(fresh["n"], 40);
+    assert_eq!(fresh["energy"], report["energy"]);
+    let trace = std::fs::read_to_string(out.join("energy.csv")).unwrap();
+    assert_eq!(trace.lines().count() as u64, updates + 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_run_resumed_from_its_checkpoint_ends_with_the_same_bits() {
+    let dir = temp("resume");
+    let args = [
+        "run", "--domain", "sq1", "--n", "40", "--method", "mcm", "--k", "400", "--seed", "9",
+    ];
+    let straight = dir.join("straight");
+    let o = gersho()
+        .args(args)
+        .arg("--out")
+        .arg(&straight)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!straight.join("checkpoint.json").exists());
+    // Checkpoints after every update; the run is killed (SIGKILL: no chance to clean up)
+    // once one has been written past the start.
+    let killed = dir.join("killed");
+    let mut child = gersho()
+        .args(args)
+        .args(["--checkpoint-every", "0", "--out"])
+        .arg(&killed)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let checkpoint = killed.join("checkpoint.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let saved_at = loop {
+        if let Ok(text) = std::fs::read_to_string(&checkpoint) {
+            let updates = json_of(&text)["state"]["updates"].as_u64().unwrap();
+            if updates > 0 {
+                break updates;
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no checkpoint written"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(saved_at < 400);
+    assert!(
+        !killed.join("report.json").exists(),
+        "the run ended before it was killed: nothing was resumed"
+    );
+    let o = gersho().arg("resume").arg(&killed).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["sites.csv", "energy.csv"] {
+        assert_eq!(
+            std::fs::read(straight.join(f)).unwrap(),
+            std::fs::read(killed.join(f)).unwrap(),
+            "{f} differs from the uninterrupted run's"
+        );
+    }
+    let a = json_of(&std::fs::read_to_string(straight.join("report.json")).unwrap());
+    let mut b = json_of(&std::fs::read_to_string(killed.join("report.json")).unwrap());
+    b["wall_s"] = a["wall_s"].clone();
+    assert_eq!(a, b, "the reports differ beyond the wall time");
+    // A finished run leaves no checkpoint behind, and there is nothing left to resume.
+    assert!(!checkpoint.exists());
+    let o = gersho().arg("resume").arg(&killed).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("checkpoint.json"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_damaged_checkpoint_is_a_clear_error() {
+    let dir = temp("damaged");
+    let out = dir.join("out");
+    let o = gersho()
+        .args([
+            "run",
+            "--domain",
+            "sq1",
+            "--n",
+            "20",
+            "--method",
+            "descent",
+            "--k",
+            "3",
+            "--checkpoint-every",
+            "0",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    // Rebuild a checkpoint the way a crash would leave one, then damage it.
+    let cases = [
+        ("{", "not a checkpoint"),
+        (r#"{"format":"other"}"#, "format"),
+        (r#"{"format":"gersho-checkpoint-1"}"#, "lacks 'args'"),
+    ];
+    for (text, message) in cases {
+        std::fs::write(out.join("checkpoint.json"), text).unwrap();
+        let o = gersho().arg("resume").arg(&out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success());
+        assert!(stderr.contains(message), "{text}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_run_stopped_by_ctrl_c_keeps_its_checkpoint_and_resumes_to_the_same_bits() {
+    let dir = temp("sigint-resume");
+    let args = [
+        "run", "--domain", "oct", "--n", "40", "--method", "descent", "--k", "400", "--seed", "4",
+    ];
+    let straight = dir.join("straight");
+    let o = gersho()
+        .args(args)
+        .arg("--out")
+        .arg(&straight)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stopped = dir.join("stopped");
+    let mut child = gersho()
+        .args(args)
+        .args(["--checkpoint-every", "0", "--out"])
+        .arg(&stopped)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let checkpoint = stopped.join("checkpoint.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !checkpoint.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no checkpoint written"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = wait_for(&mut child, 60);
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("gersho resume"), "{stderr}");
+    let report = json_of(&std::fs::read_to_string(stopped.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], true);
+    assert!(
+        checkpoint.exists(),
+        "the interrupted run removed its checkpoint"
+    );
+    let o = gersho().arg("resume").arg(&stopped).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["sites.csv", "energy.csv"] {
+        assert_eq!(
+            std::fs::read(straight.join(f)).unwrap(),
+            std::fs::read(stopped.join(f)).unwrap(),
+            "{f} differs from the uninterrupted run's"
+        );
+    }
+    let report = json_of(&std::fs::read_to_string(stopped.join("report.json")).unwrap());
+    assert_eq!(report["interrupted"], false);
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// `--threads 1`, `2` and `4` write byte-identical sites and the same energies (local and
