@@ -58,6 +58,7 @@ pub mod observer;
 pub mod polygon;
 pub mod quadrature;
 pub mod region;
+pub mod repair;
 pub mod sampling;
 pub mod topology;
 pub mod workspace;
@@ -87,6 +88,7 @@ pub use region::{
     minimize_region, select_region, RegionBuffers, RegionCounts, RegionObjective, RegionRadii,
     RegionReport,
 };
+pub use repair::{repair_defects, RepairBuffers, RepairConfig, RepairReport};
 pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 

@@ -37,6 +37,17 @@ pub enum Event {
         /// Lowest energy seen so far.
         best: f64,
     },
+    /// One defect taken by the repair driver ([`mod@crate::repair`]).
+    Repair {
+        /// Defects taken so far, from 1.
+        step: usize,
+        /// Defects left (outside the border band and the hard set).
+        defects: usize,
+        /// True if a try was kept.
+        accepted: bool,
+        /// The energy after the step.
+        energy: f64,
+    },
 }
 
 /// Sees every event; returning `ControlFlow::Break(())` stops the run (reported as

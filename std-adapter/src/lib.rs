@@ -32,6 +32,7 @@ pub mod pictures;
 pub mod presets;
 pub mod problem;
 pub mod progress;
+pub mod repair;
 pub mod sites_io;
 pub mod solve;
 pub mod svg;

@@ -241,6 +241,32 @@ enum ExperimentCommand {
         #[arg(long, default_value = "lu-fig1.json")]
         json: PathBuf,
     },
+    /// Ye 2019 Fig. 7: defects of a local minimiser repaired by local random perturbation
+    /// (periodic unit square, 2000 sites; also any domain, e.g. oct for Lu's Fig. 1 count).
+    YeFig7 {
+        /// Domain.
+        #[arg(long, default_value = "periodic:1x1")]
+        domain: String,
+        /// Sites.
+        #[arg(long, default_value_t = 2000)]
+        n: usize,
+        /// Runs (seeds 1..=R).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Tries per defect before it joins the hard set (Ye's m_rd).
+        #[arg(long, default_value_t = 4)]
+        tries: usize,
+        /// Largest relative energy rise of a kept try (default inf: Ye's rules judge defects
+        /// only; the final minimisation lowers the energy).
+        #[arg(long, default_value_t = f64::INFINITY)]
+        max_energy_rise: f64,
+        /// Repair passes (each with an empty hard set, while the last changed something).
+        #[arg(long, default_value_t = 3)]
+        passes: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "ye-fig7.json")]
+        json: PathBuf,
+    },
     /// Lu 2012 Figs. 9–10: MCM on hexpat:MxR from random starts against the known optimum
     /// F* = n·5√3/8.
     Hexpat {
@@ -513,6 +539,15 @@ fn dispatch(
                 json,
             } => lu_fig11(&common, &case, random_starts, k, &json, progress),
             ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress),
+            ExperimentCommand::YeFig7 {
+                domain,
+                n,
+                runs,
+                tries,
+                max_energy_rise,
+                passes,
+                json,
+            } => ye_fig7(&domain, n, runs, tries, max_energy_rise, passes, &json),
             ExperimentCommand::Hexpat {
                 common,
                 size,
@@ -1403,6 +1438,99 @@ fn lu_fig11(
     write_json(
         json,
         &serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+    )
+}
+
+fn ye_fig7(
+    domain: &str,
+    n: usize,
+    runs: usize,
+    tries: usize,
+    max_energy_rise: f64,
+    passes: usize,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let spec = DomainSpec::parse(domain)?;
+    if n < 10 || runs == 0 || tries == 0 {
+        return Err("ye-fig7: --n ≥ 10, --runs and --tries ≥ 1".into());
+    }
+    // ∞ is allowed (Ye's rules); NaN and negative numbers are not.
+    if max_energy_rise.is_nan() || max_energy_rise < 0.0 {
+        return Err("--max-energy-rise must be a non-negative number (or inf)".into());
+    }
+    let mut config = gersho::core::RepairConfig::new();
+    config.tries = tries;
+    config.max_energy_rise = max_energy_rise;
+    let tol = gersho::Tolerances {
+        eps: 1e-6,
+        ..Default::default()
+    };
+    println!("Ye 2019 Fig. 7: {domain}, {n} sites: L-BFGS to ε ≤ 1e-6 from a random start, then defect repair (local generation, then up to m_rd = {tries} local random perturbations per defect; {passes} passes), then L-BFGS again");
+    println!(
+        "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11} {:>11} | {:>6} {:>6} {:>6} | {:>7}",
+        "seed",
+        "defects",
+        "regular",
+        "defects",
+        "regular",
+        "R before",
+        "R after",
+        "steps",
+        "kept",
+        "hard",
+        "t s"
+    );
+    let mut rows = Vec::new();
+    for seed in 1..=runs as u64 {
+        let mut sites = gersho::random_sites(&spec.domain(), n, seed);
+        gersho::minimize_sites(
+            &spec.domain(),
+            DensityKind::Uniform,
+            gersho::LocalMethod::Lbfgs,
+            tol,
+            &mut sites,
+            &mut (),
+        )?;
+        let out = gersho::repair::repair_sites(
+            &spec.domain(),
+            &config,
+            None,
+            seed,
+            tol,
+            passes,
+            &mut sites,
+        )?;
+        let area = spec.domain().area();
+        let ratio = |f: f64| gersho::core::hexagonal_ratio(f, area, n);
+        let (qb, qa) = (out.quality_before, out.quality_after);
+        println!(
+            "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11.7} {:>11.7} | {:>6} {:>6} {:>6} | {:>7.2}",
+            seed,
+            qb.irregular(),
+            qb.regular,
+            qa.irregular(),
+            qa.regular,
+            ratio(out.energy_before),
+            ratio(out.energy_after),
+            out.report.steps,
+            out.report.accepted,
+            out.report.hard,
+            out.wall_s
+        );
+        rows.push(serde_json::json!({
+            "seed": seed,
+            "defects_before": qb.irregular(), "regular_before": qb.regular, "interior_before": qb.interior,
+            "defects_after": qa.irregular(), "regular_after": qa.regular, "interior_after": qa.interior,
+            "energy_before": out.energy_before, "energy_after": out.energy_after,
+            "steps": out.report.steps, "tries": out.report.tries, "accepted": out.report.accepted,
+            "hard": out.report.hard, "wall_s": out.wall_s,
+            "sites": sites,
+        }));
+    }
+    println!("(Ye: almost no non-hexagonal cells left on the periodic square; defects = interior sites of valence ≠ 6)");
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "ye-fig7", "domain": domain, "n": n, "tries": tries, "max_energy_rise": max_energy_rise, "runs": rows}),
     )
 }
 

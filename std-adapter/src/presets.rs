@@ -20,7 +20,7 @@ pub struct Preset {
 
 /// Every preset, in the order of the papers' sections; the first line of each subcommand is
 /// its default run, further lines of the same subcommand are the other cases it covers.
-pub const PRESETS: [Preset; 10] = [
+pub const PRESETS: [Preset; 12] = [
     Preset {
         name: "lu-local",
         reproduces: "Lu 2012 Table 3, column F_local: mean local-minimum energy of the 7 rows (L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-12)",
@@ -74,6 +74,18 @@ pub const PRESETS: [Preset; 10] = [
         reproduces: "Lu 2012 Fig. 1: regular (valence 6) interior sites of 2000 sites in oct, local minimiser and after MCM (Lu: 1631, 1767 of 1849)",
         command: "gersho experiment lu-fig1 --runs 5 --threads 2 --search lbfgs --k 200 --json lu-fig1.json",
         default: true,
+    },
+    Preset {
+        name: "ye-fig7",
+        reproduces: "Ye 2019 Fig. 7: defects (interior valence ≠ 6) of 2000 sites on the periodic unit square before and after defect repair (local generation, then local random perturbation); Ye: almost none left",
+        command: "gersho experiment ye-fig7 --domain periodic:1x1 --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 3 --json ye-fig7.json",
+        default: true,
+    },
+    Preset {
+        name: "ye-fig7",
+        reproduces: "Ye 2019's repair on Lu's Fig. 1 problem: 2000 sites in oct (Lu: 1767 regular of 1849 after MCM)",
+        command: "gersho experiment ye-fig7 --domain oct --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 3 --json ye-fig7.json",
+        default: false,
     },
     Preset {
         name: "lu-local",

@@ -414,6 +414,18 @@ fn every_command_has_complete_help() {
             vec!["--runs=", "--threads=", "--search=", "--k=", "--json="],
         ),
         (
+            vec!["experiment", "ye-fig7"],
+            vec![
+                "--domain=",
+                "--n=",
+                "--runs=",
+                "--tries=",
+                "--max-energy-rise=",
+                "--passes=",
+                "--json=",
+            ],
+        ),
+        (
             vec!["experiment", "hexpat"],
             vec![
                 "--runs=",
@@ -486,7 +498,7 @@ fn experiment_list_names_every_preset_with_a_command_that_parses() {
         .map(|(name, _)| name)
         .filter(|n| n != "help" && n != "list")
         .collect();
-    assert_eq!(presets.len(), 6, "{presets:?}");
+    assert_eq!(presets.len(), 7, "{presets:?}");
     let commands: Vec<&str> = text
         .lines()
         .filter_map(|l| l.trim_start().strip_prefix("gersho "))

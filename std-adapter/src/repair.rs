@@ -1,0 +1,142 @@
+//! Ye 2019's defect repair on owned buffers: a local minimiser, its defects repaired by local
+//! random perturbation ([`gersho_core::repair`]), then a final whole minimisation.
+
+use std::time::Instant;
+
+use gersho_core::{
+    repair_defects, DVec2, Domain, Error, QuadratureRule, Quality, RegionBuffers, RepairBuffers,
+    RepairConfig, RepairReport, Uniform, Workspace,
+};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::local::{minimize_sites, LocalMethod, Tolerances};
+use crate::problem::{DensityKind, Evaluator};
+
+/// The outcome of [`repair_sites`].
+#[derive(Debug, Clone, Copy)]
+pub struct RepairOutcome {
+    /// The core's report (defects before and after, tries, the hard set).
+    pub report: RepairReport,
+    /// Quality before the repair and after the final minimisation.
+    pub quality_before: Quality,
+    /// See `quality_before`.
+    pub quality_after: Quality,
+    /// Energies of the start and of the final minimiser.
+    pub energy_before: f64,
+    /// See `energy_before`.
+    pub energy_after: f64,
+    /// Wall time of the repair and the final minimisation, seconds.
+    pub wall_s: f64,
+}
+
+/// Region capacity of a repair: Ye's regions hold about 150 sites with their context.
+const REGION_CAPACITY: usize = 4096;
+
+/// Repairs the defects of `sites` (a local minimiser, overwritten), ρ ≡ 1, priorities from
+/// `centre` (`None`: the centre of the domain's box, or on a periodic domain a point drawn
+/// from the stream), the perturbations from `Xoshiro256PlusPlus::seed_from_u64(seed)` after
+/// two `jump()`s, in up to `passes` passes; then L-BFGS on all sites to `final_tol`.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn repair_sites(
+    domain: &Domain<'_>,
+    config: &RepairConfig,
+    centre: Option<DVec2>,
+    seed: u64,
+    final_tol: Tolerances,
+    passes: usize,
+    sites: &mut [f64],
+) -> Result<RepairOutcome, Error> {
+    let n = sites.len() / 2;
+    let mut ev = Evaluator::new(n);
+    let (e0, quality_before) = ev.evaluate_quality(domain, DensityKind::Uniform, sites)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    rng.jump();
+    rng.jump();
+    let b = domain.bounding_box();
+    let centre = centre.unwrap_or_else(|| match domain.period() {
+        Some(p) => {
+            let u = gersho_core::sampling::unit_f64(&mut rng);
+            let v = gersho_core::sampling::unit_f64(&mut rng);
+            DVec2::new(u * p.x, v * p.y)
+        }
+        None => 0.5 * (b.min + b.max),
+    });
+    let (mut fa, mut ua) = (
+        vec![0.0; Workspace::f64_len(n)],
+        vec![0; Workspace::u32_len(n)],
+    );
+    let (mut fb, mut ub) = (
+        vec![0.0; Workspace::f64_len(n)],
+        vec![0; Workspace::u32_len(n)],
+    );
+    let (mut grad, mut trial, mut hard) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0u32; n]);
+    let cap = REGION_CAPACITY;
+    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
+    let (mut rf, mut ru) = (
+        vec![0.0; Workspace::f64_len(cap)],
+        vec![0; Workspace::u32_len(cap)],
+    );
+    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.local.memory)];
+    let start = Instant::now();
+    let mut total = RepairReport::default();
+    // Passes, each with an empty hard set, while they still change something (a repair
+    // elsewhere can make a hard defect repairable).
+    for pass in 0..passes.max(1) {
+        let report = repair_defects(
+            domain,
+            Uniform,
+            &QuadratureRule::default(),
+            config,
+            centre,
+            &mut rng,
+            RepairBuffers {
+                workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
+                grad: &mut grad,
+                trial: &mut trial,
+                hard: &mut hard,
+                region: RegionBuffers {
+                    marks: &mut marks,
+                    index: &mut index,
+                    workspace_f64: &mut rf,
+                    workspace_u32: &mut ru,
+                    scratch: &mut scratch,
+                },
+            },
+            sites,
+            &mut (),
+        )?;
+        if pass == 0 {
+            total = report;
+        } else {
+            total.steps += report.steps;
+            total.tries += report.tries;
+            total.accepted += report.accepted;
+            total.hard = report.hard;
+            total.defects_after = report.defects_after;
+            total.energy_after = report.energy_after;
+        }
+        if report.accepted == 0 {
+            break;
+        }
+    }
+    let report = total;
+    let last = minimize_sites(
+        domain,
+        DensityKind::Uniform,
+        LocalMethod::Lbfgs,
+        final_tol,
+        sites,
+        &mut (),
+    )?;
+    Ok(RepairOutcome {
+        report,
+        quality_before,
+        quality_after: last.quality,
+        energy_before: e0.energy,
+        energy_after: last.evaluation.energy,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}
