@@ -466,36 +466,40 @@ fn evaluate_cells<E: Executor>(
             interior_irregular += 1;
         }
     }
+    // Slot order to site order: independent passes (each one tight scatter loop, whose misses
+    // overlap), run as jobs of the executor, two rounds because they share the scratch.
     let order = &order[..n];
-    for j in &mut pool[..nbr_start[n] as usize] {
-        *j = order[*j as usize];
-    }
-    // Slot order to site order, through the sorted positions (no longer needed) as scratch:
-    // each pass is one tight scatter loop, whose misses overlap.
-    let scratch = &mut positions[..2 * n];
-    for a in [&mut *mass, &mut *cell_energy, &mut *spoke] {
-        scratch[..n].copy_from_slice(&a[..n]);
-        for (slot, &i) in order.iter().enumerate() {
-            a[i as usize] = scratch[slot];
-        }
-    }
-    scratch.copy_from_slice(&first[..2 * n]);
-    for (slot, &i) in order.iter().enumerate() {
-        let i = i as usize;
-        first[2 * i] = scratch[2 * slot];
-        first[2 * i + 1] = scratch[2 * slot + 1];
-    }
-    for (s, f) in scratch[..n].iter_mut().zip(&flags[..n]) {
-        *s = f64::from(*f);
-    }
-    for (slot, &i) in order.iter().enumerate() {
-        flags[i as usize] = scratch[slot] as u32;
-        slot_of_site[i as usize] = slot as u32;
-    }
-    for i in 0..n {
-        grad[2 * i] = -2.0 * first[2 * i];
-        grad[2 * i + 1] = -2.0 * first[2 * i + 1];
-    }
+    let (scratch_a, scratch_b) = positions[..2 * n].split_at_mut(n);
+    let used = nbr_start[n] as usize;
+    let mut first_round = [
+        ToSiteOrder::Values {
+            values: &mut mass[..n],
+            scratch: &mut *scratch_a,
+        },
+        ToSiteOrder::Values {
+            values: &mut cell_energy[..n],
+            scratch: &mut *scratch_b,
+        },
+        ToSiteOrder::FirstAndGradient {
+            first: &mut first[..2 * n],
+            grad: &mut grad[..2 * n],
+        },
+        ToSiteOrder::Labels {
+            pool: &mut pool[..used],
+        },
+    ];
+    executor.for_each(&mut first_round, |pass| pass.run(order));
+    let mut second_round = [
+        ToSiteOrder::Values {
+            values: &mut spoke[..n],
+            scratch: scratch_a,
+        },
+        ToSiteOrder::FlagsAndSlots {
+            flags: &mut flags[..n],
+            slot_of_site: &mut slot_of_site[..n],
+        },
+    ];
+    executor.for_each(&mut second_round, |pass| pass.run(order));
 
     let mut e = Evaluation {
         n,
@@ -537,6 +541,70 @@ fn evaluate_cells<E: Executor>(
     };
     ws.n = n;
     Ok(e)
+}
+
+/// One pass from slot order to site order (`order[slot]` = site), a job of the executor.
+enum ToSiteOrder<'a> {
+    /// `values[order[s]] = values[s]` (all at once), through `scratch`.
+    Values {
+        values: &'a mut [f64],
+        scratch: &'a mut [f64],
+    },
+    /// The first moments scattered into `grad` (site order), copied back into `first`, and
+    /// `grad` made the gradient `−2·first` (`grad` is the scratch).
+    FirstAndGradient {
+        first: &'a mut [f64],
+        grad: &'a mut [f64],
+    },
+    /// The boundary flags through `slot_of_site` (the mutual-edge masks, no longer needed),
+    /// then `slot_of_site` itself.
+    FlagsAndSlots {
+        flags: &'a mut [u32],
+        slot_of_site: &'a mut [u32],
+    },
+    /// The neighbour lists' entries from slots to sites.
+    Labels { pool: &'a mut [u32] },
+}
+
+impl ToSiteOrder<'_> {
+    fn run(&mut self, order: &[u32]) {
+        match self {
+            ToSiteOrder::Values { values, scratch } => {
+                scratch.copy_from_slice(values);
+                for (slot, &i) in order.iter().enumerate() {
+                    values[i as usize] = scratch[slot];
+                }
+            }
+            ToSiteOrder::FirstAndGradient { first, grad } => {
+                for (slot, &i) in order.iter().enumerate() {
+                    let i = i as usize;
+                    grad[2 * i] = first[2 * slot];
+                    grad[2 * i + 1] = first[2 * slot + 1];
+                }
+                first.copy_from_slice(grad);
+                for g in grad.iter_mut() {
+                    *g *= -2.0;
+                }
+            }
+            ToSiteOrder::FlagsAndSlots {
+                flags,
+                slot_of_site,
+            } => {
+                slot_of_site.copy_from_slice(flags);
+                for (slot, &i) in order.iter().enumerate() {
+                    flags[i as usize] = slot_of_site[slot];
+                }
+                for (slot, &i) in order.iter().enumerate() {
+                    slot_of_site[i as usize] = slot as u32;
+                }
+            }
+            ToSiteOrder::Labels { pool } => {
+                for j in pool.iter_mut() {
+                    *j = order[*j as usize];
+                }
+            }
+        }
+    }
 }
 
 /// Appends the cell's neighbours (as slots) to `pool` from `start`; returns the new end.
