@@ -703,3 +703,108 @@ pub fn bench_region(
         accounting_error,
     })
 }
+
+/// One `bench chains` measurement: the same independent MCM chains on one thread and on
+/// `threads`, their wall times and whether the results agree to the bit.
+#[derive(Debug, Clone)]
+pub struct ChainsBench {
+    /// Sites.
+    pub n: usize,
+    /// Updates per chain.
+    pub k: usize,
+    /// Chains.
+    pub chains: usize,
+    /// Threads of the parallel run.
+    pub threads: usize,
+    /// Wall time on one thread, seconds.
+    pub one_s: f64,
+    /// Wall time on `threads`, seconds.
+    pub many_s: f64,
+    /// The best energy (the same on both).
+    pub energy: f64,
+}
+
+impl ChainsBench {
+    /// The JSON line.
+    pub fn json(&self) -> String {
+        serde_json::json!({
+            "bench": "chains",
+            "n": self.n,
+            "k": self.k,
+            "chains": self.chains,
+            "threads": self.threads,
+            "one_thread_s": self.one_s,
+            "threads_s": self.many_s,
+            "speedup": self.one_s / self.many_s,
+            "energy": self.energy,
+        })
+        .to_string()
+    }
+}
+
+/// Runs `chains` MCM chains of `k` updates on `n` random sites in `sq1` (seed 1, each from
+/// its local minimiser) on one thread and on `threads`, Lu's "Fast" settings.
+///
+/// # Errors
+/// An evaluation error, or results that differ between the thread counts.
+pub fn bench_chains(
+    n: usize,
+    k: usize,
+    chains: usize,
+    threads: usize,
+) -> Result<ChainsBench, BenchError> {
+    use crate::global::{global_chains, GlobalMethod, GlobalSettings};
+    let domain = Domain::sq1();
+    let mut start = random_sites(&domain, n, 1);
+    let tol = crate::local::Tolerances {
+        eps: 0.0,
+        grad_rel: 1e-12,
+        ..Default::default()
+    };
+    crate::local::minimize_sites(
+        &domain,
+        DensityKind::Uniform,
+        crate::local::LocalMethod::Lbfgs,
+        tol,
+        &mut start,
+        &mut (),
+    )?;
+    let mut settings = GlobalSettings::lu(GlobalMethod::Mcm, DensityKind::Uniform, 1);
+    settings.config.updates = k;
+    let run = |t: usize| -> Result<(f64, Vec<f64>, f64), BenchError> {
+        let mut sites = start.clone();
+        let clock = Instant::now();
+        let (o, _) = global_chains(
+            &domain,
+            DensityKind::Uniform,
+            &settings,
+            &mut sites,
+            chains,
+            t,
+        )?;
+        Ok((clock.elapsed().as_secs_f64(), sites, o.evaluation.energy))
+    };
+    let (one_s, one_sites, energy) = run(1)?;
+    let (many_s, many_sites, many_energy) = run(threads)?;
+    if one_sites
+        .iter()
+        .zip(&many_sites)
+        .any(|(a, b)| a.to_bits() != b.to_bits())
+    {
+        return Err(BenchError::Mismatch {
+            n,
+            threads,
+            energy: many_energy,
+            expected: energy,
+        });
+    }
+    Ok(ChainsBench {
+        n,
+        k,
+        chains,
+        threads,
+        one_s,
+        many_s,
+        energy,
+    })
+}

@@ -46,6 +46,15 @@ impl CountingRng {
         }
     }
 
+    /// The stream of chain `chain` of `seed`: after the jump, `chain` `long_jump()`s.
+    pub fn for_chain(seed: u64, chain: u64) -> Self {
+        let mut rng = Self::new(seed);
+        for _ in 0..chain {
+            rng.inner.long_jump();
+        }
+        rng
+    }
+
     /// The stream of `seed` after `draws` words.
     pub fn resume(seed: u64, draws: u64) -> Self {
         let mut rng = Self::new(seed);

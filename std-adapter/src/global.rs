@@ -4,7 +4,8 @@
 //! Random streams: the start is drawn from `Xoshiro256PlusPlus::seed_from_u64(seed)` (as in
 //! `gersho run`); the global method draws from the same generator after one `jump()` (2^128
 //! draws further on), so the two streams never overlap and the start does not depend on the
-//! method.
+//! method. Independent chains ([`global_chains`]) split that stream further: chain `c` draws
+//! after `c` more `long_jump()`s (2^192 draws each), so chain 0 is the single run's stream.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -139,6 +140,8 @@ pub struct GlobalSettings {
     pub seed: u64,
     /// Threads computing the cells of each evaluation (same bits whatever their number).
     pub threads: Arc<Threads>,
+    /// The chain's stream: `chain` `long_jump()`s after the method's (0: a single run).
+    pub chain: u64,
 }
 
 impl GlobalSettings {
@@ -152,6 +155,7 @@ impl GlobalSettings {
             config,
             seed,
             threads: Arc::new(Threads::single()),
+            chain: 0,
         }
     }
 }
@@ -186,6 +190,73 @@ pub struct GlobalOutcome {
     pub trace: Vec<UpdateRecord>,
     /// Wall time, seconds.
     pub wall_s: f64,
+}
+
+/// One chain of [`global_chains`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainSummary {
+    /// The chain's index (its stream, see the module documentation).
+    pub chain: u64,
+    /// Its final (polished) energy.
+    pub energy: f64,
+    /// The update its best minimiser came from.
+    pub best_update: usize,
+    /// Its wall time, seconds.
+    pub wall_s: f64,
+}
+
+/// `chains` independent runs of the global method from the same `sites` (overwritten with the
+/// best chain's result), chain `c` on stream `c`, on up to `threads` threads (each chain's
+/// evaluations on one); the best is the lowest energy, the lowest chain index on a tie, so the
+/// result has the same bits for every thread count. Returns the best chain's outcome (its
+/// `wall_s` the wall time of all the chains) and a summary of every chain.
+///
+/// # Errors
+/// The first chain's error, in chain order.
+pub fn global_chains(
+    domain: &Domain<'_>,
+    density: DensityKind,
+    settings: &GlobalSettings,
+    sites: &mut [f64],
+    chains: usize,
+    threads: usize,
+) -> Result<(GlobalOutcome, Vec<ChainSummary>), Error> {
+    let ids: Vec<u64> = (0..chains.max(1) as u64).collect();
+    let start: &[f64] = sites;
+    let clock = Instant::now();
+    let runs = crate::experiment::parallel_map(&ids, threads, |&chain| {
+        let mut s = settings.clone();
+        s.chain = chain;
+        s.threads = Arc::new(Threads::single());
+        let mut mine = start.to_vec();
+        Ok(global_sites(domain, density, &s, &mut mine, &mut ()).map(|o| (o, mine)))
+    })
+    // Only a panicking worker is an error of the map itself.
+    .map_err(|_| Error::InvalidParameter {
+        name: "chains (a worker panicked)",
+    })?
+    .into_iter()
+    .collect::<Result<Vec<_>, Error>>()?;
+    let summaries = runs
+        .iter()
+        .zip(&ids)
+        .map(|((o, _), &chain)| ChainSummary {
+            chain,
+            energy: o.evaluation.energy,
+            best_update: o.report.best_update,
+            wall_s: o.wall_s,
+        })
+        .collect();
+    let mut best = 0;
+    for (k, (o, _)) in runs.iter().enumerate() {
+        if o.evaluation.energy < runs[best].0.evaluation.energy {
+            best = k;
+        }
+    }
+    let (mut outcome, best_sites) = runs.into_iter().nth(best).ok_or(Error::NoSites)?;
+    sites.copy_from_slice(&best_sites);
+    outcome.wall_s = clock.elapsed().as_secs_f64();
+    Ok((outcome, summaries))
 }
 
 /// Writes a trace as CSV: `update,temperature,energy,accepted,current,best`.
@@ -243,7 +314,7 @@ pub fn global_sites_checkpointed<B: Observer, C: FnMut(&Snapshot<'_>)>(
 ) -> Result<GlobalOutcome, Error> {
     gersho_core::validate_sites(domain, sites)?;
     if let Some(r) = resume {
-        if r.current.len() != sites.len() || r.seed != settings.seed {
+        if r.current.len() != sites.len() || r.seed != settings.seed || settings.chain != 0 {
             return Err(Error::InvalidParameter { name: "resume" });
         }
     }
@@ -303,7 +374,7 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
             (CountingRng::resume(r.seed, r.draws), r.trace.clone())
         }
         None => (
-            CountingRng::new(settings.seed),
+            CountingRng::for_chain(settings.seed, settings.chain),
             Vec::with_capacity(config.updates),
         ),
     };

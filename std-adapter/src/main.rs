@@ -112,6 +112,11 @@ enum Command {
         /// updates; 0: after every update), for `gersho resume OUT` (default: none).
         #[arg(long, value_name = "SECONDS")]
         checkpoint_every: Option<f64>,
+        /// Global methods: independent chains from the same start, chain c on the stream after
+        /// c long_jump()s (chain 0 is the single run's), spread over --threads; the best is
+        /// kept, the same bits for every thread count (default 1; not with checkpoints).
+        #[arg(long, default_value_t = 1)]
+        chains: usize,
     },
     /// Continue a global run from the checkpoint in DIR (written by `run --checkpoint-every`):
     /// it ends with the same sites.csv, energy.csv and energies in report.json as the run
@@ -321,6 +326,22 @@ enum BenchCommand {
         #[arg(long, default_value = "lbfgs")]
         method: String,
     },
+    /// Independent MCM chains on one thread and on several: wall times and speed-up (the
+    /// results must agree to the bit).
+    Chains {
+        /// Sites (in sq1).
+        #[arg(long, default_value_t = 100)]
+        n: usize,
+        /// Updates per chain.
+        #[arg(long, default_value_t = 40)]
+        k: usize,
+        /// Chains.
+        #[arg(long, default_value_t = 4)]
+        chains: usize,
+        /// Threads of the parallel run (default 2).
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+    },
     /// Region-restricted minimisation (about 100 free sites) inside ever larger problems: the
     /// time per region should not grow with n.
     Region {
@@ -401,9 +422,11 @@ fn dispatch(
             threads,
             no_pictures,
             checkpoint_every,
+            chains,
         } => {
             let global = GlobalArgs {
                 checkpoint_every,
+                chains,
                 k,
                 h,
                 cooling,
@@ -610,6 +633,18 @@ fn dispatch(
                 }
                 Ok(())
             }
+            BenchCommand::Chains {
+                n,
+                k,
+                chains,
+                threads,
+            } => {
+                if n < 3 || k == 0 || chains == 0 || threads == 0 {
+                    return Err("bench chains: --n ≥ 3, --k, --chains and --threads ≥ 1".into());
+                }
+                println!("{}", bench::bench_chains(n, k, chains, threads)?.json());
+                Ok(())
+            }
             BenchCommand::Region { n, centres, inner } => {
                 let sizes = if n.is_empty() {
                     vec![10_000, 100_000, 1_000_000]
@@ -662,6 +697,7 @@ fn dispatch(
 /// The options of `gersho run` that only the global methods use.
 struct GlobalArgs {
     checkpoint_every: Option<f64>,
+    chains: usize,
     k: usize,
     h: Option<f64>,
     cooling: String,
@@ -719,6 +755,12 @@ fn run_method(
     non_negative("--t0", global.t0)?;
     let pool = std::sync::Arc::new(gersho::Threads::new(threads)?);
     non_negative("--checkpoint-every", global.checkpoint_every)?;
+    if global.chains == 0 {
+        return Err("--chains must be at least 1".into());
+    }
+    if global.chains > 1 && (global.checkpoint_every.is_some() || resume.is_some()) {
+        return Err("--chains > 1 cannot be checkpointed (run the chains one by one)".into());
+    }
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
@@ -851,6 +893,7 @@ fn run_method(
         gersho::core::Observer::observe(&mut watch, event)
     };
     let mut energy_plot = None;
+    let mut chains_json: Option<serde_json::Value> = None;
     let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
         Method::Local(m) => {
             let r = gersho::local::minimize_sites_on(
@@ -895,16 +938,38 @@ fn run_method(
             )
         }
         Method::Global(settings) => {
-            let r = gersho::checkpoint::run_global(
-                &spec.domain(),
-                density,
-                settings,
-                &mut sites,
-                &mut observe,
-                out,
-                global.checkpoint_every,
-                resume.as_ref(),
-            )?;
+            let r = if global.chains > 1 {
+                let (r, summaries) = gersho::global::global_chains(
+                    &spec.domain(),
+                    density,
+                    settings,
+                    &mut sites,
+                    global.chains,
+                    pool.count(),
+                )?;
+                let best = summaries
+                    .iter()
+                    .find(|c| c.energy.to_bits() == r.evaluation.energy.to_bits())
+                    .map(|c| c.chain);
+                chains_json = Some(serde_json::json!({
+                    "chains": summaries.iter().map(|c| serde_json::json!({
+                        "chain": c.chain, "energy": c.energy, "best_update": c.best_update, "wall_s": c.wall_s,
+                    })).collect::<Vec<_>>(),
+                    "best_chain": best,
+                }));
+                r
+            } else {
+                gersho::checkpoint::run_global(
+                    &spec.domain(),
+                    density,
+                    settings,
+                    &mut sites,
+                    &mut observe,
+                    out,
+                    global.checkpoint_every,
+                    resume.as_ref(),
+                )?
+            };
             let c = &settings.config;
             let rep = &r.report;
             let fields = serde_json::json!({
@@ -928,6 +993,9 @@ fn run_method(
             });
             if let serde_json::Value::Object(m) = fields {
                 extra = m;
+            }
+            if let Some(serde_json::Value::Object(m)) = chains_json.take() {
+                extra.extend(m);
             }
             trace = Some(gersho::global::format_trace(&r.trace));
             energy_plot = Some(gersho::pictures::global_energy_plot(

@@ -355,6 +355,7 @@ fn every_command_has_complete_help() {
                 "--threads=",
                 "--no-pictures",
                 "--checkpoint-every=",
+                "--chains=",
             ],
         ),
         (vec!["resume"], vec![]),
@@ -450,6 +451,10 @@ fn every_command_has_complete_help() {
         (
             vec!["bench", "eval"],
             vec!["--n=", "--density=", "--threads=", "--reps="],
+        ),
+        (
+            vec!["bench", "chains"],
+            vec!["--n=", "--k=", "--chains=", "--threads="],
         ),
         (
             vec!["bench", "region"],
@@ -879,4 +884,71 @@ fn thread_count_does_not_change_a_single_bit() {
             }
         }
     }
+}
+
+/// Independent chains: the same bytes on one thread and on two, chain 0 is the single run,
+/// and the kept chain is the lowest.
+#[test]
+fn chains_are_the_same_on_any_thread_count_and_chain_zero_is_the_single_run() {
+    let dir = temp("chains");
+    let base = [
+        "run",
+        "--domain",
+        "sq1",
+        "--n",
+        "60",
+        "--method",
+        "mcm",
+        "--k",
+        "6",
+        "--seed",
+        "9",
+        "--no-pictures",
+    ];
+    let run = |extra: &[&str], name: &str| {
+        let out = dir.join(name);
+        let o = gersho()
+            .args(base)
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            std::fs::read(out.join("sites.csv")).unwrap(),
+            json_of(&std::fs::read_to_string(out.join("report.json")).unwrap()),
+        )
+    };
+    let (s1, r1) = run(&["--chains", "3", "--threads", "1"], "t1");
+    let (s2, r2) = run(&["--chains", "3", "--threads", "2"], "t2");
+    assert!(s1 == s2, "sites.csv differs between 1 and 2 threads");
+    let energies: Vec<f64> = r2["chains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["energy"].as_f64().unwrap())
+        .collect();
+    let e1: Vec<f64> = r1["chains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["energy"].as_f64().unwrap())
+        .collect();
+    assert_eq!(energies, e1);
+    let best = energies.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert_eq!(r1["energy"].as_f64().unwrap(), best);
+    let (_, single) = run(&[], "single");
+    assert_eq!(
+        single["energy"].as_f64().unwrap(),
+        e1[0],
+        "chain 0 is the single run"
+    );
+    let o = gersho()
+        .args(base)
+        .args(["--chains", "2", "--checkpoint-every", "1", "--out"])
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
 }
