@@ -11,6 +11,57 @@ use gersho_core::{
 use gersho_tests::random_sites;
 use rand_core::SeedableRng;
 
+/// Runs the core's repair with fresh buffers (the trial buffer `trial_len` long if given),
+/// centre (0.5, 0.5), seed 1.
+fn repair(
+    domain: &Domain<'_>,
+    config: &RepairConfig,
+    sites: &mut [f64],
+    trial_len: Option<usize>,
+) -> Result<gersho_core::RepairReport, Error> {
+    let n = sites.len() / 2;
+    let cap = 2048;
+    let ws = || {
+        (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0; Workspace::u32_len(n)],
+        )
+    };
+    let ((mut fa, mut ua), (mut fb, mut ub)) = (ws(), ws());
+    let mut trial = vec![0.0; trial_len.unwrap_or(2 * n)];
+    let (mut grad, mut hard) = (vec![0.0; 2 * n], vec![0u32; n]);
+    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
+    let (mut rf, mut ru) = (
+        vec![0.0; Workspace::f64_len(cap)],
+        vec![0; Workspace::u32_len(cap)],
+    );
+    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.local.memory)];
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    repair_defects(
+        domain,
+        Uniform,
+        &QuadratureRule::default(),
+        config,
+        DVec2::new(0.5, 0.5),
+        &mut rng,
+        RepairBuffers {
+            workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
+            grad: &mut grad,
+            trial: &mut trial,
+            hard: &mut hard,
+            region: RegionBuffers {
+                marks: &mut marks,
+                index: &mut index,
+                workspace_f64: &mut rf,
+                workspace_u32: &mut ru,
+                scratch: &mut scratch,
+            },
+        },
+        sites,
+        &mut (),
+    )
+}
+
 fn torus() -> Domain<'static> {
     Domain::Periodic(PeriodicDomain::new(1.0, 1.0).unwrap())
 }
@@ -98,50 +149,8 @@ fn a_perfect_lattice_is_left_alone() {
             sites.push((r as f64 + 0.5) * h / rows as f64);
         }
     }
-    let n = sites.len() / 2;
     let before = sites.clone();
-    let cap = 2048;
-    let (mut fa, mut ua) = (
-        vec![0.0; Workspace::f64_len(n)],
-        vec![0; Workspace::u32_len(n)],
-    );
-    let (mut fb, mut ub) = (
-        vec![0.0; Workspace::f64_len(n)],
-        vec![0; Workspace::u32_len(n)],
-    );
-    let (mut grad, mut trial, mut hard) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0u32; n]);
-    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
-    let (mut rf, mut ru) = (
-        vec![0.0; Workspace::f64_len(cap)],
-        vec![0; Workspace::u32_len(cap)],
-    );
-    let config = RepairConfig::new();
-    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.local.memory)];
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
-    let report = repair_defects(
-        &domain,
-        Uniform,
-        &QuadratureRule::default(),
-        &config,
-        DVec2::new(0.5, 0.5),
-        &mut rng,
-        RepairBuffers {
-            workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
-            grad: &mut grad,
-            trial: &mut trial,
-            hard: &mut hard,
-            region: RegionBuffers {
-                marks: &mut marks,
-                index: &mut index,
-                workspace_f64: &mut rf,
-                workspace_u32: &mut ru,
-                scratch: &mut scratch,
-            },
-        },
-        &mut sites,
-        &mut (),
-    )
-    .unwrap();
+    let report = repair(&domain, &RepairConfig::new(), &mut sites, None).unwrap();
     assert_eq!(
         (report.defects_before, report.steps, report.defects_after),
         (0, 0, 0)
@@ -154,48 +163,8 @@ fn bad_settings_and_buffers_are_typed_errors() {
     let domain = Domain::unit();
     let n = 200;
     let mut sites = random_sites(&domain, n, 2);
-    let cap = 512;
     let try_with = |config: &RepairConfig, sites: &mut [f64], trial_len: usize| {
-        let (mut fa, mut ua) = (
-            vec![0.0; Workspace::f64_len(n)],
-            vec![0; Workspace::u32_len(n)],
-        );
-        let (mut fb, mut ub) = (
-            vec![0.0; Workspace::f64_len(n)],
-            vec![0; Workspace::u32_len(n)],
-        );
-        let (mut grad, mut trial, mut hard) =
-            (vec![0.0; 2 * n], vec![0.0; trial_len], vec![0u32; n]);
-        let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
-        let (mut rf, mut ru) = (
-            vec![0.0; Workspace::f64_len(cap)],
-            vec![0; Workspace::u32_len(cap)],
-        );
-        let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, 7)];
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
-        repair_defects(
-            &domain,
-            Uniform,
-            &QuadratureRule::default(),
-            config,
-            DVec2::new(0.5, 0.5),
-            &mut rng,
-            RepairBuffers {
-                workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
-                grad: &mut grad,
-                trial: &mut trial,
-                hard: &mut hard,
-                region: RegionBuffers {
-                    marks: &mut marks,
-                    index: &mut index,
-                    workspace_f64: &mut rf,
-                    workspace_u32: &mut ru,
-                    scratch: &mut scratch,
-                },
-            },
-            sites,
-            &mut (),
-        )
+        repair(&domain, config, sites, Some(trial_len))
     };
     let mut c = RepairConfig::new();
     c.inner = 12.0; // beyond outer
