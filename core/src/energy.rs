@@ -196,14 +196,8 @@ struct CellOutputs<'g, 'a, 'd> {
     domain: Domain<'d>,
     grid: &'g SiteGrid<'g>,
     n: usize,
-    mass: &'a mut [f64],
-    first: &'a mut [f64],
-    energy: &'a mut [f64],
-    spoke: &'a mut [f64],
-    flags: &'a mut [u32],
-    /// `n + 1` offsets into `pool` (by slot).
-    nbr_start: &'a mut [u32],
-    pool: &'a mut [u32],
+    /// All `n` slots as one run (its offsets into the whole pool).
+    all: CellRun<'a>,
 }
 
 /// The cells of the slots `start..start + mass.len()`, with a region of the neighbour pool of
@@ -266,13 +260,13 @@ impl CellOutputs<'_, '_, '_> {
     /// proportion to its cells (the last also the slack).
     fn split(&mut self, jobs: usize) -> heapless::Vec<CellRun<'_>, MAX_JOBS> {
         let n = self.n;
-        let per_site = self.pool.len() / n.max(1);
+        let per_site = self.all.pool.len() / n.max(1);
         let mut runs = heapless::Vec::new();
         let (mut mass, mut first, mut energy) =
-            (&mut *self.mass, &mut *self.first, &mut *self.energy);
+            (&mut *self.all.mass, &mut *self.all.first, &mut *self.all.energy);
         let (mut spoke, mut flags, mut nbr_start) =
-            (&mut *self.spoke, &mut *self.flags, &mut self.nbr_start[..n]);
-        let mut pool = &mut *self.pool;
+            (&mut *self.all.spoke, &mut *self.all.flags, &mut self.all.nbr_start[..n]);
+        let mut pool = &mut *self.all.pool;
         let mut start = 0;
         for j in 0..jobs {
             let end = n * (j + 1) / jobs;
@@ -365,8 +359,8 @@ impl CellOutputs<'_, '_, '_> {
         let mut used = 0usize;
         for (j, &(start, offset, len)) in extents.iter().enumerate() {
             let end = extents.get(j + 1).map_or(self.n, |x| x.0);
-            self.pool.copy_within(offset..offset + len, used);
-            for s in &mut self.nbr_start[start..end] {
+            self.all.pool.copy_within(offset..offset + len, used);
+            for s in &mut self.all.nbr_start[start..end] {
                 *s += used as u32;
             }
             used += len;
@@ -441,13 +435,17 @@ fn evaluate_cells<E: Executor>(
             domain: *domain,
             grid: &grid,
             n,
-            mass: &mut mass[..n],
-            first: &mut first[..2 * n],
-            energy: &mut cell_energy[..n],
-            spoke: &mut spoke[..n],
-            flags: &mut flags[..n],
-            nbr_start: &mut *nbr_start,
-            pool: &mut *pool,
+            all: CellRun {
+                start: 0,
+                mass: &mut mass[..n],
+                first: &mut first[..2 * n],
+                energy: &mut cell_energy[..n],
+                spoke: &mut spoke[..n],
+                flags: &mut flags[..n],
+                nbr_start: &mut nbr_start[..n],
+                pool: &mut *pool,
+                outcome: Ok(0),
+            },
         };
         used = build_cells(&mut outputs)?;
     }
@@ -795,15 +793,15 @@ mod tests {
             &mut ws,
             &mut grad,
             |cells| {
-                let pool = core::mem::take(&mut cells.pool);
-                cells.pool = &mut pool[..limit];
+                let pool = core::mem::take(&mut cells.all.pool);
+                cells.all.pool = &mut pool[..limit];
                 let used = if threaded {
                     cells.build_parallel(&Scoped, &Uniform, &rule)
                 } else {
                     cells.build_sequential(&Uniform, &rule, &mut |_| {})
                 }?;
-                lists.extend_from_slice(&cells.nbr_start[..n]);
-                lists.extend_from_slice(&cells.pool[..used]);
+                lists.extend_from_slice(&cells.all.nbr_start[..n]);
+                lists.extend_from_slice(&cells.all.pool[..used]);
                 Ok(used)
             },
         );
