@@ -262,10 +262,16 @@ impl CellOutputs<'_, '_, '_> {
         let n = self.n;
         let per_site = self.all.pool.len() / n.max(1);
         let mut runs = heapless::Vec::new();
-        let (mut mass, mut first, mut energy) =
-            (&mut *self.all.mass, &mut *self.all.first, &mut *self.all.energy);
-        let (mut spoke, mut flags, mut nbr_start) =
-            (&mut *self.all.spoke, &mut *self.all.flags, &mut self.all.nbr_start[..n]);
+        let (mut mass, mut first, mut energy) = (
+            &mut *self.all.mass,
+            &mut *self.all.first,
+            &mut *self.all.energy,
+        );
+        let (mut spoke, mut flags, mut nbr_start) = (
+            &mut *self.all.spoke,
+            &mut *self.all.flags,
+            &mut self.all.nbr_start[..n],
+        );
         let mut pool = &mut *self.all.pool;
         let mut start = 0;
         for j in 0..jobs {
