@@ -61,6 +61,16 @@ pub fn hexagonal_ratio(energy: f64, area: f64, n: usize) -> f64 {
 /// [`Error::OddCoordinateCount`], [`Error::NoSites`], [`Error::NonFiniteSite`],
 /// [`Error::SiteOutsideDomain`].
 pub fn validate_sites(domain: &Domain<'_>, sites: &[f64]) -> Result<usize, Error> {
+    validate_sites_on(&Sequential, domain, sites)
+}
+
+/// [`validate_sites`] with the sites checked in jobs of `executor`; the error is the one of the
+/// lowest index, as the sequential check finds it.
+fn validate_sites_on<E: Executor>(
+    executor: &E,
+    domain: &Domain<'_>,
+    sites: &[f64],
+) -> Result<usize, Error> {
     if sites.len() % 2 != 0 {
         return Err(Error::OddCoordinateCount);
     }
@@ -68,7 +78,37 @@ pub fn validate_sites(domain: &Domain<'_>, sites: &[f64]) -> Result<usize, Error
     if n == 0 {
         return Err(Error::NoSites);
     }
-    for i in 0..n {
+    // A check costs nanoseconds: only large inputs are worth splitting.
+    let jobs = match executor.parallelism() {
+        0 | 1 => 1,
+        p => (2 * p).min(n / 8192).clamp(1, MAX_JOBS),
+    };
+    let mut runs: heapless::Vec<(core::ops::Range<usize>, Result<(), Error>), MAX_JOBS> =
+        heapless::Vec::new();
+    for j in 0..jobs {
+        if runs
+            .push((n * j / jobs..n * (j + 1) / jobs, Ok(())))
+            .is_err()
+        {
+            unreachable!("jobs ≤ MAX_JOBS");
+        }
+    }
+    executor.for_each(&mut runs, |(range, outcome)| {
+        *outcome = check_sites(domain, sites, range.clone());
+    });
+    for (_, outcome) in &runs {
+        outcome.as_ref().map_err(|e| *e)?;
+    }
+    Ok(n)
+}
+
+/// Checks sites `range`, stopping at the first bad one.
+fn check_sites(
+    domain: &Domain<'_>,
+    sites: &[f64],
+    range: core::ops::Range<usize>,
+) -> Result<(), Error> {
+    for i in range {
         let (x, y) = (sites[2 * i], sites[2 * i + 1]);
         if !coordinate_ok(x) || !coordinate_ok(y) {
             return Err(Error::NonFiniteSite { index: i });
@@ -77,7 +117,7 @@ pub fn validate_sites(domain: &Domain<'_>, sites: &[f64]) -> Result<usize, Error
             return Err(Error::SiteOutsideDomain { index: i });
         }
     }
-    Ok(n)
+    Ok(())
 }
 
 /// Energy, gradient (into `grad`, `2n` values) and residuals of `sites` (x, y pairs).
@@ -396,7 +436,7 @@ fn evaluate_cells<E: Executor>(
     grad: &mut [f64],
     build_cells: impl FnOnce(&mut CellOutputs<'_, '_, '_>) -> Result<usize, Error>,
 ) -> Result<Evaluation, Error> {
-    let n = validate_sites(domain, sites)?;
+    let n = validate_sites_on(executor, domain, sites)?;
     if n > ws.capacity() || n > crate::clip::MAX_SITE_LABEL as usize {
         return Err(Error::TooManySites {
             n,

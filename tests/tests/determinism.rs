@@ -242,6 +242,31 @@ fn threads_give_the_same_error() {
         assert_eq!(rev.unwrap_err(), one);
     }
 
+    // Invalid sites, in a problem large enough for the check itself to be split: the lowest
+    // index is named.
+    let big = 20_000;
+    let mut bad = random_sites(&domain, big, 11);
+    bad[2 * 19_000] = 1.5;
+    bad[2 * 12_000 + 1] = f64::NAN;
+    let (mut bf, mut bu) = (
+        vec![0.0; Workspace::f64_len(big)],
+        vec![0u32; Workspace::u32_len(big)],
+    );
+    let mut bws = Workspace::new(&mut bf, &mut bu);
+    let mut bgrad = vec![0.0; 2 * big];
+    let one = evaluate(&domain, &Uniform, &rule, &bad, &mut bws, &mut bgrad).unwrap_err();
+    assert_eq!(one, Error::NonFiniteSite { index: 12_000 });
+    let many = evaluate_on(&pool, &domain, &Uniform, &rule, &bad, &mut bws, &mut bgrad);
+    assert_eq!(many.unwrap_err(), one);
+    bad[2 * 12_000 + 1] = 0.5;
+    let many = evaluate_on(
+        &Reversed, &domain, &Uniform, &rule, &bad, &mut bws, &mut bgrad,
+    );
+    assert_eq!(
+        many.unwrap_err(),
+        Error::SiteOutsideDomain { index: 19_000 }
+    );
+
     struct NegativeCorners;
     impl Density for NegativeCorners {
         fn value(&self, p: gersho_core::DVec2) -> f64 {
