@@ -266,7 +266,7 @@ enum ExperimentCommand {
         #[arg(long, default_value_t = f64::INFINITY)]
         max_energy_rise: f64,
         /// Repair passes (each with an empty hard set, while the last changed something).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 6)]
         passes: usize,
         /// JSON file of every run.
         #[arg(long, default_value = "ye-fig7.json")]

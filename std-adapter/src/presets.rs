@@ -78,13 +78,13 @@ pub const PRESETS: [Preset; 12] = [
     Preset {
         name: "ye-fig7",
         reproduces: "Ye 2019 Fig. 7: defects (interior valence ≠ 6) of 2000 sites on the periodic unit square before and after defect repair (local generation, then local random perturbation); Ye: almost none left",
-        command: "gersho experiment ye-fig7 --domain periodic:1x1 --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 3 --json ye-fig7.json",
+        command: "gersho experiment ye-fig7 --domain periodic:1x1 --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 6 --json ye-fig7.json",
         default: true,
     },
     Preset {
         name: "ye-fig7",
         reproduces: "Ye 2019's repair on Lu's Fig. 1 problem: 2000 sites in oct (Lu: 1767 regular of 1849 after MCM)",
-        command: "gersho experiment ye-fig7 --domain oct --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 3 --json ye-fig7.json",
+        command: "gersho experiment ye-fig7 --domain oct --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 6 --json ye-fig7.json",
         default: false,
     },
     Preset {
