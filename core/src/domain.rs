@@ -182,6 +182,17 @@ fn across_edges(c: i64, r: i64) -> [(i64, i64); 6] {
     ]
 }
 
+/// The vector from `a` to `b`, by the minimum image on a periodic domain of period `period`
+/// (plainly `b − a` otherwise).
+pub(crate) fn offset(period: Option<DVec2>, a: DVec2, b: DVec2) -> DVec2 {
+    let mut d = b - a;
+    if let Some(p) = period {
+        d.x -= p.x * libm::round(d.x / p.x);
+        d.y -= p.y * libm::round(d.y / p.y);
+    }
+    d
+}
+
 /// `x` wrapped into `[0, w)`.
 pub(crate) fn wrap(x: f64, w: f64) -> f64 {
     let r = x - libm::floor(x / w) * w;

@@ -25,7 +25,7 @@
 use glam::DVec2;
 
 use crate::density::Density;
-use crate::domain::{wrap, ConvexDomain, Domain};
+use crate::domain::{offset, wrap, ConvexDomain, Domain};
 use crate::energy::{evaluate_in_box, Evaluation};
 use crate::error::Error;
 use crate::geometry::Aabb;
@@ -91,16 +91,6 @@ pub struct RegionCounts {
     pub evaluated: usize,
     /// All sites of the region.
     pub len: usize,
-}
-
-/// `b − a`, by the nearest periodic image on a periodic domain.
-fn offset(period: Option<DVec2>, a: DVec2, b: DVec2) -> DVec2 {
-    let mut d = b - a;
-    if let Some(p) = period {
-        d.x -= libm::round(d.x / p.x) * p.x;
-        d.y -= libm::round(d.y / p.y) * p.y;
-    }
-    d
 }
 
 fn site(sites: &[f64], i: usize) -> DVec2 {

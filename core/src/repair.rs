@@ -24,7 +24,7 @@ use glam::DVec2;
 use rand_core::Rng;
 
 use crate::density::Density;
-use crate::domain::Domain;
+use crate::domain::{offset, Domain};
 use crate::energy::evaluate;
 use crate::error::Error;
 use crate::lbfgs::LbfgsConfig;
@@ -172,12 +172,7 @@ struct Priorities<'d> {
 
 impl Priorities<'_> {
     fn priority(&self, p: DVec2) -> f64 {
-        let mut d = p - self.centre;
-        if let Some(period) = self.domain.period() {
-            d.x -= libm::round(d.x / period.x) * period.x;
-            d.y -= libm::round(d.y / period.y) * period.y;
-        }
-        d.length()
+        offset(self.domain.period(), self.centre, p).length()
     }
 
     fn in_band(&self, p: DVec2) -> bool {
@@ -388,11 +383,7 @@ fn perturb_pending<R: Rng + ?Sized>(
     let period = pri.domain.period();
     for j in 0..sites.len() / 2 {
         let p = DVec2::new(sites[2 * j], sites[2 * j + 1]);
-        let mut d = p - c;
-        if let Some(w) = period {
-            d.x -= libm::round(d.x / w.x) * w.x;
-            d.y -= libm::round(d.y / w.y) * w.y;
-        }
+        let d = offset(period, c, p);
         if d.length_squared() > inner * inner || pri.priority(p) < fi {
             continue;
         }
@@ -406,15 +397,9 @@ fn perturb_pending<R: Rng + ?Sized>(
 
 /// How far site `i` moved from `sites` to `trial` (periodic distance on a torus).
 fn offset_length(domain: &Domain<'_>, sites: &[f64], trial: &[f64], i: usize) -> f64 {
-    let mut d = DVec2::new(
-        trial[2 * i] - sites[2 * i],
-        trial[2 * i + 1] - sites[2 * i + 1],
-    );
-    if let Some(w) = domain.period() {
-        d.x -= libm::round(d.x / w.x) * w.x;
-        d.y -= libm::round(d.y / w.y) * w.y;
-    }
-    d.length()
+    let from = DVec2::new(sites[2 * i], sites[2 * i + 1]);
+    let to = DVec2::new(trial[2 * i], trial[2 * i + 1]);
+    offset(domain.period(), from, to).length()
 }
 
 /// Ye's local generation: deletes the pending sites around defect `i` (within `inner`, priority
@@ -440,14 +425,7 @@ fn regrow_pending<R: Rng + ?Sized>(
     let period = pri.domain.period();
     let at = |j: usize| DVec2::new(sites[2 * j], sites[2 * j + 1]);
     let c = at(i);
-    let rel = |p: DVec2| {
-        let mut d = p - c;
-        if let Some(w) = period {
-            d.x -= libm::round(d.x / w.x) * w.x;
-            d.y -= libm::round(d.y / w.y) * w.y;
-        }
-        d
-    };
+    let rel = |p: DVec2| offset(period, c, p);
     let reach = inner + 2.0 * libm::sqrt(pri.domain.area() / n as f64);
     let is_pending = |j: usize| rel(at(j)).length() <= inner && pri.priority(at(j)) >= fi;
     // The lattice of the regular, kept sites around the disc.

@@ -11,7 +11,7 @@
 
 use glam::DVec2;
 
-use crate::domain::Domain;
+use crate::domain::{offset, Domain};
 use crate::workspace::Workspace;
 
 /// Bins of the smallest-angle histogram: 5° wide from 0° to 60° (no triangle has a smallest
@@ -45,16 +45,6 @@ impl Quality {
     pub fn irregular(&self) -> usize {
         self.interior - self.regular
     }
-}
-
-/// The vector from `a` to `b`, by the minimum image on a periodic domain.
-fn offset(period: Option<DVec2>, a: DVec2, b: DVec2) -> DVec2 {
-    let mut d = b - a;
-    if let Some(p) = period {
-        d.x -= p.x * libm::round(d.x / p.x);
-        d.y -= p.y * libm::round(d.y / p.y);
-    }
-    d
 }
 
 fn site(sites: &[f64], i: u32) -> DVec2 {
