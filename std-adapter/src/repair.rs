@@ -33,6 +33,60 @@ pub struct RepairOutcome {
 /// Region capacity of a repair: Ye's regions hold about 150 sites with their context.
 const REGION_CAPACITY: usize = 4096;
 
+/// Owned storage for [`gersho_core::repair_defects`] on `n` sites (regions of up to 4096
+/// sites, L-BFGS history `m`).
+pub struct RepairStorage {
+    workspaces: [(Vec<f64>, Vec<u32>); 2],
+    grad: Vec<f64>,
+    trial: Vec<f64>,
+    hard: Vec<u32>,
+    marks: Vec<u32>,
+    index: Vec<u32>,
+    region: (Vec<f64>, Vec<u32>),
+    scratch: Vec<f64>,
+}
+
+impl RepairStorage {
+    /// Storage for `n` sites and L-BFGS history `m`.
+    pub fn new(n: usize, m: usize) -> Self {
+        let ws = |k: usize| {
+            (
+                vec![0.0; Workspace::f64_len(k)],
+                vec![0; Workspace::u32_len(k)],
+            )
+        };
+        let cap = REGION_CAPACITY;
+        RepairStorage {
+            workspaces: [ws(n), ws(n)],
+            grad: vec![0.0; 2 * n],
+            trial: vec![0.0; 2 * n],
+            hard: vec![0; n],
+            marks: vec![0; n],
+            index: vec![0; cap],
+            region: ws(cap),
+            scratch: vec![0.0; RegionBuffers::f64_len(cap, m)],
+        }
+    }
+
+    /// The core's view of the storage.
+    pub fn buffers(&mut self) -> RepairBuffers<'_> {
+        let [(fa, ua), (fb, ub)] = &mut self.workspaces;
+        RepairBuffers {
+            workspaces: [(fa, ua), (fb, ub)],
+            grad: &mut self.grad,
+            trial: &mut self.trial,
+            hard: &mut self.hard,
+            region: RegionBuffers {
+                marks: &mut self.marks,
+                index: &mut self.index,
+                workspace_f64: &mut self.region.0,
+                workspace_u32: &mut self.region.1,
+                scratch: &mut self.scratch,
+            },
+        }
+    }
+}
+
 /// Repairs the defects of `sites` (a local minimiser, overwritten), ρ ≡ 1, priorities from
 /// `centre` (`None`: the centre of the domain's box, or on a periodic domain a point drawn
 /// from the stream), the perturbations from `Xoshiro256PlusPlus::seed_from_u64(seed)` after
@@ -64,22 +118,7 @@ pub fn repair_sites(
         }
         None => 0.5 * (b.min + b.max),
     });
-    let (mut fa, mut ua) = (
-        vec![0.0; Workspace::f64_len(n)],
-        vec![0; Workspace::u32_len(n)],
-    );
-    let (mut fb, mut ub) = (
-        vec![0.0; Workspace::f64_len(n)],
-        vec![0; Workspace::u32_len(n)],
-    );
-    let (mut grad, mut trial, mut hard) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0u32; n]);
-    let cap = REGION_CAPACITY;
-    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
-    let (mut rf, mut ru) = (
-        vec![0.0; Workspace::f64_len(cap)],
-        vec![0; Workspace::u32_len(cap)],
-    );
-    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.local.memory)];
+    let mut storage = RepairStorage::new(n, config.local.memory);
     let start = Instant::now();
     let mut total = RepairReport::default();
     // Passes, each with an empty hard set, while they still change something (a repair
@@ -92,19 +131,7 @@ pub fn repair_sites(
             config,
             centre,
             &mut rng,
-            RepairBuffers {
-                workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
-                grad: &mut grad,
-                trial: &mut trial,
-                hard: &mut hard,
-                region: RegionBuffers {
-                    marks: &mut marks,
-                    index: &mut index,
-                    workspace_f64: &mut rf,
-                    workspace_u32: &mut ru,
-                    scratch: &mut scratch,
-                },
-            },
+            storage.buffers(),
             sites,
             &mut (),
         )?;

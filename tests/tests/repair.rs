@@ -5,8 +5,8 @@
 use gersho::repair::repair_sites;
 use gersho::{DensityKind, LocalMethod, Tolerances};
 use gersho_core::{
-    evaluate, repair_defects, DVec2, Domain, Error, PeriodicDomain, QuadratureRule, RegionBuffers,
-    RepairBuffers, RepairConfig, Uniform, Workspace,
+    evaluate, repair_defects, DVec2, Domain, Error, PeriodicDomain, QuadratureRule, RepairConfig,
+    Uniform, Workspace,
 };
 use gersho_tests::random_sites;
 use rand_core::SeedableRng;
@@ -19,23 +19,11 @@ fn repair(
     sites: &mut [f64],
     trial_len: Option<usize>,
 ) -> Result<gersho_core::RepairReport, Error> {
-    let n = sites.len() / 2;
-    let cap = 2048;
-    let ws = || {
-        (
-            vec![0.0; Workspace::f64_len(n)],
-            vec![0; Workspace::u32_len(n)],
-        )
-    };
-    let ((mut fa, mut ua), (mut fb, mut ub)) = (ws(), ws());
-    let mut trial = vec![0.0; trial_len.unwrap_or(2 * n)];
-    let (mut grad, mut hard) = (vec![0.0; 2 * n], vec![0u32; n]);
-    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; cap]);
-    let (mut rf, mut ru) = (
-        vec![0.0; Workspace::f64_len(cap)],
-        vec![0; Workspace::u32_len(cap)],
-    );
-    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.local.memory)];
+    let mut storage = gersho::repair::RepairStorage::new(sites.len() / 2, config.local.memory);
+    let mut buffers = storage.buffers();
+    if let Some(len) = trial_len {
+        buffers.trial = &mut buffers.trial[..len];
+    }
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
     repair_defects(
         domain,
@@ -44,19 +32,7 @@ fn repair(
         config,
         DVec2::new(0.5, 0.5),
         &mut rng,
-        RepairBuffers {
-            workspaces: [(&mut fa, &mut ua), (&mut fb, &mut ub)],
-            grad: &mut grad,
-            trial: &mut trial,
-            hard: &mut hard,
-            region: RegionBuffers {
-                marks: &mut marks,
-                index: &mut index,
-                workspace_f64: &mut rf,
-                workspace_u32: &mut ru,
-                scratch: &mut scratch,
-            },
-        },
+        buffers,
         sites,
         &mut (),
     )
