@@ -616,8 +616,7 @@ pub fn bench_region(
     inner_r: f64,
 ) -> Result<RegionBench, gersho_core::Error> {
     use gersho_core::{
-        minimize_region, LbfgsConfig, QuadratureRule, RegionBuffers, RegionRadii, Uniform,
-        Workspace,
+        minimize_region, LbfgsConfig, QuadratureRule, RegionRadii, Uniform, Workspace,
     };
     let domain = Domain::unit();
     let sites = jittered_lattice(n, 0.3, 1);
@@ -639,14 +638,7 @@ pub fn bench_region(
     };
     let mut config = LbfgsConfig::new();
     config.tol_eps = 1e-6;
-    let cap = 4096;
-    let mut marks = vec![0u32; n];
-    let mut index = vec![0u32; cap];
-    let (mut rf, mut ru) = (
-        vec![0.0; Workspace::f64_len(cap)],
-        vec![0; Workspace::u32_len(cap)],
-    );
-    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, config.memory)];
+    let mut storage = crate::repair::RegionStorage::new(n, config.memory);
     let (mut times, mut free, mut evaluated, mut len, mut iterations) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut accounting_error = f64::NAN;
@@ -673,13 +665,7 @@ pub fn bench_region(
             centre,
             radii,
             &config,
-            RegionBuffers {
-                marks: &mut marks,
-                index: &mut index,
-                workspace_f64: &mut rf,
-                workspace_u32: &mut ru,
-                scratch: &mut scratch,
-            },
+            storage.buffers(),
             &mut (),
         )?;
         times.push(start.elapsed().as_secs_f64());

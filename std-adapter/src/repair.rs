@@ -30,20 +30,54 @@ pub struct RepairOutcome {
     pub wall_s: f64,
 }
 
-/// Region capacity of a repair: Ye's regions hold about 150 sites with their context.
-const REGION_CAPACITY: usize = 4096;
+/// Region capacity: Ye's regions hold about 150 sites with their context, the benchmark's
+/// about 360.
+pub const REGION_CAPACITY: usize = 4096;
 
-/// Owned storage for [`gersho_core::repair_defects`] on `n` sites (regions of up to 4096
-/// sites, L-BFGS history `m`).
+/// Owned storage for [`gersho_core::minimize_region`] on a problem of `n` sites (regions of up
+/// to [`REGION_CAPACITY`] sites, L-BFGS history `m`).
+pub struct RegionStorage {
+    marks: Vec<u32>,
+    index: Vec<u32>,
+    workspace: (Vec<f64>, Vec<u32>),
+    scratch: Vec<f64>,
+}
+
+impl RegionStorage {
+    /// Storage for a problem of `n` sites and L-BFGS history `m`.
+    pub fn new(n: usize, m: usize) -> Self {
+        let cap = REGION_CAPACITY;
+        RegionStorage {
+            marks: vec![0; n],
+            index: vec![0; cap],
+            workspace: (
+                vec![0.0; Workspace::f64_len(cap)],
+                vec![0; Workspace::u32_len(cap)],
+            ),
+            scratch: vec![0.0; RegionBuffers::f64_len(cap, m)],
+        }
+    }
+
+    /// The core's view of the storage.
+    pub fn buffers(&mut self) -> RegionBuffers<'_> {
+        RegionBuffers {
+            marks: &mut self.marks,
+            index: &mut self.index,
+            workspace_f64: &mut self.workspace.0,
+            workspace_u32: &mut self.workspace.1,
+            scratch: &mut self.scratch,
+        }
+    }
+}
+
+/// Owned storage for [`gersho_core::repair_defects`] on `n` sites (regions of up to
+/// [`REGION_CAPACITY`] sites, L-BFGS history `m`).
 pub struct RepairStorage {
     workspaces: [(Vec<f64>, Vec<u32>); 2],
     grad: Vec<f64>,
     trial: Vec<f64>,
     hard: Vec<u32>,
-    marks: Vec<u32>,
-    index: Vec<u32>,
-    region: (Vec<f64>, Vec<u32>),
-    scratch: Vec<f64>,
+    region: RegionStorage,
 }
 
 impl RepairStorage {
@@ -55,16 +89,12 @@ impl RepairStorage {
                 vec![0; Workspace::u32_len(k)],
             )
         };
-        let cap = REGION_CAPACITY;
         RepairStorage {
             workspaces: [ws(n), ws(n)],
             grad: vec![0.0; 2 * n],
             trial: vec![0.0; 2 * n],
             hard: vec![0; n],
-            marks: vec![0; n],
-            index: vec![0; cap],
-            region: ws(cap),
-            scratch: vec![0.0; RegionBuffers::f64_len(cap, m)],
+            region: RegionStorage::new(n, m),
         }
     }
 
@@ -76,13 +106,7 @@ impl RepairStorage {
             grad: &mut self.grad,
             trial: &mut self.trial,
             hard: &mut self.hard,
-            region: RegionBuffers {
-                marks: &mut self.marks,
-                index: &mut self.index,
-                workspace_f64: &mut self.region.0,
-                workspace_u32: &mut self.region.1,
-                scratch: &mut self.scratch,
-            },
+            region: self.region.buffers(),
         }
     }
 }
