@@ -93,6 +93,18 @@ pub struct HierarchyBuffers<'a> {
     pub lbfgs: &'a mut [f64],
 }
 
+impl HierarchyBuffers<'_> {
+    /// The same storage, borrowed again (to pass it to one call and keep it for the next).
+    pub fn reborrow(&mut self) -> HierarchyBuffers<'_> {
+        HierarchyBuffers {
+            workspace_f64: &mut *self.workspace_f64,
+            workspace_u32: &mut *self.workspace_u32,
+            scratch: &mut *self.scratch,
+            lbfgs: &mut *self.lbfgs,
+        }
+    }
+}
+
 /// Builds a CVT of `sites.len() / 2` sites coarse to fine; `sites` receives the result.
 ///
 /// The coarsest level starts from uniform random sites drawn from `rng`, which also places
@@ -141,6 +153,46 @@ pub fn hierarchical_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obser
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<Report, Error> {
+    hierarchical_levels(
+        executor,
+        domain,
+        density,
+        rule,
+        config,
+        rng,
+        buffers,
+        sites,
+        observer,
+        &mut |_: &mut [f64], _: bool, _: &mut R, _: &mut B| Ok(false),
+    )
+}
+
+/// [`hierarchical_on`] with `after_level` called on every level's sites once they are
+/// minimised (`true` with the finest level): if it changes them (and says so by returning
+/// `true`), the level is minimised again before it is refined or returned.
+///
+/// # Errors
+/// As [`hierarchical`], and those of `after_level`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn hierarchical_levels<D, E, R, B, F>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: D,
+    rule: &QuadratureRule,
+    config: &HierarchyConfig,
+    rng: &mut R,
+    buffers: HierarchyBuffers<'_>,
+    sites: &mut [f64],
+    observer: &mut B,
+    after_level: &mut F,
+) -> Result<Report, Error>
+where
+    D: Density + Copy,
+    E: Executor,
+    R: Rng + ?Sized,
+    B: Observer,
+    F: FnMut(&mut [f64], bool, &mut R, &mut B) -> Result<bool, Error>,
+{
     let n = sites.len() / 2;
     if n == 0 {
         return Err(Error::NoSites);
@@ -169,8 +221,13 @@ pub fn hierarchical_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obser
                 .with_executor(executor);
         let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
         let x = &mut sites[..2 * m];
-        let r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
+        let mut r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
         objective.canonical(x);
+        if after_level(x, finest, rng, observer)? {
+            let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
+            r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
+            objective.canonical(x);
+        }
         if finest {
             report = Some(r);
             break;

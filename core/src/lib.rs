@@ -49,6 +49,7 @@ pub mod geometry;
 pub mod grid;
 pub mod hessian;
 pub mod hierarchy;
+pub mod hybrid_cvt;
 pub mod lbfgs;
 pub mod lloyd;
 pub mod mcm;
@@ -73,6 +74,10 @@ pub use error::{DomainError, Error};
 pub use executor::{Executor, Sequential};
 pub use geometry::{Aabb, Moments};
 pub use hessian::{evaluate_hessian, Hessian};
+pub use hybrid_cvt::{
+    border_mcm_on, hybrid_cvt_on, hybrid_levels_on, HybridCvtBuffers, HybridCvtConfig,
+    HybridCvtReport, LevelsReport,
+};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};
 pub use mcm::{
@@ -85,10 +90,10 @@ pub use observer::{Event, Observer};
 pub use polygon::{PolygonDomain, PolygonParts};
 pub use quadrature::QuadratureRule;
 pub use region::{
-    minimize_region, select_region, RegionBuffers, RegionCounts, RegionObjective, RegionRadii,
-    RegionReport,
+    minimize_region, select_band, select_region, PreparedRegion, RegionBuffers, RegionCounts,
+    RegionObjective, RegionRadii, RegionReport,
 };
-pub use repair::{repair_defects, RepairBuffers, RepairConfig, RepairReport};
+pub use repair::{repair_defects, repair_defects_on, RepairBuffers, RepairConfig, RepairReport};
 pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 

@@ -30,6 +30,7 @@ use crate::energy::{evaluate_in_box, Evaluation};
 use crate::error::Error;
 use crate::geometry::Aabb;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report};
+use crate::mcm::Perturbable;
 use crate::objective::Objective;
 use crate::observer::Observer;
 use crate::quadrature::QuadratureRule;
@@ -185,6 +186,85 @@ pub fn select_region(
     })
 }
 
+/// Gathers the border band of `sites` into `index`: free are the sites within `band` of ∂Ω
+/// (in site order), the frame two rings of neighbours around them, the context two more
+/// (Ye 2019's MCM on the border, SPEC §4). Buffers as in [`select_region`]; the scan for the
+/// band sites is over all `n`, the rest is the region's work.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for a periodic domain (it has no border), a bad `band` or no
+/// site in the band; the buffer errors of [`select_region`].
+pub fn select_band(
+    domain: &Domain<'_>,
+    sites: &[f64],
+    graph: &Workspace<'_>,
+    band: f64,
+    marks: &mut [u32],
+    index: &mut [u32],
+) -> Result<RegionCounts, Error> {
+    let n = sites.len() / 2;
+    if domain.period().is_some() {
+        return Err(Error::InvalidParameter {
+            name: "border band of a periodic domain",
+        });
+    }
+    if !(band.is_finite() && band > 0.0) {
+        return Err(Error::InvalidParameter {
+            name: "border band",
+        });
+    }
+    if graph.len() != n || marks.len() < n {
+        return Err(Error::BufferTooSmall {
+            needed: n,
+            got: graph.len().min(marks.len()),
+        });
+    }
+    let mut walk = Walk {
+        graph,
+        marks,
+        index,
+        len: 0,
+        overflow: false,
+    };
+    for j in 0..n {
+        let p = site(sites, j);
+        if domain
+            .nearest_boundary_point(p)
+            .is_some_and(|q| (q - p).length() < band)
+        {
+            walk.push(j);
+        }
+    }
+    let free = walk.len;
+    walk.hop(0..free);
+    let h1 = walk.len;
+    walk.hop(free..h1);
+    let evaluated = walk.len;
+    walk.hop(free..evaluated);
+    let h3 = walk.len;
+    walk.hop(evaluated..h3);
+    let (len, overflow) = (walk.len, walk.overflow);
+    for &j in &index[..len] {
+        marks[j as usize] = 0;
+    }
+    if overflow {
+        return Err(Error::TooManySites {
+            n: len + 1,
+            capacity: index.len(),
+        });
+    }
+    if free == 0 {
+        return Err(Error::InvalidParameter {
+            name: "border band (no site in it)",
+        });
+    }
+    Ok(RegionCounts {
+        free,
+        evaluated,
+        len,
+    })
+}
+
 /// A breadth-first walk of the neighbour graph, appending to `index` and marking in `marks`.
 struct Walk<'a, 'g> {
     graph: &'a Workspace<'g>,
@@ -326,9 +406,16 @@ impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
             }
             None => *domain,
         };
+        // The grid's box, which the free sites are also kept in: the sites' box one spacing
+        // wider all round (within Ω's box), since a cell's centroid — where its site is
+        // drawn to — can lie beyond the outermost sites (a boundary cell's lies towards ∂Ω).
         let grid_box = match period {
             Some(_) => region_domain.bounding_box(),
-            None => bbox,
+            None => {
+                let pad = DVec2::splat(libm::sqrt(spacing2));
+                let b = domain.bounding_box();
+                Aabb::new((bbox.min - pad).max(b.min), (bbox.max + pad).min(b.max))
+            }
         };
         Ok(RegionObjective {
             domain: region_domain,
@@ -491,6 +578,21 @@ impl<D: Density> Objective for RegionObjective<'_, '_, D> {
     }
 }
 
+/// MCM may perturb the free sites of a region (Ye 2019's MCM on the border band).
+impl<D: Density> Perturbable for RegionObjective<'_, '_, D> {
+    /// Lu §4.4's `w_i` of the free cells at the last evaluation.
+    fn perturbation_scales(&self, w: &mut [f64]) {
+        for (k, wi) in w.iter_mut().enumerate() {
+            *wi = self.workspace.mean_spoke(k);
+        }
+    }
+
+    /// A point of the region's domain (Ω, or the unwrapped box of a periodic region).
+    fn admits(&self, p: &[f64]) -> bool {
+        self.domain.contains(DVec2::new(p[0], p[1]))
+    }
+}
+
 /// Caller storage for [`minimize_region`], for regions of up to `capacity` sites in a problem
 /// of `n` sites.
 pub struct RegionBuffers<'a> {
@@ -512,6 +614,17 @@ impl RegionBuffers<'_> {
     pub const fn f64_len(capacity: usize, m: usize) -> usize {
         4 * capacity + 4 * capacity + LbfgsMemory::f64_len(2 * capacity, m)
     }
+
+    /// The same storage, borrowed again (to pass it to one call and keep it for the next).
+    pub fn reborrow(&mut self) -> RegionBuffers<'_> {
+        RegionBuffers {
+            marks: &mut *self.marks,
+            index: &mut *self.index,
+            workspace_f64: &mut *self.workspace_f64,
+            workspace_u32: &mut *self.workspace_u32,
+            scratch: &mut *self.scratch,
+        }
+    }
 }
 
 /// What [`minimize_region`] did.
@@ -525,6 +638,103 @@ pub struct RegionReport {
     pub lbfgs: Report,
 }
 
+/// A selected region ready to minimise: its objective and the L-BFGS storage, carved from
+/// the caller's [`RegionBuffers`] (without their `marks`).
+pub struct PreparedRegion<'w, 'd, D> {
+    /// The region's energy as a function of its free sites.
+    pub objective: RegionObjective<'w, 'd, D>,
+    /// The free sites (`2 free` values), the minimiser's variables.
+    pub x: &'w mut [f64],
+    grad: &'w mut [f64],
+    history: &'w mut [f64],
+}
+
+impl<'w, 'd, D: Density> PreparedRegion<'w, 'd, D> {
+    /// The region `index[..counts.len]` of `sites` (from [`select_region`] or
+    /// [`select_band`]), with `x` holding its free sites. `memory` is the L-BFGS history
+    /// length the buffers were sized for ([`RegionBuffers::f64_len`]).
+    ///
+    /// # Errors
+    /// [`Error::BufferTooSmall`] for short buffers; those of [`RegionObjective::new`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        domain: &Domain<'d>,
+        density: D,
+        rule: &QuadratureRule,
+        sites: &[f64],
+        index: &[u32],
+        counts: RegionCounts,
+        memory: usize,
+        workspace_f64: &'w mut [f64],
+        workspace_u32: &'w mut [u32],
+        scratch: &'w mut [f64],
+    ) -> Result<Self, Error> {
+        let cap = index.len();
+        if scratch.len() < RegionBuffers::f64_len(cap, memory) {
+            return Err(Error::BufferTooSmall {
+                needed: RegionBuffers::f64_len(cap, memory),
+                got: scratch.len(),
+            });
+        }
+        let (objective_scratch, rest) = scratch.split_at_mut(4 * cap);
+        let workspace = Workspace::new(workspace_f64, workspace_u32);
+        let objective = RegionObjective::new(
+            domain,
+            density,
+            rule.clone(),
+            sites,
+            index,
+            counts,
+            workspace,
+            objective_scratch,
+        )?;
+        let (x, rest) = rest.split_at_mut(2 * cap);
+        let (grad, history) = rest.split_at_mut(2 * cap);
+        let dim = 2 * counts.free;
+        let x = &mut x[..dim];
+        objective.free_sites(x);
+        Ok(PreparedRegion {
+            objective,
+            x,
+            grad: &mut grad[..dim],
+            history,
+        })
+    }
+
+    /// The region's energy (free and frame cells) at `x`, evaluated now.
+    ///
+    /// # Errors
+    /// An evaluation error, or [`Error::RegionFrameBreached`].
+    pub fn energy(&mut self) -> Result<f64, Error> {
+        self.objective.evaluate(self.x, self.grad)
+    }
+
+    /// L-BFGS on the free sites from `x` (overwritten with the result; the objective's last
+    /// evaluation is then at it).
+    ///
+    /// # Errors
+    /// Those of [`minimize`].
+    pub fn minimize<B: Observer>(
+        &mut self,
+        config: &LbfgsConfig,
+        observer: &mut B,
+    ) -> Result<Report, Error> {
+        let mut memory = LbfgsMemory::new(self.history, self.x.len(), config.memory)?;
+        minimize(&mut self.objective, self.x, config, &mut memory, observer)
+    }
+
+    /// The objective, the free sites and the L-BFGS history storage, for a global method
+    /// that runs its own local searches ([`crate::mcm`] on the border band).
+    pub fn parts(&mut self) -> (&mut RegionObjective<'w, 'd, D>, &mut [f64], &mut [f64]) {
+        (&mut self.objective, self.x, self.history)
+    }
+
+    /// Writes the free sites `x` back into the whole problem's `sites`.
+    pub fn write_back(&self, index: &[u32], sites: &mut [f64]) {
+        self.objective.write_back(self.x, index, sites);
+    }
+}
+
 /// Minimises the energy over the free sites of the region around `centre` (the others fixed),
 /// writing the free sites back into `sites`. `graph` holds the evaluation of `sites` (for
 /// [`select_region`]); it is stale for the region afterwards.
@@ -535,7 +745,7 @@ pub struct RegionReport {
 /// random start) ends the L-BFGS run as `LineSearchFailed` at the frame: use larger radii.
 ///
 /// # Errors
-/// Those of [`select_region`], [`RegionObjective::new`] and [`minimize`];
+/// Those of [`select_region`], [`PreparedRegion::new`] and [`minimize`];
 /// [`Error::RegionFrameBreached`] if the start itself breaches (it cannot, from a fresh
 /// [`select_region`]).
 #[allow(clippy::too_many_arguments)]
@@ -559,34 +769,21 @@ pub fn minimize_region<D: Density, B: Observer>(
         scratch,
     } = buffers;
     let counts = select_region(domain, sites, graph, centre, radii, marks, index)?;
-    let cap = index.len();
-    if scratch.len() < RegionBuffers::f64_len(cap, config.memory) {
-        return Err(Error::BufferTooSmall {
-            needed: RegionBuffers::f64_len(cap, config.memory),
-            got: scratch.len(),
-        });
-    }
-    let (objective_scratch, x) = scratch.split_at_mut(4 * cap);
-    let workspace = Workspace::new(workspace_f64, workspace_u32);
-    let mut objective = RegionObjective::new(
+    let mut region = PreparedRegion::new(
         domain,
         density,
-        rule.clone(),
+        rule,
         sites,
         index,
         counts,
-        workspace,
-        objective_scratch,
+        config.memory,
+        workspace_f64,
+        workspace_u32,
+        scratch,
     )?;
-    let (x, rest) = x.split_at_mut(2 * cap);
-    let (grad, history) = rest.split_at_mut(2 * cap);
-    let dim = 2 * counts.free;
-    let x = &mut x[..dim];
-    objective.free_sites(x);
-    let energy_before = objective.evaluate(x, &mut grad[..dim])?;
-    let mut memory = LbfgsMemory::new(history, dim, config.memory)?;
-    let lbfgs = minimize(&mut objective, x, config, &mut memory, observer)?;
-    objective.write_back(x, index, sites);
+    let energy_before = region.energy()?;
+    let lbfgs = region.minimize(config, observer)?;
+    region.write_back(index, sites);
     Ok(RegionReport {
         counts,
         energy_before,

@@ -24,6 +24,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod experiment;
 pub mod global;
+pub mod hybrid;
 pub mod image;
 pub mod local;
 pub mod mesh;

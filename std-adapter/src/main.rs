@@ -37,8 +37,10 @@ enum Command {
         /// domain's bounding box, darker denser: ρ = 0.01 + 1 − grey/maxval, bilinear).
         #[arg(long, default_value = "uniform")]
         density: String,
-        /// Method: lbfgs, lloyd, multilevel (coarse to fine from ~n/4^k sites, refined at
-        /// Delaunay-edge midpoints; its own start from the seed), or a global method from the
+        /// Method: lbfgs, lloyd, hierarchical (Wang 2016: coarse to fine from ~n/4^k sites,
+        /// refined at Delaunay-edge midpoints, its own start from the seed; also called
+        /// multilevel), hybrid (Ye 2019: hierarchical levels, each level's defects repaired
+        /// by local optimisation, then MCM on the border band), or a global method from the
         /// random start's local minimiser: mcm (Lu 2012), descent or multistart.
         #[arg(long, default_value = "lbfgs")]
         method: String,
@@ -117,6 +119,22 @@ enum Command {
         /// kept, the same bits for every thread count (default 1; not with checkpoints).
         #[arg(long, default_value_t = 1)]
         chains: usize,
+        /// Hybrid: MCM updates on the border band after the levels (Ye's last stage; a count,
+        /// not Ye's time share β, so that seeded runs do not depend on the machine — the
+        /// report gives the share it took).
+        #[arg(long, default_value_t = 20)]
+        border_updates: usize,
+        /// Hybrid: defect-repair passes per level (each with an empty hard set, while the
+        /// last changed something).
+        #[arg(long, default_value_t = 3)]
+        repair_passes: usize,
+        /// Hybrid: the border band of the MCM, sites within this many r of the boundary (r
+        /// half the hexagonal spacing; the repair leaves 6r alone).
+        #[arg(long, default_value_t = 8.0)]
+        border_band: f64,
+        /// Hybrid: stop each border MCM update at ε ≤ EPS.
+        #[arg(long, default_value_t = 1e-5)]
+        border_tol: f64,
     },
     /// Continue a global run from the checkpoint in DIR (written by `run --checkpoint-every`):
     /// it ends with the same sites.csv, energy.csv and energies in report.json as the run
@@ -423,10 +441,18 @@ fn dispatch(
             no_pictures,
             checkpoint_every,
             chains,
+            border_updates,
+            repair_passes,
+            border_band,
+            border_tol,
         } => {
             let global = GlobalArgs {
                 checkpoint_every,
                 chains,
+                border_updates,
+                repair_passes,
+                border_band,
+                border_tol,
                 k,
                 h,
                 cooling,
@@ -694,10 +720,14 @@ fn dispatch(
     }
 }
 
-/// The options of `gersho run` that only the global methods use.
+/// The options of `gersho run` that only the global and hybrid methods use.
 struct GlobalArgs {
     checkpoint_every: Option<f64>,
     chains: usize,
+    border_updates: usize,
+    repair_passes: usize,
+    border_band: f64,
+    border_tol: f64,
     k: usize,
     h: Option<f64>,
     cooling: String,
@@ -712,7 +742,8 @@ struct GlobalArgs {
 /// The method `gersho run` was asked for.
 enum Method {
     Local(gersho::LocalMethod),
-    Multilevel,
+    Hierarchical,
+    Hybrid(Box<gersho::core::HybridCvtConfig>),
     Global(Box<gersho::GlobalSettings>),
 }
 
@@ -764,7 +795,24 @@ fn run_method(
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
         "lloyd" => Method::Local(gersho::LocalMethod::Lloyd),
-        "multilevel" => Method::Multilevel,
+        "hierarchical" | "multilevel" => Method::Hierarchical,
+        "hybrid" => {
+            if global.repair_passes == 0 {
+                return Err("--repair-passes must be at least 1".into());
+            }
+            let mut config = gersho::core::HybridCvtConfig::new();
+            config.border.updates = global.border_updates;
+            config.passes = global.repair_passes;
+            if !(global.border_band > 0.0 && global.border_band.is_finite()) {
+                return Err("--border-band must be a positive number".into());
+            }
+            config.border_band = global.border_band;
+            if !(global.border_tol > 0.0 && global.border_tol.is_finite()) {
+                return Err("--border-tol must be a positive number".into());
+            }
+            config.border.intermediate.tol_eps = global.border_tol;
+            Method::Hybrid(Box::new(config))
+        }
         other => match gersho::GlobalMethod::parse(other) {
             Some(g) => {
                 let mut settings = gersho::GlobalSettings::lu(g, density, seed);
@@ -798,7 +846,7 @@ fn run_method(
                 Method::Global(Box::new(settings))
             }
             None => return Err(format!(
-                "unknown method '{other}' (expected lbfgs, lloyd, multilevel, mcm, descent or multistart)"
+                "unknown method '{other}' (expected lbfgs, lloyd, hierarchical, hybrid, mcm, descent or multistart)"
             )
             .into()),
         },
@@ -811,8 +859,10 @@ fn run_method(
             "--checkpoint-every applies to the global methods (mcm, descent, multistart)".into(),
         );
     }
-    if matches!(method, Method::Multilevel) && init.is_some() {
-        return Err("--method multilevel builds its own start: it takes no --init".into());
+    if matches!(method, Method::Hierarchical | Method::Hybrid(_)) && init.is_some() {
+        return Err(
+            "--method hierarchical and hybrid build their own start: they take no --init".into(),
+        );
     }
     let tol = tol.unwrap_or(if matches!(method, Method::Global(_)) {
         0.0
@@ -916,7 +966,7 @@ fn run_method(
                 r.wall_s,
             )
         }
-        Method::Multilevel => {
+        Method::Hierarchical => {
             let (built, r) = gersho::local::multilevel_sites_on(
                 &pool,
                 &spec.domain(),
@@ -928,12 +978,37 @@ fn run_method(
             )?;
             sites = built;
             (
-                "multilevel",
+                "hierarchical",
                 r.evaluation,
                 r.quality,
                 r.report.iterations,
                 r.report.evaluations,
                 r.report.termination.name(),
+                r.wall_s,
+            )
+        }
+        Method::Hybrid(config) => {
+            let (built, r) = gersho::hybrid::hybrid_sites_on(
+                &pool,
+                &spec.domain(),
+                density,
+                n,
+                seed,
+                tolerances,
+                config,
+                &mut observe,
+            )?;
+            sites = built;
+            extra = gersho::hybrid::report_fields(&r);
+            // The iterations are the final minimisation's; the report has every stage's.
+            let local = r.local;
+            (
+                "hybrid",
+                local.evaluation,
+                local.quality,
+                local.report.iterations,
+                local.report.evaluations,
+                local.report.termination.name(),
                 r.wall_s,
             )
         }
@@ -1067,7 +1142,7 @@ fn run_method(
         m.extend(extra);
     }
     if energy_plot.is_none() && !energies.is_empty() {
-        let level = if matches!(method, Method::Multilevel) {
+        let level = if matches!(method, Method::Hierarchical) {
             " (finest level)"
         } else {
             ""

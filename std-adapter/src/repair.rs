@@ -46,7 +46,11 @@ pub struct RegionStorage {
 impl RegionStorage {
     /// Storage for a problem of `n` sites and L-BFGS history `m`.
     pub fn new(n: usize, m: usize) -> Self {
-        let cap = REGION_CAPACITY;
+        Self::with_capacity(n, m, REGION_CAPACITY)
+    }
+
+    /// Storage for regions of up to `cap` sites.
+    pub fn with_capacity(n: usize, m: usize, cap: usize) -> Self {
         RegionStorage {
             marks: vec![0; n],
             index: vec![0; cap],
@@ -76,13 +80,18 @@ pub struct RepairStorage {
     workspaces: [(Vec<f64>, Vec<u32>); 2],
     grad: Vec<f64>,
     trial: Vec<f64>,
-    hard: Vec<u32>,
+    flags: Vec<u32>,
     region: RegionStorage,
 }
 
 impl RepairStorage {
     /// Storage for `n` sites and L-BFGS history `m`.
     pub fn new(n: usize, m: usize) -> Self {
+        Self::with_capacity(n, m, REGION_CAPACITY)
+    }
+
+    /// Storage with regions of up to `cap` sites.
+    pub fn with_capacity(n: usize, m: usize, cap: usize) -> Self {
         let ws = |k: usize| {
             (
                 vec![0.0; Workspace::f64_len(k)],
@@ -93,8 +102,8 @@ impl RepairStorage {
             workspaces: [ws(n), ws(n)],
             grad: vec![0.0; 2 * n],
             trial: vec![0.0; 2 * n],
-            hard: vec![0; n],
-            region: RegionStorage::new(n, m),
+            flags: vec![0; n],
+            region: RegionStorage::with_capacity(n, m, cap),
         }
     }
 
@@ -105,7 +114,7 @@ impl RepairStorage {
             workspaces: [(fa, ua), (fb, ub)],
             grad: &mut self.grad,
             trial: &mut self.trial,
-            hard: &mut self.hard,
+            flags: &mut self.flags,
             region: self.region.buffers(),
         }
     }
@@ -162,12 +171,7 @@ pub fn repair_sites(
         if pass == 0 {
             total = report;
         } else {
-            total.steps += report.steps;
-            total.tries += report.tries;
-            total.accepted += report.accepted;
-            total.hard = report.hard;
-            total.defects_after = report.defects_after;
-            total.energy_after = report.energy_after;
+            total.then(&report);
         }
         if report.accepted == 0 {
             break;
