@@ -9,7 +9,7 @@
 //!    priority centre, in [`HybridCvtConfig::passes`] passes, and the level is minimised
 //!    again before it is refined. The repair leaves the sites within
 //!    [`RepairConfig::border_band`] of ∂Ω alone.
-//! 3. **MCM on the border band** ([`crate::mcm`] on a [`crate::region`] whose free sites are
+//! 3. **MCM on the border band** ([`mod@crate::mcm`] on a [`crate::region`] whose free sites are
 //!    those within [`HybridCvtConfig::border_band`] of ∂Ω, the rest fixed): Lu's moves where
 //!    the repair pushed the defects. Ye gives this stage a share `β ∈ [0.2, 0.8]` of the
 //!    wall time; a time share would make a seeded run depend on the machine, so here it is a

@@ -724,7 +724,7 @@ impl<'w, 'd, D: Density> PreparedRegion<'w, 'd, D> {
     }
 
     /// The objective, the free sites and the L-BFGS history storage, for a global method
-    /// that runs its own local searches ([`crate::mcm`] on the border band).
+    /// that runs its own local searches ([`mod@crate::mcm`] on the border band).
     pub fn parts(&mut self) -> (&mut RegionObjective<'w, 'd, D>, &mut [f64], &mut [f64]) {
         (&mut self.objective, self.x, self.history)
     }
