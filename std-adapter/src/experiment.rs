@@ -433,3 +433,141 @@ pub const LU_CASES: [LuCase; 4] = [
         figure: 13,
     },
 ];
+
+/// Ye 2019 Table 1's site counts.
+pub const YE_TABLE1_SIZES: [usize; 8] = [100, 250, 500, 1000, 2000, 4000, 8000, 16000];
+
+/// Ye 2019 Table 1 (SPEC §4): `n` and the energies of the traditional, MCM (K = 200),
+/// hierarchical and hybrid columns, at Ye's scale (≈ 12× ours: compare ratios).
+pub const YE_TABLE1: [(usize, [f64; 4]); 8] = [
+    (100, [0.019782, 0.019660, 0.019683, 0.019674]),
+    (250, [0.007830, 0.007799, 0.007824, 0.007808]),
+    (500, [0.003901, 0.003886, 0.003897, 0.003891]),
+    (1000, [0.0019472, 0.0019389, 0.0019443, 0.0019405]),
+    (2000, [0.0009723, 0.0009677, 0.0009707, 0.0009680]),
+    (4000, [0.0004858, 0.0004835, 0.0004845, 0.0004832]),
+    (8000, [0.00024270, 0.00024157, 0.00024201, 0.00024134]),
+    (16000, [0.00012134, 0.00012075, 0.00012091, 0.00012059]),
+];
+
+/// Ye 2019 Table 2's seconds where SPEC gives them, same columns as [`YE_TABLE1`].
+pub const YE_TABLE2: [(usize, [f64; 4]); 3] = [
+    (100, [0.205, 24.9, 0.261, 1.74]),
+    (1000, [1.230, 178.1, 2.045, 15.84]),
+    (16000, [9.475, 1913.8, 15.893, 761.0]),
+];
+
+/// The methods of Ye's Tables 1–2, in their column order.
+pub const YE_METHODS: [&str; 4] = ["traditional", "mcm", "hierarchical", "hybrid"];
+
+/// Settings of `gersho experiment ye-table1`.
+#[derive(Debug, Clone)]
+pub struct YeTable1 {
+    /// Site counts.
+    pub sizes: Vec<usize>,
+    /// Seeds 1..=runs per size.
+    pub runs: usize,
+    /// MCM updates.
+    pub mcm_k: usize,
+    /// The MCM column only up to this many sites (0: none).
+    pub mcm_up_to: usize,
+    /// The hybrid's border MCM updates.
+    pub border_updates: usize,
+    /// Threads (0: every core).
+    pub threads: usize,
+}
+
+/// One method's run of `ye-table1`.
+#[derive(Debug, Clone)]
+pub struct YeRun {
+    /// One of [`YE_METHODS`].
+    pub method: &'static str,
+    /// Sites.
+    pub n: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Energy.
+    pub energy: f64,
+    /// Interior sites of valence ≠ 6.
+    pub defects: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+    /// The sites.
+    pub sites: Vec<f64>,
+}
+
+/// The runs of `ye-table1` for `n` sites on `unit` from `seed`: traditional (uniform random
+/// start of the seed, L-BFGS to ε ≤ 1e-4), MCM from that local minimiser (Lu's settings,
+/// `mcm_k` updates minimised to ε ≤ 1e-5 and the best to 1e-6; only if `n ≤ mcm_up_to`),
+/// hierarchical and hybrid (their own starts from the seed, to ε ≤ 1e-6).
+///
+/// # Errors
+/// The core's errors.
+pub fn ye_runs(
+    settings: &YeTable1,
+    threads: &std::sync::Arc<crate::Threads>,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<YeRun>, gersho_core::Error> {
+    let domain = gersho_core::Domain::unit();
+    let uniform = DensityKind::Uniform;
+    let fine = Tolerances {
+        eps: 1e-6,
+        ..Default::default()
+    };
+    let mut runs = Vec::new();
+    let mut record = |method, sites: Vec<f64>, e: f64, q: &gersho_core::Quality, wall_s| {
+        runs.push(YeRun {
+            method,
+            n,
+            seed,
+            energy: e,
+            defects: q.irregular(),
+            wall_s,
+            sites,
+        })
+    };
+    let mut sites = random_sites(&domain, n, seed);
+    let trad = crate::local::minimize_sites_on(
+        threads,
+        &domain,
+        uniform,
+        LocalMethod::Lbfgs,
+        crate::local::HYBRID_SWITCH_EPS,
+        Tolerances {
+            eps: 1e-4,
+            ..Default::default()
+        },
+        &mut sites,
+        &mut (),
+    )?;
+    let t = trad.wall_s;
+    record(
+        "traditional",
+        sites.clone(),
+        trad.evaluation.energy,
+        &trad.quality,
+        t,
+    );
+    if n <= settings.mcm_up_to && settings.mcm_k > 0 {
+        let mut s = GlobalSettings::lu(crate::GlobalMethod::Mcm, uniform, seed);
+        s.threads = std::sync::Arc::clone(threads);
+        s.config.updates = settings.mcm_k;
+        crate::global::set_tolerances(&mut s.config, (1e-5, 0.0), (1e-6, 0.0));
+        let out = global_sites(&domain, uniform, &s, &mut sites, &mut ())?;
+        // The MCM starts from the traditional minimiser: its time includes that one's.
+        let w = t + out.wall_s;
+        record("mcm", sites, out.evaluation.energy, &out.quality, w);
+    }
+    let (built, hier) =
+        crate::local::multilevel_sites_on(threads, &domain, uniform, n, seed, fine, &mut ())?;
+    let (e, w) = (hier.evaluation.energy, hier.wall_s);
+    record("hierarchical", built, e, &hier.quality, w);
+    let mut config = gersho_core::HybridCvtConfig::new();
+    config.border.updates = settings.border_updates;
+    let (built, hybrid) =
+        crate::hybrid::hybrid_sites_on(threads, &domain, uniform, n, seed, fine, &config, &mut ())?;
+    let (e, w) = (hybrid.local.evaluation.energy, hybrid.wall_s);
+    record("hybrid", built, e, &hybrid.local.quality, w);
+    Ok(runs)
+}

@@ -208,18 +208,18 @@ pub fn report_fields(outcome: &HybridOutcome) -> serde_json::Map<String, serde_j
             "band_sites": outcome.band_sites,
         })
     });
-    let fields = serde_json::json!({
-        "levels": levels.levels,
-        "repair": repair(&levels.repair),
-        "finest_repair": repair(&levels.finest_repair),
-        "border_mcm": border,
-        "levels_s": outcome.levels_s,
-        "border_s": outcome.border_s,
-        "polish_s": outcome.local.wall_s,
-        "border_share": outcome.border_share(),
-    });
-    match fields {
-        serde_json::Value::Object(m) => m,
-        _ => unreachable!("a JSON object literal"),
-    }
+    let fields = [
+        ("levels", serde_json::json!(levels.levels)),
+        ("repair", repair(&levels.repair)),
+        ("finest_repair", repair(&levels.finest_repair)),
+        ("border_mcm", serde_json::json!(border)),
+        ("levels_s", serde_json::json!(outcome.levels_s)),
+        ("border_s", serde_json::json!(outcome.border_s)),
+        ("polish_s", serde_json::json!(outcome.local.wall_s)),
+        ("border_share", serde_json::json!(outcome.border_share())),
+    ];
+    fields
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
 }

@@ -290,6 +290,34 @@ enum ExperimentCommand {
         #[arg(long, default_value = "ye-fig7.json")]
         json: PathBuf,
     },
+    /// Ye 2019 Tables 1–2 on unit: traditional (random start, L-BFGS to ε ≤ 1e-4), MCM,
+    /// hierarchical and hybrid energies and times, as improvements over our own traditional
+    /// column beside Ye's (Ye's energy scale is ≈ 12× ours).
+    YeTable1 {
+        /// Site counts (comma-separated; default Ye's 100, 250, 500, 1000, 2000, 4000, 8000,
+        /// 16000).
+        #[arg(long, value_delimiter = ',')]
+        sizes: Vec<usize>,
+        /// Runs (seeds 1..=R) per size.
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// MCM updates K (Ye: 200).
+        #[arg(long, default_value_t = 200)]
+        mcm_k: usize,
+        /// The MCM column only up to this many sites (its K full minimisations take Ye
+        /// 1914 s at 16000; 0: no MCM column).
+        #[arg(long, default_value_t = 1000)]
+        mcm_up_to: usize,
+        /// Hybrid: MCM updates on the border band.
+        #[arg(long, default_value_t = 20)]
+        border_updates: usize,
+        /// Threads (0 = every core; the results are the same bits for every count).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "ye-table1.json")]
+        json: PathBuf,
+    },
     /// Lu 2012 Figs. 9–10: MCM on hexpat:MxR from random starts against the known optimum
     /// F* = n·5√3/8.
     Hexpat {
@@ -603,6 +631,29 @@ fn dispatch(
                 k,
                 json,
             } => hexpat(&common, &size, k, &json, progress),
+            ExperimentCommand::YeTable1 {
+                sizes,
+                runs,
+                mcm_k,
+                mcm_up_to,
+                border_updates,
+                threads,
+                json,
+            } => ye_table1(
+                &gersho::experiment::YeTable1 {
+                    sizes: if sizes.is_empty() {
+                        gersho::experiment::YE_TABLE1_SIZES.to_vec()
+                    } else {
+                        sizes
+                    },
+                    runs,
+                    mcm_k,
+                    mcm_up_to,
+                    border_updates,
+                    threads,
+                },
+                &json,
+            ),
         },
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
@@ -1581,6 +1632,111 @@ fn lu_fig11(
     write_json(
         json,
         &serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+    )
+}
+
+/// `gersho experiment ye-table1`: per size, each method's mean energy as an improvement over
+/// our traditional column, beside Ye's, and the mean times.
+fn ye_table1(
+    settings: &gersho::experiment::YeTable1,
+    json: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use gersho::experiment::{ye_runs, YE_METHODS, YE_TABLE1, YE_TABLE2};
+    if settings.runs == 0
+        || settings
+            .sizes
+            .iter()
+            .any(|&n| !(10..=MAX_SITES).contains(&n))
+    {
+        return Err(format!("ye-table1: --runs ≥ 1 and every size in 10..={MAX_SITES}").into());
+    }
+    let pool = std::sync::Arc::new(gersho::Threads::new(settings.threads)?);
+    println!(
+        "Ye 2019 Tables 1–2 on unit, {} run(s) per size, {} thread(s): improvement over our traditional column (random start, L-BFGS to ε ≤ 1e-4), ours / Ye's; R of the traditional column; seconds, ours / Ye's",
+        settings.runs,
+        pool.count()
+    );
+    println!(
+        "{:>6} | {:>9} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8}",
+        "n",
+        "R trad",
+        "MCM %",
+        "hier. %",
+        "hybrid %",
+        "t trad",
+        "t MCM",
+        "t hier.",
+        "t hybrid",
+        "defects"
+    );
+    let mut all = Vec::new();
+    for &n in &settings.sizes {
+        let mut energy = [0.0f64; 4];
+        let mut time = [0.0f64; 4];
+        let mut count = [0usize; 4];
+        let mut defects = 0usize;
+        for seed in 1..=settings.runs as u64 {
+            for run in ye_runs(settings, &pool, n, seed)? {
+                let m = YE_METHODS
+                    .iter()
+                    .position(|&x| x == run.method)
+                    .unwrap_or(0);
+                energy[m] += run.energy;
+                time[m] += run.wall_s;
+                count[m] += 1;
+                if run.method == "hybrid" {
+                    defects += run.defects;
+                }
+                all.push(serde_json::json!({
+                    "method": run.method, "n": run.n, "seed": run.seed, "energy": run.energy,
+                    "ratio": gersho::core::hexagonal_ratio(run.energy, 1.0, n),
+                    "defects": run.defects, "wall_s": run.wall_s, "sites": run.sites,
+                }));
+            }
+        }
+        let mean = |m: usize| (count[m] > 0).then(|| energy[m] / count[m] as f64);
+        let trad = mean(0).unwrap_or(f64::NAN);
+        let ye = YE_TABLE1.iter().find(|r| r.0 == n).map(|r| r.1);
+        let ye_t = YE_TABLE2.iter().find(|r| r.0 == n).map(|r| r.1);
+        let gain = |m: usize| match (mean(m), ye) {
+            (Some(e), Some(y)) => format!(
+                "{:.3} / {:.3}",
+                100.0 * (trad - e) / trad,
+                100.0 * (y[0] - y[m]) / y[0]
+            ),
+            (Some(e), None) => format!("{:.3} / -", 100.0 * (trad - e) / trad),
+            (None, Some(y)) => format!("- / {:.3}", 100.0 * (y[0] - y[m]) / y[0]),
+            (None, None) => "-".into(),
+        };
+        let secs = |m: usize| {
+            let ours = if count[m] > 0 {
+                format!("{:.2}", time[m] / count[m] as f64)
+            } else {
+                "-".into()
+            };
+            match ye_t {
+                Some(y) => format!("{ours} / {}", y[m]),
+                None => ours,
+            }
+        };
+        println!(
+            "{:>6} | {:>9.6} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8.1}",
+            n,
+            gersho::core::hexagonal_ratio(trad, 1.0, n),
+            gain(1),
+            gain(2),
+            gain(3),
+            secs(0),
+            secs(1),
+            secs(2),
+            secs(3),
+            defects as f64 / settings.runs as f64
+        );
+    }
+    println!("(defects: interior sites of valence ≠ 6 after the hybrid, mean; Ye's traditional energies are ≈ 12× ours, so only the ratios compare)");
+    write_json(
+        json,
+        &serde_json::json!({"experiment": "ye-table1", "runs": settings.runs, "mcm_k": settings.mcm_k, "mcm_up_to": settings.mcm_up_to, "border_updates": settings.border_updates, "threads": pool.count(), "results": all}),
     )
 }
 

@@ -20,7 +20,7 @@ pub struct Preset {
 
 /// Every preset, in the order of the papers' sections; the first line of each subcommand is
 /// its default run, further lines of the same subcommand are the other cases it covers.
-pub const PRESETS: [Preset; 12] = [
+pub const PRESETS: [Preset; 13] = [
     Preset {
         name: "lu-local",
         reproduces: "Lu 2012 Table 3, column F_local: mean local-minimum energy of the 7 rows (L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-12)",
@@ -86,6 +86,12 @@ pub const PRESETS: [Preset; 12] = [
         reproduces: "Ye 2019's repair on Lu's Fig. 1 problem: 2000 sites in oct (Lu: 1767 regular of 1849 after MCM)",
         command: "gersho experiment ye-fig7 --domain oct --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 6 --json ye-fig7.json",
         default: false,
+    },
+    Preset {
+        name: "ye-table1",
+        reproduces: "Ye 2019 Tables 1–2 on unit: traditional, MCM (K = 200, up to 1000 sites), hierarchical and hybrid energies as improvements over our traditional column beside Ye's, and times",
+        command: "gersho experiment ye-table1 --sizes 100,250,500,1000,2000,4000,8000,16000 --runs 1 --mcm-k 200 --mcm-up-to 1000 --border-updates 20 --threads 0 --json ye-table1.json",
+        default: true,
     },
     Preset {
         name: "lu-local",

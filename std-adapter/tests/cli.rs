@@ -356,6 +356,10 @@ fn every_command_has_complete_help() {
                 "--no-pictures",
                 "--checkpoint-every=",
                 "--chains=",
+                "--border-updates=",
+                "--repair-passes=",
+                "--border-band=",
+                "--border-tol=",
             ],
         ),
         (vec!["resume"], vec![]),
@@ -423,6 +427,18 @@ fn every_command_has_complete_help() {
                 "--tries=",
                 "--max-energy-rise=",
                 "--passes=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "ye-table1"],
+            vec![
+                "--sizes=",
+                "--runs=",
+                "--mcm-k=",
+                "--mcm-up-to=",
+                "--border-updates=",
+                "--threads=",
                 "--json=",
             ],
         ),
@@ -503,7 +519,7 @@ fn experiment_list_names_every_preset_with_a_command_that_parses() {
         .map(|(name, _)| name)
         .filter(|n| n != "help" && n != "list")
         .collect();
-    assert_eq!(presets.len(), 7, "{presets:?}");
+    assert_eq!(presets.len(), 8, "{presets:?}");
     let commands: Vec<&str> = text
         .lines()
         .filter_map(|l| l.trim_start().strip_prefix("gersho "))
@@ -824,8 +840,20 @@ fn a_run_stopped_by_ctrl_c_keeps_its_checkpoint_and_resumes_to_the_same_bits() {
 #[test]
 fn thread_count_does_not_change_a_single_bit() {
     let dir = temp("threads");
-    let cases: [&[&str]; 3] = [
+    let cases: [&[&str]; 4] = [
         &["--domain", "oct", "--n", "3000", "--tol", "1e-4"],
+        &[
+            "--domain",
+            "sq2",
+            "--n",
+            "900",
+            "--method",
+            "hybrid",
+            "--border-updates",
+            "3",
+            "--tol",
+            "1e-4",
+        ],
         &[
             "--domain",
             "hexpat:30x30",
@@ -870,6 +898,13 @@ fn thread_count_does_not_change_a_single_bit() {
             let sites = std::fs::read(out.join("sites.csv")).unwrap();
             let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
             assert_eq!(report["threads"].as_u64(), Some(threads.parse().unwrap()));
+            if report["method"] == "hybrid" {
+                assert_eq!(report["border_mcm"]["updates"], 3, "{report}");
+                assert!(
+                    report["finest_repair"]["steps"].as_u64() > Some(0),
+                    "{report}"
+                );
+            }
             match &first {
                 None => first = Some((sites, report)),
                 Some((s1, r1)) => {
