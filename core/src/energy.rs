@@ -210,7 +210,9 @@ pub fn evaluate_on<D: Density, E: Executor>(
 /// [`evaluate`] of sites that all lie in `grid_box`, a part of the domain: the spatial grid
 /// covers that box only, so a few hundred sites of a region (the `region` module) are indexed
 /// as finely as if they filled the domain. The cells are those of these sites alone.
-pub(crate) fn evaluate_in_box<D: Density>(
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn evaluate_in_box<D: Density, E: Executor>(
+    executor: &E,
     domain: &Domain<'_>,
     grid_box: Aabb,
     density: &D,
@@ -219,8 +221,8 @@ pub(crate) fn evaluate_in_box<D: Density>(
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(&Sequential, domain, grid_box, sites, ws, grad, |cells| {
-        cells.build_sequential(density, rule, &mut |_| {})
+    evaluate_cells(executor, domain, grid_box, sites, ws, grad, |cells| {
+        cells.build_parallel(executor, density, rule)
     })
 }
 

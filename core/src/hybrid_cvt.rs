@@ -386,7 +386,8 @@ where
         workspace_f64,
         workspace_u32,
         scratch,
-    )?;
+    )?
+    .with_executor(executor);
     let (objective, x, history) = band.parts();
     let dim = x.len();
     let mut search = LbfgsMemory::new(history, dim, memory)?;

@@ -28,6 +28,7 @@ use crate::density::Density;
 use crate::domain::{offset, wrap, ConvexDomain, Domain};
 use crate::energy::{evaluate_in_box, Evaluation};
 use crate::error::Error;
+use crate::executor::{Executor, Sequential};
 use crate::geometry::Aabb;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report};
 use crate::mcm::Perturbable;
@@ -315,7 +316,7 @@ impl Walk<'_, '_> {
 
 /// The energy of a region's free and frame cells as a function of its free sites
 /// (`x = (x_0, y_0, …)` of `index[..free]`, in that order).
-pub struct RegionObjective<'w, 'd, D> {
+pub struct RegionObjective<'w, 'd, D, E = Sequential> {
     /// The domain the region's cells are clipped to: Ω, or the unwrapped box of a periodic
     /// region.
     domain: Domain<'d>,
@@ -333,6 +334,8 @@ pub struct RegionObjective<'w, 'd, D> {
     /// `|Ω| / n` of the whole problem: ε is in units of the whole problem's spacing.
     spacing2: f64,
     last: Evaluation,
+    /// Runs the cells of every evaluation (the border band's regions are large).
+    executor: E,
 }
 
 impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
@@ -429,9 +432,30 @@ impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
             counts,
             spacing2,
             last: Evaluation::default(),
+            executor: Sequential,
         })
     }
 
+    /// The same objective with its cells computed as jobs of `executor` (same bits).
+    pub fn with_executor<F: Executor>(self, executor: F) -> RegionObjective<'w, 'd, D, F> {
+        RegionObjective {
+            domain: self.domain,
+            period: self.period,
+            grid_box: self.grid_box,
+            density: self.density,
+            rule: self.rule,
+            workspace: self.workspace,
+            local: self.local,
+            local_grad: self.local_grad,
+            counts: self.counts,
+            spacing2: self.spacing2,
+            last: self.last,
+            executor,
+        }
+    }
+}
+
+impl<'w, D: Density, E: Executor> RegionObjective<'w, '_, D, E> {
     /// The ring sizes.
     pub fn counts(&self) -> RegionCounts {
         self.counts
@@ -462,7 +486,7 @@ impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
     }
 }
 
-impl<D: Density> Objective for RegionObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Objective for RegionObjective<'_, '_, D, E> {
     fn dim(&self) -> usize {
         2 * self.counts.free
     }
@@ -494,6 +518,7 @@ impl<D: Density> Objective for RegionObjective<'_, '_, D> {
         }
         self.local[..2 * free].copy_from_slice(x);
         let e = evaluate_in_box(
+            &self.executor,
             &self.domain,
             self.grid_box,
             &self.density,
@@ -579,7 +604,7 @@ impl<D: Density> Objective for RegionObjective<'_, '_, D> {
 }
 
 /// MCM may perturb the free sites of a region (Ye 2019's MCM on the border band).
-impl<D: Density> Perturbable for RegionObjective<'_, '_, D> {
+impl<D: Density, E: Executor> Perturbable for RegionObjective<'_, '_, D, E> {
     /// Lu §4.4's `w_i` of the free cells at the last evaluation.
     fn perturbation_scales(&self, w: &mut [f64]) {
         for (k, wi) in w.iter_mut().enumerate() {
@@ -640,9 +665,9 @@ pub struct RegionReport {
 
 /// A selected region ready to minimise: its objective and the L-BFGS storage, carved from
 /// the caller's [`RegionBuffers`] (without their `marks`).
-pub struct PreparedRegion<'w, 'd, D> {
+pub struct PreparedRegion<'w, 'd, D, E = Sequential> {
     /// The region's energy as a function of its free sites.
-    pub objective: RegionObjective<'w, 'd, D>,
+    pub objective: RegionObjective<'w, 'd, D, E>,
     /// The free sites (`2 free` values), the minimiser's variables.
     pub x: &'w mut [f64],
     grad: &'w mut [f64],
@@ -701,6 +726,18 @@ impl<'w, 'd, D: Density> PreparedRegion<'w, 'd, D> {
         })
     }
 
+    /// The same region with its cells computed as jobs of `executor` (same bits).
+    pub fn with_executor<F: Executor>(self, executor: F) -> PreparedRegion<'w, 'd, D, F> {
+        PreparedRegion {
+            objective: self.objective.with_executor(executor),
+            x: self.x,
+            grad: self.grad,
+            history: self.history,
+        }
+    }
+}
+
+impl<'w, 'd, D: Density, E: Executor> PreparedRegion<'w, 'd, D, E> {
     /// The region's energy (free and frame cells) at `x`, evaluated now.
     ///
     /// # Errors
@@ -725,7 +762,7 @@ impl<'w, 'd, D: Density> PreparedRegion<'w, 'd, D> {
 
     /// The objective, the free sites and the L-BFGS history storage, for a global method
     /// that runs its own local searches ([`mod@crate::mcm`] on the border band).
-    pub fn parts(&mut self) -> (&mut RegionObjective<'w, 'd, D>, &mut [f64], &mut [f64]) {
+    pub fn parts(&mut self) -> (&mut RegionObjective<'w, 'd, D, E>, &mut [f64], &mut [f64]) {
         (&mut self.objective, self.x, self.history)
     }
 
