@@ -1937,15 +1937,54 @@ fn lu_fig1(
         common.threads,
         progress,
     )?;
+    // Ye's hybrid from the same seeds (its own hierarchical start), one thread per run.
+    progress.begin("hybrid", seeds.len() as u64);
+    let single = std::sync::Arc::new(gersho::Threads::single());
+    let hybrid = parallel_map(&seeds, common.threads, |&seed| {
+        let tol = gersho::Tolerances {
+            eps: 1e-6,
+            ..Default::default()
+        };
+        let config = gersho::core::HybridCvtConfig::new();
+        gersho::hybrid::hybrid_sites_on(
+            &single,
+            &spec.domain(),
+            density,
+            n,
+            seed,
+            tol,
+            &config,
+            &mut (),
+        )
+        .map(|(_, o)| {
+            progress.advance(1);
+            o
+        })
+        .map_err(|e| e.to_string())
+    });
+    progress.clear();
+    let hybrid = hybrid?;
     println!("Lu 2012 Fig. 1: {n} sites in {domain}, regular = interior sites of valence 6 (Lu: 1631 after local search, 1767 after MCM, of 1849 interior)");
     println!(
-        "{:>5} | {:>12} {:>9} {:>8} | {:>12} {:>9} {:>8} | {:>8}",
-        "seed", "local F", "interior", "regular", "MCM F", "interior", "regular", "t s"
+        "{:>5} | {:>12} {:>9} {:>8} | {:>12} {:>9} {:>8} {:>7} | {:>12} {:>9} {:>8} {:>7}",
+        "seed",
+        "local F",
+        "interior",
+        "regular",
+        "MCM F",
+        "interior",
+        "regular",
+        "t s",
+        "hybrid F",
+        "interior",
+        "regular",
+        "t s"
     );
     let mut out = Vec::new();
-    for ((seed, (f_local, q_local)), r) in seeds.iter().zip(&local).zip(&runs) {
+    for (((seed, (f_local, q_local)), r), h) in seeds.iter().zip(&local).zip(&runs).zip(&hybrid) {
+        let q = h.local.quality;
         println!(
-            "{:>5} | {:>12.6e} {:>9} {:>8} | {:>12.6e} {:>9} {:>8} | {:>8.1}",
+            "{:>5} | {:>12.6e} {:>9} {:>8} | {:>12.6e} {:>9} {:>8} {:>7.1} | {:>12.6e} {:>9} {:>8} {:>7.1}",
             seed,
             f_local,
             q_local.interior,
@@ -1953,20 +1992,32 @@ fn lu_fig1(
             r.energy,
             r.quality.interior,
             r.quality.regular,
-            r.wall_s
+            r.wall_s,
+            h.local.evaluation.energy,
+            q.interior,
+            q.regular,
+            h.wall_s
         );
+        let mut hybrid_json = serde_json::Map::from_iter([
+            ("energy".to_string(), serde_json::json!(h.local.evaluation.energy)),
+            ("quality".to_string(), gersho::output::quality_json(&q)),
+            ("wall_s".to_string(), serde_json::json!(h.wall_s)),
+        ]);
+        hybrid_json.extend(gersho::hybrid::report_fields(h));
         out.push(serde_json::json!({
             "seed": seed, "local_energy": f_local, "local_quality": gersho::output::quality_json(q_local),
-            "mcm": r.json(),
+            "mcm": r.json(), "hybrid": hybrid_json,
         }));
     }
     let mean = |v: Vec<usize>| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64;
     println!(
-        "mean regular: local {:.1} of {:.1} interior, MCM {:.1} of {:.1} (Lu: 1631 and 1767 of 1849)",
+        "mean regular: local {:.1} of {:.1} interior, MCM {:.1} of {:.1}, hybrid {:.1} of {:.1} (Lu: 1631 and 1767 of 1849)",
         mean(local.iter().map(|x| x.1.regular).collect()),
         mean(local.iter().map(|x| x.1.interior).collect()),
         mean(runs.iter().map(|x| x.quality.regular).collect()),
         mean(runs.iter().map(|x| x.quality.interior).collect()),
+        mean(hybrid.iter().map(|x| x.local.quality.regular).collect()),
+        mean(hybrid.iter().map(|x| x.local.quality.interior).collect()),
     );
     write_json(
         json,
