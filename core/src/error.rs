@@ -147,6 +147,10 @@ pub enum Error {
         /// Position of the free site in the region.
         site: usize,
     },
+    /// In a region-restricted minimisation on a periodic domain, the region wraps around the
+    /// torus: a frame cell reaches the rectangle the region is unwrapped into, so its sites
+    /// have no one image that all its cells agree on (use smaller radii, or more sites).
+    RegionSpansPeriod,
 }
 
 impl fmt::Display for Error {
@@ -186,6 +190,9 @@ impl fmt::Display for Error {
                 f,
                 "free site {site} of the region reached beyond its frame (make the frame thicker)"
             ),
+            Self::RegionSpansPeriod => {
+                write!(f, "the region wraps around the torus (use smaller radii)")
+            }
         }
     }
 }

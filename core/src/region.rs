@@ -15,12 +15,14 @@
 //! cost depends on the region, not on `n`. Its gradient is `2 m_i (x_i − c_i)` for each free
 //! site as long as every neighbour of a free cell is evaluated (free or frame); a free site
 //! that reaches a context or outside site is reported as [`Error::RegionFrameBreached`] rather
-//! than given a wrong gradient. Cells beyond the frame do not change while that holds, so a
+//! than given a wrong gradient (on a torus also a free cell that reaches the rectangle the
+//! region is unwrapped into). Cells beyond the frame do not change while that holds, so a
 //! decrease of the region's energy is the same decrease of the whole energy (the `region`
 //! tests check it against full evaluations).
 //!
 //! On a periodic domain the region is unwrapped around its centre into a rectangle of the
-//! plane (the region is far smaller than the period) and wrapped back when written.
+//! plane and wrapped back when written; a region whose frame cells reach that rectangle
+//! (one that wraps around the torus) is [`Error::RegionSpansPeriod`].
 
 use glam::DVec2;
 
@@ -108,6 +110,8 @@ fn site(sites: &[f64], i: usize) -> DVec2 {
 /// `graph` holds the evaluation of exactly `sites` (its neighbour lists are walked); `marks`
 /// is `n` zeros, used as visit marks and zero again on return. Only sites connected to the
 /// centre through sites within `R_context` are found, so the work is the region's, not `n`'s.
+/// (The graph omits edges below 1e-10 of the extent: sites that much closer than the
+/// spacing may miss a ring.)
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for bad radii or a centre out of range,
@@ -310,7 +314,20 @@ impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
         let c = site(sites, index[0] as usize);
         let mut bbox = Aabb::EMPTY;
         for (k, &j) in index[..len].iter().enumerate() {
-            let p = c + offset(period, c, site(sites, j as usize));
+            // The site itself, shifted by whole periods to its image nearest the centre:
+            // `c + offset(c, s)` rounds, and merged two sites 2e-139 apart near the origin
+            // when the centre was far from it (found by fuzzing).
+            let s = site(sites, j as usize);
+            let p = match period {
+                Some(per) => {
+                    let d = s - c;
+                    DVec2::new(
+                        s.x - per.x * libm::round(d.x / per.x),
+                        s.y - per.y * libm::round(d.y / per.y),
+                    )
+                }
+                None => s,
+            };
             local[2 * k] = p.x;
             local[2 * k + 1] = p.y;
             bbox.include(p);
@@ -421,6 +438,20 @@ impl<D: Density> Objective for RegionObjective<'_, '_, D> {
         for k in 0..free {
             if ws.neighbours(k).iter().any(|&j| j as usize >= evaluated) {
                 return Err(Error::RegionFrameBreached { site: k });
+            }
+        }
+        // On a torus each region site is taken at its image nearest the centre, in a
+        // rectangle that is no boundary of Ω: an evaluated cell reaching the rectangle misses
+        // what lies beyond it — the other images of a region that wraps around the torus
+        // (found by fuzzing: 11 sites, the region all of them; two sites whose cells are
+        // strips around the torus). A free cell may get there by a trial step (a line search
+        // backs off); a frame cell is there from the start: the region is too large.
+        if self.period.is_some() {
+            if let Some(k) = (0..free).find(|&k| ws.touches_boundary(k)) {
+                return Err(Error::RegionFrameBreached { site: k });
+            }
+            if (free..evaluated).any(|k| ws.touches_boundary(k)) {
+                return Err(Error::RegionSpansPeriod);
             }
         }
         let (masses, energies) = (ws.masses(), ws.cell_energies());
@@ -536,8 +567,9 @@ pub struct RegionReport {
 ///
 /// # Errors
 /// Those of [`select_region`], [`RegionObjective::new`] and [`minimize`];
-/// [`Error::RegionFrameBreached`] if the start itself breaches (it cannot, from a fresh
-/// [`select_region`]).
+/// [`Error::RegionFrameBreached`] if the start itself breaches (from a fresh
+/// [`select_region`] only on a torus whose few sites have cells reaching the region's
+/// rectangle); [`Error::RegionSpansPeriod`] for a region that wraps around a torus.
 #[allow(clippy::too_many_arguments)]
 pub fn minimize_region<D: Density, B: Observer>(
     domain: &Domain<'_>,

@@ -629,6 +629,332 @@ pub fn mcm_step(data: &[u8]) {
     }
 }
 
+/// What a `region` input asks for: a region around `centre` (may be out of range) of radii
+/// `radii` (may be invalid) in an index of `capacity` entries, minimised within a budget.
+#[derive(Debug)]
+struct RegionInput {
+    which: usize,
+    sites: Vec<f64>,
+    centre: usize,
+    radii: gersho_core::RegionRadii,
+    capacity: usize,
+    config: LbfgsConfig,
+}
+
+fn region_input(u: &mut Unstructured<'_>) -> ArbResult<RegionInput> {
+    let which = u.int_in_range(0usize..=7)?;
+    let domain = named_domains()[which].1;
+    let b = domain.bounding_box();
+    let sites = sites(u, b.min, b.max, 40)?;
+    let n = sites.len() / 2;
+    let centre = u.int_in_range(0..=n)?;
+    // Radii in units of the spacing, mostly valid: sorted and finite; sometimes raw bits.
+    let spacing = gersho_core::RegionRadii::spacing(domain.area(), n);
+    let mut r = [0.0; 3];
+    for v in &mut r {
+        *v = match u.int_in_range(0u8..=7)? {
+            0 => f64::from_bits(u.arbitrary()?),
+            _ => spacing * u.arbitrary::<u8>()? as f64 / 16.0,
+        };
+    }
+    if u.int_in_range(0u8..=7)? != 0 {
+        r.sort_by(f64::total_cmp);
+    }
+    let radii = gersho_core::RegionRadii {
+        inner: r[0],
+        outer: r[1],
+        context: r[2],
+    };
+    let capacity = u.int_in_range(0..=n + 1)?;
+    let mut config = LbfgsConfig::new();
+    config.max_iterations = u.int_in_range(0usize..=12)?;
+    config.max_evaluations = u.int_in_range(1usize..=24)?;
+    config.memory = u.int_in_range(1usize..=7)?;
+    Ok(RegionInput {
+        which,
+        sites,
+        centre,
+        radii,
+        capacity,
+        config,
+    })
+}
+
+/// The vector from `a` to `b` by the minimum image (plainly `b − a` off the torus).
+fn minimum_image(domain: &Domain<'_>, a: DVec2, b: DVec2) -> DVec2 {
+    let mut d = b - a;
+    if let Some(p) = domain.period() {
+        d.x -= p.x * (d.x / p.x).round();
+        d.y -= p.y * (d.y / p.y).round();
+    }
+    d
+}
+
+/// The documented shape of a region found by `select_region` in the evaluation `graph`:
+/// ordered counts, distinct in-range indices with the centre first, free sites the whole
+/// component of the centre within `R_inner` (in breadth-first order, each found from an
+/// earlier one), every free cell's neighbours and theirs evaluated, every evaluated cell's
+/// neighbours in the region.
+fn check_region_shape(
+    domain: &Domain<'_>,
+    s: &[f64],
+    graph: &Workspace<'_>,
+    input: &RegionInput,
+    index: &[u32],
+    counts: gersho_core::RegionCounts,
+) {
+    let n = s.len() / 2;
+    let gersho_core::RegionCounts {
+        free,
+        evaluated,
+        len,
+    } = counts;
+    assert!(
+        1 <= free && free <= evaluated && evaluated <= len && len <= input.capacity,
+        "{counts:?} with capacity {}",
+        input.capacity
+    );
+    assert_eq!(index[0] as usize, input.centre);
+    // Position of each site in the region.
+    let mut position = vec![usize::MAX; n];
+    for (k, &j) in index[..len].iter().enumerate() {
+        let j = j as usize;
+        assert!(j < n, "index {j} of {n} sites");
+        assert_eq!(position[j], usize::MAX, "site {j} twice in the region");
+        position[j] = k;
+    }
+    let at = |j: usize| DVec2::new(s[2 * j], s[2 * j + 1]);
+    let c = at(input.centre);
+    let inner2 = input.radii.inner * input.radii.inner;
+    for (k, &j) in index[..free].iter().enumerate() {
+        let j = j as usize;
+        assert!(
+            minimum_image(domain, c, at(j)).length_squared() <= inner2,
+            "free site {j} beyond R_inner"
+        );
+        let neighbours = graph.neighbours(j);
+        if k > 0 {
+            assert!(
+                neighbours.iter().any(|&m| position[m as usize] < k),
+                "free site {j} is not reached from an earlier free site"
+            );
+        }
+        for &m in neighbours {
+            let m = m as usize;
+            if m == j {
+                continue;
+            }
+            if minimum_image(domain, c, at(m)).length_squared() <= inner2 {
+                assert!(
+                    position[m] < free,
+                    "{m} is connected within R_inner but not free"
+                );
+            }
+            assert!(
+                position[m] < evaluated,
+                "neighbour {m} of a free cell not evaluated"
+            );
+            for &q in graph.neighbours(m) {
+                assert!(
+                    position[q as usize] < evaluated,
+                    "second-ring neighbour {q} of a free cell not evaluated"
+                );
+            }
+        }
+    }
+    for &j in &index[..evaluated] {
+        for &m in graph.neighbours(j as usize) {
+            assert!(
+                position[m as usize] < len,
+                "neighbour {m} of evaluated {j} not in the region"
+            );
+        }
+    }
+}
+
+/// Fuzz target `region`: a region around an arbitrary centre, of arbitrary radii, in
+/// arbitrary sites of each named domain (tori included), minimised on a tiny budget. Either a
+/// typed error that the input explains, or: the region has its documented shape, its
+/// gradient at the start is the whole gradient of its free sites, and after
+/// `minimize_region` the sites are in Ω, only free sites changed, and the region's energy
+/// fell by what the whole energy fell (to 1e-9 relative).
+pub fn region(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok(input) = region_input(&mut u) else {
+        return;
+    };
+    check_region(&input);
+}
+
+fn check_region(input: &RegionInput) {
+    use gersho_core::{minimize_region, select_region, Objective, RegionBuffers, RegionObjective};
+    let domain = named_domains()[input.which].1;
+    let s = &input.sites;
+    let n = s.len() / 2;
+    let rule = QuadratureRule::default();
+    let mut whole_f = vec![0.0; Workspace::f64_len(n)];
+    let mut whole_u = vec![0; Workspace::u32_len(n)];
+    let mut whole_grad = vec![0.0; 2 * n];
+    let mut graph = Workspace::new(&mut whole_f, &mut whole_u);
+    let f0 = match gersho_core::evaluate(&domain, &Uniform, &rule, s, &mut graph, &mut whole_grad) {
+        Ok(e) => e.energy,
+        Err(e) => return expected_site_error(&e, s, &domain),
+    };
+    let r = input.radii;
+    let ok = |v: f64| v.is_finite() && v >= 0.0;
+    let valid_radii =
+        ok(r.inner) && ok(r.outer) && ok(r.context) && r.inner <= r.outer && r.outer <= r.context;
+    let cap = input.capacity;
+    let mut marks = vec![0u32; n];
+    let mut index = vec![0u32; cap];
+    let counts = match select_region(&domain, s, &graph, input.centre, r, &mut marks, &mut index) {
+        Ok(counts) => counts,
+        Err(Error::InvalidParameter { .. }) => {
+            assert!(!valid_radii || input.centre >= n, "{input:?}");
+            return;
+        }
+        Err(Error::TooManySites { .. }) => {
+            assert!(valid_radii && input.centre < n);
+            assert!(marks.iter().all(|&m| m == 0), "marks zero again");
+            // The region, with room for every site, is larger than the capacity.
+            let mut all = vec![0u32; n];
+            let whole = select_region(&domain, s, &graph, input.centre, r, &mut marks, &mut all)
+                .expect("room for every site");
+            assert!(whole.len > cap, "{whole:?} fits {cap}");
+            return;
+        }
+        Err(e) => panic!("unexpected error {e:?}"),
+    };
+    assert!(valid_radii && input.centre < n, "accepted {input:?}");
+    assert!(marks.iter().all(|&m| m == 0), "marks zero again");
+    check_region_shape(&domain, s, &graph, input, &index, counts);
+
+    // At the start, the region's gradient is the whole gradient of its free sites, and its
+    // energy the whole evaluation's free and frame cells'.
+    let len = counts.len;
+    let (mut rf, mut ru) = (
+        vec![0.0; Workspace::f64_len(len)],
+        vec![0; Workspace::u32_len(len)],
+    );
+    let mut scratch = vec![0.0; RegionObjective::<Uniform>::scratch_len(len)];
+    let mut objective = RegionObjective::new(
+        &domain,
+        Uniform,
+        rule.clone(),
+        s,
+        &index,
+        counts,
+        Workspace::new(&mut rf, &mut ru),
+        &mut scratch,
+    )
+    .expect("a region from select_region");
+    let mut x = vec![0.0; 2 * counts.free];
+    objective.free_sites(&mut x);
+    let mut g = vec![0.0; x.len()];
+    let start = match objective.evaluate(&x, &mut g) {
+        Ok(start) => start,
+        // A torus of few sites: an evaluated cell reaches the rectangle the region is
+        // unwrapped into.
+        Err(Error::RegionFrameBreached { .. } | Error::RegionSpansPeriod)
+            if domain.period().is_some() =>
+        {
+            return
+        }
+        Err(e) => panic!("a fresh region fails to evaluate: {e:?}"),
+    };
+    // The region's cells are clipped in another order than the whole's (its grid covers
+    // another box), so they agree to rounding, amplified for sites much closer than the
+    // extent: a bisector's direction is then only known to ε·extent/distance, its lever arm
+    // (as in `cells`).
+    let lever = |s: &[f64]| f64::EPSILON * domain.extent() / min_distance(s).max(f64::MIN_POSITIVE);
+    let relative = 1e-9 + 1e3 * lever(s);
+    let scale = whole_grad.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (k, &j) in index[..counts.free].iter().enumerate() {
+        for a in 0..2 {
+            let (region, whole) = (g[2 * k + a], whole_grad[2 * j as usize + a]);
+            assert!(
+                (region - whole).abs() <= relative * scale,
+                "gradient of free site {j}: region {region} vs whole {whole}"
+            );
+        }
+    }
+    // Sites closer than 1e-6 of the extent (as in `cells`) may share edges below the
+    // neighbour threshold (1e-10 of the extent): the graph misses those neighbours, a region
+    // walked along it may lack the sites around a frame cell, and that cell's energy is then
+    // not the whole's. Its change under the free sites' moves still is (checked below).
+    if min_distance(s) >= 1e-6 * domain.extent() {
+        let cell_energies = graph.cell_energies();
+        let whole_part: f64 = index[..counts.evaluated]
+            .iter()
+            .map(|&j| cell_energies[j as usize])
+            .sum();
+        assert!(
+            (start - whole_part).abs() <= relative * whole_part.max(1e-13 * f0),
+            "region energy {start} vs its cells in the whole evaluation {whole_part}"
+        );
+    }
+    drop(objective);
+
+    let mut moved = s.clone();
+    let (mut wf, mut wu) = (
+        vec![0.0; Workspace::f64_len(cap)],
+        vec![0; Workspace::u32_len(cap)],
+    );
+    let mut scratch = vec![0.0; RegionBuffers::f64_len(cap, input.config.memory)];
+    let report = minimize_region(
+        &domain,
+        Uniform,
+        &rule,
+        &mut moved,
+        &graph,
+        input.centre,
+        r,
+        &input.config,
+        RegionBuffers {
+            marks: &mut marks,
+            index: &mut index,
+            workspace_f64: &mut wf,
+            workspace_u32: &mut wu,
+            scratch: &mut scratch,
+        },
+        &mut (),
+    );
+    let report = match report {
+        Ok(report) => report,
+        // Free sites projected onto one boundary point, or a cell beyond the scratch.
+        Err(Error::DuplicateSites { .. } | Error::CellTooComplex { .. }) => return,
+        Err(e) => panic!("unexpected error {e:?}"),
+    };
+    assert_eq!(report.counts, counts);
+    assert_eq!(report.energy_before.to_bits(), start.to_bits());
+    assert!(
+        report.lbfgs.energy <= start + gersho_core::lbfgs::ROUNDING * start,
+        "{report:?}"
+    );
+    gersho_core::validate_sites(&domain, &moved).expect("sites stay in the domain");
+    let mut is_free = vec![false; n];
+    for &j in &index[..counts.free] {
+        is_free[j as usize] = true;
+    }
+    for i in (0..n).filter(|&i| !is_free[i]) {
+        assert!(
+            moved[2 * i].to_bits() == s[2 * i].to_bits()
+                && moved[2 * i + 1].to_bits() == s[2 * i + 1].to_bits(),
+            "site {i} is not free but moved"
+        );
+    }
+    let f1 = crate::try_eval_rule(&domain, &Uniform, &rule, &moved)
+        .expect("the moved sites evaluate")
+        .e
+        .energy;
+    let (dr, dw) = (report.lbfgs.energy - start, f1 - f0);
+    let relative = 1e-9 + 1e3 * lever(s).max(lever(&moved));
+    assert!(
+        (dr - dw).abs() <= relative * dw.abs() + (1e-13 + 1e3 * lever(&moved)) * f0,
+        "region ΔF {dr:e}, whole ΔF {dw:e} ({report:?})"
+    );
+}
+
 /// The domains of the optimiser targets: the unit square, a non-convex hexagon pattern, a
 /// torus.
 fn fuzz_domain(which: usize) -> Domain<'static> {
@@ -681,12 +1007,13 @@ pub fn run(target: &str, data: &[u8]) {
         "lbfgs" => lbfgs(data),
         "mcm_step" => mcm_step(data),
         "parsers" => parsers(data),
+        "region" => region(data),
         other => panic!("no harness named {other}"),
     }
 }
 
 /// The harness names.
-pub const TARGETS: [&str; 7] = [
+pub const TARGETS: [&str; 8] = [
     "cells",
     "polygon",
     "periodic",
@@ -694,4 +1021,5 @@ pub const TARGETS: [&str; 7] = [
     "lbfgs",
     "mcm_step",
     "parsers",
+    "region",
 ];

@@ -367,3 +367,115 @@ fn region_errors_are_typed() {
         "marks are zero again after an error"
     );
 }
+
+/// Runs `minimize_region` on a fresh evaluation of `sites`, with room for every site.
+fn minimize_whole_region(
+    domain: &Domain<'_>,
+    sites: &[f64],
+    centre: usize,
+    radii: RegionRadii,
+) -> Result<gersho_core::RegionReport, Error> {
+    let n = sites.len() / 2;
+    let mut w = Whole::new(n);
+    let mut graph = Workspace::new(&mut w.f, &mut w.u);
+    evaluate(
+        domain,
+        &Uniform,
+        &QuadratureRule::default(),
+        sites,
+        &mut graph,
+        &mut w.grad,
+    )
+    .unwrap();
+    let config = LbfgsConfig::new();
+    let (mut marks, mut index) = (vec![0u32; n], vec![0u32; n]);
+    let (mut f, mut u) = (
+        vec![0.0; Workspace::f64_len(n)],
+        vec![0; Workspace::u32_len(n)],
+    );
+    let mut scratch = vec![0.0; RegionBuffers::f64_len(n, config.memory)];
+    let mut moved = sites.to_vec();
+    minimize_region(
+        domain,
+        Uniform,
+        &QuadratureRule::default(),
+        &mut moved,
+        &graph,
+        centre,
+        radii,
+        &config,
+        RegionBuffers {
+            marks: &mut marks,
+            index: &mut index,
+            workspace_f64: &mut f,
+            workspace_u32: &mut u,
+            scratch: &mut scratch,
+        },
+        &mut (),
+    )
+}
+
+/// A region that wraps around a torus (few sites, large radii) has sites whose image nearest
+/// the centre is not the one their neighbours see: a typed error, not a wrong gradient (both
+/// found by fuzzing; `fuzz/regressions/region/torus-*`).
+#[test]
+fn region_wrapping_around_a_torus_is_a_typed_error() {
+    let torus = Domain::Periodic(gersho_core::PeriodicDomain::new(1.0, 1.0).unwrap());
+    let sites = random_sites(&torus, 60, 1);
+    // The centre free, every other site in the frame: frame cells reach the rectangle the
+    // region is unwrapped into.
+    let frame_only = RegionRadii {
+        inner: 0.0,
+        outer: 2.0,
+        context: 2.0,
+    };
+    assert_eq!(
+        minimize_whole_region(&torus, &sites, 0, frame_only).unwrap_err(),
+        Error::RegionSpansPeriod
+    );
+    // Every site free: free cells reach it (the start breaches).
+    let all_free = RegionRadii {
+        inner: 2.0,
+        outer: 2.0,
+        context: 2.0,
+    };
+    assert!(matches!(
+        minimize_whole_region(&torus, &sites, 0, all_free).unwrap_err(),
+        Error::RegionFrameBreached { .. }
+    ));
+    // Two sites whose cells are strips around a 2 × 0.7 torus.
+    let strips = Domain::Periodic(gersho_core::PeriodicDomain::new(2.0, 0.7).unwrap());
+    let pair = [0.3, 0.1, 1.3, 0.1];
+    assert!(matches!(
+        minimize_whole_region(&strips, &pair, 1, all_free).unwrap_err(),
+        Error::RegionFrameBreached { .. }
+    ));
+    // The same radii on a torus large enough for them minimise (Ye's regions, as repair uses
+    // them, are far smaller than the period).
+    let n = 500;
+    let many = random_sites(&torus, n, 1);
+    let report = minimize_whole_region(
+        &torus,
+        &many,
+        0,
+        RegionRadii::ye(RegionRadii::spacing(1.0, n)),
+    )
+    .expect("a region that does not wrap");
+    assert!(report.lbfgs.energy <= report.energy_before);
+}
+
+/// Region sites keep their own coordinates (off the torus, no re-centring): two sites 2e-139
+/// apart near the origin stayed distinct in the whole evaluation and must stay so in a region
+/// centred far from them (found by fuzzing: `c + (s − c)` had merged them).
+#[test]
+fn region_keeps_sites_that_the_whole_evaluation_separates() {
+    let hexpat = Domain::HexPattern(gersho_core::HexPattern::new(20, 20).unwrap());
+    let sites = [1.4, 0.0, 1e-116, 6.1e-10, 2e-139, 0.0, 0.0, 0.0];
+    let everything = RegionRadii {
+        inner: 40.0,
+        outer: 40.0,
+        context: 40.0,
+    };
+    let report = minimize_whole_region(&hexpat, &sites, 0, everything).expect("no duplicates");
+    assert_eq!(report.counts.free, 4);
+}

@@ -69,6 +69,7 @@ replay_tests! {
     replay_lbfgs => "lbfgs",
     replay_mcm_step => "mcm_step",
     replay_parsers => "parsers",
+    replay_region => "region",
 }
 
 #[test]
