@@ -222,7 +222,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 true
             }
             Domain::Periodic(d) => {
-                let h = d.size * 0.5;
+                let h = d.size() * 0.5;
                 push_box(start, Aabb::new(-h, h), slot as u32).map_err(too_complex)?;
                 true
             }

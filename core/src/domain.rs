@@ -9,7 +9,7 @@ use glam::DVec2;
 
 use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
 use crate::error::DomainError;
-use crate::geometry::{coordinate_ok, cross, Aabb};
+use crate::geometry::{area_resolvable, check_extent, coordinate_ok, cross, Aabb};
 use crate::polygon::PolygonDomain;
 
 /// Vertex capacity of a [`ConvexDomain`].
@@ -37,17 +37,17 @@ pub enum Domain<'a> {
 impl<'a> Domain<'a> {
     /// `[0,1]²` (Ye 2019).
     pub fn unit() -> Domain<'static> {
-        Domain::Convex(ConvexDomain::rectangle(DVec2::ZERO, DVec2::ONE))
+        Domain::Convex(ConvexDomain::from_corners(DVec2::ZERO, DVec2::ONE))
     }
 
     /// `[−1,1]²` (Lu 2012).
     pub fn sq1() -> Domain<'static> {
-        Domain::Convex(ConvexDomain::rectangle(DVec2::splat(-1.0), DVec2::ONE))
+        Domain::Convex(ConvexDomain::from_corners(DVec2::splat(-1.0), DVec2::ONE))
     }
 
     /// `[−2,2]²` (Lu 2012, the 444-site ρ1 example).
     pub fn sq2() -> Domain<'static> {
-        Domain::Convex(ConvexDomain::rectangle(
+        Domain::Convex(ConvexDomain::from_corners(
             DVec2::splat(-2.0),
             DVec2::splat(2.0),
         ))
@@ -231,8 +231,19 @@ pub struct ConvexDomain {
 }
 
 impl ConvexDomain {
-    /// The axis-aligned rectangle with corners `min`, `max`.
-    pub fn rectangle(min: DVec2, max: DVec2) -> Self {
+    /// The axis-aligned rectangle with corners `min`, `max` (`min < max` on both axes).
+    ///
+    /// # Errors
+    /// Those of [`ConvexDomain::new`] for its four corners: non-finite or out-of-range
+    /// coordinates, a degenerate or too thin rectangle, one beyond the coordinate contract
+    /// ([`DomainError::ExtentTooSmall`], [`DomainError::FarFromOrigin`]).
+    pub fn rectangle(min: DVec2, max: DVec2) -> Result<Self, DomainError> {
+        Self::new(&[min, DVec2::new(max.x, min.y), max, DVec2::new(min.x, max.y)])
+    }
+
+    /// [`ConvexDomain::rectangle`] for boxes known to be valid (the named domains, the box a
+    /// periodic region is unwrapped into).
+    pub(crate) fn from_corners(min: DVec2, max: DVec2) -> Self {
         let v = [
             (min.x, min.y),
             (max.x, min.y),
@@ -268,8 +279,10 @@ impl ConvexDomain {
     ///
     /// # Errors
     /// Fewer than 3 or more than [`CONVEX_CAPACITY`] vertices, non-finite vertices, repeated
-    /// consecutive vertices, zero area, or a polygon that is not convex
-    /// ([`DomainError::SelfIntersection`] names a reflex corner's edges).
+    /// consecutive vertices, a polygon outside the coordinate contract
+    /// ([`DomainError::ExtentTooSmall`], [`DomainError::FarFromOrigin`]), zero area, or a
+    /// polygon that is not convex ([`DomainError::SelfIntersection`] names a reflex corner's
+    /// edges).
     pub fn new(points: &[DVec2]) -> Result<Self, DomainError> {
         let n = points.len();
         if n < 3 {
@@ -296,7 +309,8 @@ impl ConvexDomain {
         for v in &vertices[..n] {
             bbox.include(*v);
         }
-        if !crate::geometry::area_resolvable(libm::fabs(area), bbox) {
+        check_extent(bbox, points.iter().copied())?;
+        if !area_resolvable(libm::fabs(area), bbox) {
             return Err(DomainError::ZeroArea);
         }
         if area < 0.0 {
@@ -350,22 +364,35 @@ impl ConvexDomain {
 /// The rectangle `[0, W) × [0, H)` with opposite sides identified.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PeriodicDomain {
-    /// `(W, H)`.
-    pub size: DVec2,
+    /// `(W, H)`, private so that every torus went through [`PeriodicDomain::new`].
+    size: DVec2,
 }
 
 impl PeriodicDomain {
     /// A periodic rectangle of width `w` and height `h`.
     ///
     /// # Errors
-    /// [`DomainError::BadParameters`] unless both sides are positive and finite.
+    /// [`DomainError::BadParameters`] unless both sides are positive, finite and within
+    /// [`crate::geometry::MAX_COORDINATE`]; [`DomainError::ExtentTooSmall`] if the longer side
+    /// is below [`crate::geometry::MIN_EXTENT`]; [`DomainError::ZeroArea`] if the shorter side
+    /// is below [`crate::geometry::MIN_AREA_RATIO`] of the longer.
     pub fn new(w: f64, h: f64) -> Result<Self, DomainError> {
         if !(coordinate_ok(w) && coordinate_ok(h) && w > 0.0 && h > 0.0) {
             return Err(DomainError::BadParameters);
         }
-        Ok(PeriodicDomain {
-            size: DVec2::new(w, h),
-        })
+        let size = DVec2::new(w, h);
+        let bbox = Aabb::new(DVec2::ZERO, size);
+        // The fundamental rectangle starts at the origin: never far from it.
+        check_extent(bbox, [DVec2::ZERO, size].into_iter())?;
+        if !area_resolvable(w * h, bbox) {
+            return Err(DomainError::ZeroArea);
+        }
+        Ok(PeriodicDomain { size })
+    }
+
+    /// `(W, H)`.
+    pub fn size(&self) -> DVec2 {
+        self.size
     }
 }
 

@@ -16,6 +16,15 @@ pub enum DomainError {
         /// Index of the vertex in the caller's vertex list.
         index: usize,
     },
+    /// The domain's extent (the longer side of its bounding box) is below
+    /// [`crate::geometry::MIN_EXTENT`].
+    ExtentTooSmall,
+    /// A vertex lies farther from the origin than [`crate::geometry::MAX_OFFSET_RATIO`] times
+    /// the domain's extent (along either axis).
+    FarFromOrigin {
+        /// Index of the vertex in the caller's vertex list.
+        index: usize,
+    },
     /// Two consecutive vertices of a ring are equal.
     DuplicateVertex {
         /// Index of the second of the two equal vertices.
@@ -56,6 +65,11 @@ impl fmt::Display for DomainError {
                     "vertex {index} is not finite or is out of the accepted range"
                 )
             }
+            Self::ExtentTooSmall => write!(f, "the domain is smaller than the accepted extent"),
+            Self::FarFromOrigin { index } => write!(
+                f,
+                "vertex {index} is too far from the origin for the domain's extent"
+            ),
             Self::DuplicateVertex { index } => {
                 write!(f, "vertex {index} repeats the vertex before it")
             }

@@ -2,6 +2,8 @@
 
 use glam::DVec2;
 
+use crate::error::DomainError;
+
 /// Largest accepted magnitude of any coordinate (sites and domain vertices).
 ///
 /// Why a bound: cells are computed in site-relative coordinates, where a difference of two
@@ -9,6 +11,54 @@ use glam::DVec2;
 /// `M ≤ 1e12` keeps squared distances (≤ 1e25) far from overflow and keeps the snapping
 /// tolerance of the clipper ([`crate::clip`]) meaningful. Scale your problem into this range.
 pub const MAX_COORDINATE: f64 = 1e12;
+
+/// Smallest accepted extent of a domain (the longer side of its bounding box).
+///
+/// Why a bound: the residual ε and the gradient norms square quantities of the sixth power of
+/// a length, which leave the normal range of f64 below about `1e-51`. Measured on the unit
+/// square scaled down: at `1e-60` ε is computed as 0 and L-BFGS stops at once, at `1e-100` the
+/// energy is NaN, at `1e-160` distinct sites are reported as duplicates. `1e-12` keeps the
+/// smallest resolvable cell's sixth powers above `1e-180`, and makes the accepted range
+/// symmetric about 1 with [`MAX_COORDINATE`]. Scale your problem into this range.
+pub const MIN_EXTENT: f64 = 1e-12;
+
+/// Largest accepted magnitude of a domain's coordinates (and so of its sites'), in units of
+/// the domain's extent: every vertex `v` has `max(|v.x|, |v.y|) ≤ MAX_OFFSET_RATIO · extent`.
+///
+/// Why a bound: coordinates are rounded to `|x|·2⁻⁵³`, and the clipper snaps to
+/// `32 ε·(r + |x_i|)` ([`crate::clip::SNAP_TOLERANCE`]), both growing with the distance from
+/// the origin while a cell's size does not. The boundary test ([`crate::Domain::contains`])
+/// accepts points within `1e-13` of the extent, so a point projected onto the boundary must
+/// be rounded less than that: measured on a rotated octagon and an L-shaped polygon of extent
+/// 2, every one of 10⁵ projected points is accepted at offsets up to `1e3` extents, 14% are
+/// rejected at `1e4`. At `1e3` the cells of 300 sites (a pair `1e-11` apart included) tile
+/// the unit square to `1.2e-13`; at `1e10` they miss `1e-6` of it and L-BFGS fails its line
+/// search. Translate your problem near the origin.
+pub const MAX_OFFSET_RATIO: f64 = 1e3;
+
+/// Checks a domain's vertices against the coordinate contract ([`MIN_EXTENT`],
+/// [`MAX_OFFSET_RATIO`]), given their bounding box; `vertices` are numbered as the caller's
+/// error indices count them.
+pub(crate) fn check_extent(
+    bbox: Aabb,
+    vertices: impl Iterator<Item = DVec2>,
+) -> Result<(), DomainError> {
+    let extent = bbox.size().max_element();
+    // NaN fails too: callers have checked finiteness, but the test must not rely on it.
+    if extent.is_nan() || extent < MIN_EXTENT {
+        return Err(DomainError::ExtentTooSmall);
+    }
+    let limit = MAX_OFFSET_RATIO * extent;
+    let far = |v: DVec2| libm::fabs(v.x).max(libm::fabs(v.y)) > limit;
+    // The box's corners bound every vertex; only a failing box needs the offending index.
+    if !far(bbox.min) && !far(bbox.max) {
+        return Ok(());
+    }
+    match vertices.enumerate().find(|&(_, v)| far(v)) {
+        Some((index, _)) => Err(DomainError::FarFromOrigin { index }),
+        None => Ok(()),
+    }
+}
 
 /// True if `v` is finite and within [`MAX_COORDINATE`].
 #[inline]

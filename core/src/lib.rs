@@ -28,6 +28,38 @@
 //! assert!(e.energy > 0.0 && ws.neighbours(0).len() == 2);
 //! # Ok::<(), gersho_core::Error>(())
 //! ```
+//!
+//! # Input contract
+//!
+//! Input is checked once, where it enters (domain constructors, [`validate_sites`] at the start
+//! of every evaluation), and rejected with a typed error; inside the contract every evaluation
+//! tiles Ω, and nothing panics.
+//!
+//! - **Finite coordinates of magnitude ≤ 1e12** ([`geometry::MAX_COORDINATE`]; else
+//!   [`DomainError::NonFiniteVertex`], [`Error::NonFiniteSite`]): squared distances and second
+//!   moments stay far from overflow.
+//! - **A domain's extent `E` (the longer side of its box) ≥ 1e-12** ([`geometry::MIN_EXTENT`];
+//!   else [`DomainError::ExtentTooSmall`]): ε and the gradient norms square sixth powers of
+//!   lengths, which leave f64's normal range below about 1e-51 (measured on the unit square
+//!   scaled down: at 1e-60 ε reads 0 and L-BFGS stops at once, at 1e-100 the energy is NaN).
+//! - **Every vertex within `1e3·E` of the origin** along each axis
+//!   ([`geometry::MAX_OFFSET_RATIO`]; else [`DomainError::FarFromOrigin`]): coordinates round
+//!   to `|x|·2⁻⁵³` and the clipper snaps to 32 ulps of `|x|`, while a cell's size and the
+//!   boundary test's tolerance (`1e-13·E`) do not grow with `|x|`. Measured: beyond `1e3·E` a
+//!   point projected onto the boundary may test as outside (14% of them at `1e4·E`, none at
+//!   `1e3·E`), and at `1e10·E` the cells miss 1e-6 of the unit square. Translate a problem
+//!   near the origin, and scale it into `[1e-12, 1e12]`.
+//! - **No thinner than `1e-10` of its extent** ([`geometry::MIN_AREA_RATIO`], area over `E²`;
+//!   else [`DomainError::ZeroArea`]), tori included: a thinner one drowns in the snapping.
+//! - **Sites in the closed domain** (within `1e-13·E` of its boundary; on a torus in
+//!   `[0, W) × [0, H)`; else [`Error::SiteOutsideDomain`]), so within about `1e3·E` of the
+//!   origin too.
+//! - **No minimum separation** is required: sites closer than the clipper can separate (its
+//!   snapping distance, at most about `2e-11·E` inside the contract) are
+//!   [`Error::DuplicateSites`], and sites `1e-10·E` apart at `1e3·E` from the origin still
+//!   tile Ω. But Voronoi edges shorter than `1e-10·E` are rounding debris, not neighbour
+//!   relations, so the topology (valences, the dual mesh, the rings of a [`region`]) of sites
+//!   that much closer than their spacing is that of a coarser diagram.
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]

@@ -12,7 +12,7 @@ use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
 use crate::domain::nearest_on_ring;
 use crate::error::DomainError;
 use crate::geometry::{
-    coordinate_ok, orient, point_in_ring, segments_intersect, signed_area, Aabb,
+    check_extent, coordinate_ok, orient, point_in_ring, segments_intersect, signed_area, Aabb,
 };
 
 /// Most rings (outer + holes) of a polygon domain.
@@ -59,7 +59,8 @@ impl<'a> PolygonDomain<'a> {
     ///
     /// # Errors
     /// [`DomainError::TooFewVertices`], [`DomainError::NonFiniteVertex`] (indices count through
-    /// all rings in order), [`DomainError::DuplicateVertex`], [`DomainError::ZeroArea`],
+    /// all rings in order), [`DomainError::DuplicateVertex`], [`DomainError::ExtentTooSmall`],
+    /// [`DomainError::FarFromOrigin`] (the coordinate contract), [`DomainError::ZeroArea`],
     /// [`DomainError::SelfIntersection`], [`DomainError::HoleOutsideOuter`],
     /// [`DomainError::BufferTooSmall`].
     pub fn new(
@@ -109,6 +110,13 @@ impl<'a> PolygonDomain<'a> {
             vertex_buf[base..base + ring.len()].copy_from_slice(ring);
             base += ring.len();
             ring_ends[r] = base as u32;
+        }
+        {
+            let mut bbox = Aabb::EMPTY;
+            for v in &vertex_buf[..total] {
+                bbox.include(*v);
+            }
+            check_extent(bbox, vertex_buf[..total].iter().copied())?;
         }
         let ring_range = |r: usize| {
             let s = if r == 0 { 0 } else { ring_ends[r - 1] as usize };

@@ -339,7 +339,7 @@ impl<'w, 'd, D: Density> RegionObjective<'w, 'd, D> {
             // cells reach its sides.
             Some(_) => {
                 let pad = DVec2::splat(libm::sqrt(spacing2));
-                Domain::Convex(ConvexDomain::rectangle(bbox.min - pad, bbox.max + pad))
+                Domain::Convex(ConvexDomain::from_corners(bbox.min - pad, bbox.max + pad))
             }
             None => *domain,
         };
