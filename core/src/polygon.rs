@@ -524,6 +524,10 @@ fn bridge_holes(
     }
 }
 
+/// Relative rounding bound of [`orient`]: its two products and their difference, each within
+/// half an ulp of operands that are themselves differences (with a margin).
+const ORIENT_ROUNDING: f64 = 8.0 * f64::EPSILON;
+
 /// Ear clipping of a counter-clockwise ring (simple, or weakly simple after bridging).
 ///
 /// `ring_label[k]` is the label of the edge leaving ring position `k`; when an ear is cut off,
@@ -553,15 +557,24 @@ fn ear_clip(
         let (a, b, c) = (at(p), at(cur), at(q));
         let mut ear = orient(a, b, c) > 0.0;
         if ear {
+            // A vertex on an edge of the candidate blocks it, also one that rounding puts a
+            // hair outside: the L-shape rotated by atan(1/3) has its reflex corner on a
+            // candidate's edge in exact arithmetic, computed 1e-16 outside, and that ear
+            // cut off part of the outside (found while measuring the coordinate contract).
+            let near_left = |s: DVec2, t: DVec2, x: DVec2| {
+                let (e, f) = (t - s, x - s);
+                let bound = ORIENT_ROUNDING * (e.x.abs() + e.y.abs()) * (f.x.abs() + f.y.abs());
+                orient(s, t, x) >= -bound
+            };
             let mut k = next_of[q] as usize;
             while k != p {
                 let x = at(k);
                 if x != a
                     && x != b
                     && x != c
-                    && orient(a, b, x) >= 0.0
-                    && orient(b, c, x) >= 0.0
-                    && orient(c, a, x) >= 0.0
+                    && near_left(a, b, x)
+                    && near_left(b, c, x)
+                    && near_left(c, a, x)
                 {
                     ear = false;
                     break;

@@ -153,3 +153,32 @@ fn adapter_reads_polygon_files() {
     assert!(err.0.contains("intersect"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An L-shape rotated and scaled by (0.9, 0.3) so that its reflex corner lies, in exact
+/// arithmetic, on the diagonal of a candidate ear and is computed 1e-16 outside it: the ear
+/// test must still count it as blocking (it had cut off part of the outside, and the valid L
+/// was rejected as self-intersecting).
+#[test]
+fn rotated_l_whose_reflex_corner_rounds_off_a_diagonal_triangulates() {
+    let ring: Vec<DVec2> = [
+        (0.0, 0.0),
+        (2.0, 0.0),
+        (2.0, 1.0),
+        (1.0, 1.0),
+        (1.0, 2.0),
+        (0.0, 2.0),
+    ]
+    .iter()
+    .map(|&(x, y)| DVec2::new(0.9 * x + 0.3 * y, -0.3 * x + 0.9 * y))
+    .collect();
+    let mut vb = vec![DVec2::ZERO; 6];
+    let mut ub = vec![0; PolygonDomain::u32_len(6, 0)];
+    let poly = PolygonDomain::new(&[&ring], &mut vb, &mut ub).expect("a simple L");
+    // The scale 0.9² + 0.3² = 0.9 of the L's area 3.
+    assert!((poly.area() - 2.7).abs() < 1e-12, "{}", poly.area());
+    let domain = Domain::Polygon(poly);
+    let sites = random_sites(&domain, 50, 1);
+    let masses = gersho_tests::eval(&domain, &Uniform, &sites).masses;
+    let mass: f64 = masses.iter().sum();
+    assert!((mass - 2.7).abs() < 1e-12, "Σm = {mass}");
+}
