@@ -11,9 +11,9 @@ use crate::cell::{Cell, CellBuilder};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
-use crate::executor::{Executor, Sequential};
+use crate::executor::{job_count, runs, Executor, Sequential, MAX_JOBS};
 use crate::geometry::{coordinate_ok, Aabb};
-use crate::grid::SiteGrid;
+use crate::grid::{GridBuffers, SiteGrid};
 use crate::quadrature::QuadratureRule;
 use crate::workspace::Workspace;
 
@@ -228,9 +228,6 @@ pub(crate) fn evaluate_in_box<D: Density>(
 /// about a microsecond.
 pub const MIN_CELLS_PER_JOB: usize = 512;
 
-/// Most jobs one evaluation is split into (their bookkeeping lives on the stack).
-const MAX_JOBS: usize = 64;
-
 /// The per-slot outputs of the cell loop, over the workspace's arrays.
 struct CellOutputs<'g, 'a, 'd> {
     domain: Domain<'d>,
@@ -371,7 +368,7 @@ impl CellOutputs<'_, '_, '_> {
         density: &D,
         rule: &QuadratureRule,
     ) -> Result<usize, Error> {
-        let jobs = job_count(executor, self.n);
+        let jobs = cell_jobs(executor, self.n);
         if jobs <= 1 {
             return self.build_sequential(density, rule, &mut |_| {});
         }
@@ -415,13 +412,9 @@ impl CellOutputs<'_, '_, '_> {
     }
 }
 
-/// Jobs to split `n` cells into: a few per thread, so that uneven runs even out, none smaller
-/// than [`MIN_CELLS_PER_JOB`]; one on a single thread.
-fn job_count<E: Executor>(executor: &E, n: usize) -> usize {
-    match executor.parallelism() {
-        0 | 1 => 1,
-        p => (4 * p).min(n / MIN_CELLS_PER_JOB).clamp(1, MAX_JOBS),
-    }
+/// Jobs to split `n` cells into: a few per thread, none smaller than [`MIN_CELLS_PER_JOB`].
+fn cell_jobs<E: Executor>(executor: &E, n: usize) -> usize {
+    job_count(executor, n, MIN_CELLS_PER_JOB, 4)
 }
 
 /// Validates, builds the grid, runs `build_cells` over the workspace's per-slot arrays, then
@@ -466,14 +459,13 @@ fn evaluate_cells<E: Executor>(
 
     let used;
     {
-        let grid = SiteGrid::build(
-            grid_box,
-            domain.period(),
-            sites,
-            buckets,
-            &mut *order,
-            &mut *positions,
-        );
+        let buffers = GridBuffers {
+            bucket_start: buckets,
+            order: &mut *order,
+            positions: &mut *positions,
+            bucket_of: &mut slot_of_site[..n],
+        };
+        let grid = SiteGrid::build(executor, grid_box, domain.period(), sites, buffers);
         // Per-cell results are stored by slot (the order cells are computed in), so the stores
         // are sequential; they are moved to site order below. Scattering them by site index
         // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
@@ -496,82 +488,100 @@ fn evaluate_cells<E: Executor>(
         used = build_cells(&mut outputs)?;
     }
     nbr_start[n] = used as u32;
-    // `slot_of_site` is filled only at the end: until then it holds the mutual-edge masks.
+    // `slot_of_site` is filled only at the end: until then it holds the sites' buckets, then
+    // the mutual-edge masks.
     let masks = &mut slot_of_site[..n];
     mark_mutual_neighbours(executor, nbr_start, pool, masks);
     symmetrize_neighbours(nbr_start, pool, masks);
-    // The site counts in slot order (they do not depend on the order), where the neighbour
-    // lists are stored: by site, each lookup was a cache miss at 1e6 sites.
-    let (mut boundary_sites, mut interior_irregular) = (0, 0);
-    for (slot, &f) in flags[..n].iter().enumerate() {
-        if f != 0 {
-            boundary_sites += 1;
-        } else if nbr_start[slot + 1] - nbr_start[slot] != 6 {
-            interior_irregular += 1;
-        }
-    }
     // Slot order to site order: independent passes (each one tight scatter loop, whose misses
-    // overlap), run as jobs of the executor, two rounds because they share the scratch.
+    // overlap), and the sums over what each round has put in site order, run as jobs of the
+    // executor, in two rounds because the passes share the scratch. Every sum is the same loop
+    // in site order whichever job runs it, so its bits do not depend on the executor.
     let order = &order[..n];
     let (scratch_a, scratch_b) = positions[..2 * n].split_at_mut(n);
     let used = nbr_start[n] as usize;
     let mut first_round = [
-        ToSiteOrder::Values {
+        SiteOrderJob::Values {
             values: &mut mass[..n],
             scratch: &mut *scratch_a,
         },
-        ToSiteOrder::Values {
+        SiteOrderJob::Values {
             values: &mut cell_energy[..n],
             scratch: &mut *scratch_b,
         },
-        ToSiteOrder::FirstAndGradient {
-            first: &mut first[..2 * n],
+        SiteOrderJob::FirstMoments {
+            first: &first[..2 * n],
             grad: &mut grad[..2 * n],
         },
-        ToSiteOrder::Labels {
+        SiteOrderJob::Labels {
             pool: &mut pool[..used],
         },
-    ];
-    executor.for_each(&mut first_round, |pass| pass.run(order));
-    let mut second_round = [
-        ToSiteOrder::Values {
-            values: &mut spoke[..n],
-            scratch: scratch_a,
+        SiteOrderJob::CountSites {
+            flags: &flags[..n],
+            starts: &nbr_start[..n + 1],
+            boundary: 0,
+            interior_irregular: 0,
         },
-        ToSiteOrder::FlagsAndSlots {
-            flags: &mut flags[..n],
-            slot_of_site: &mut slot_of_site[..n],
+        SiteOrderJob::SumSquaredSites {
+            sites: &sites[..2 * n],
+            x2: 0.0,
         },
     ];
-    executor.for_each(&mut second_round, |pass| pass.run(order));
-
+    executor.for_each(&mut first_round, |job| job.run(order));
     let mut e = Evaluation {
         n,
         area: domain.area(),
-        boundary_sites,
-        interior_irregular,
         ..Evaluation::default()
     };
-    // The energy and mass are summed with Neumaier's compensation: near a minimum the line
-    // search compares energies that differ in their last bits, so the sum must not add
-    // √n ulps of its own rounding (still in site order, so still deterministic).
-    let mut energy = CompensatedSum::default();
-    let mut total_mass = CompensatedSum::default();
-    let mut residual = 0.0;
-    let mut g2 = 0.0;
     let mut x2 = 0.0;
-    for i in 0..n {
-        energy.add(cell_energy[i]);
-        total_mass.add(mass[i]);
-        let fm = DVec2::new(first[2 * i], first[2 * i + 1]);
-        if mass[i] > 0.0 {
-            residual += fm.length_squared() / mass[i];
+    for job in &first_round {
+        match *job {
+            SiteOrderJob::CountSites {
+                boundary,
+                interior_irregular,
+                ..
+            } => (e.boundary_sites, e.interior_irregular) = (boundary, interior_irregular),
+            SiteOrderJob::SumSquaredSites { x2: sum, .. } => x2 = sum,
+            _ => {}
         }
-        g2 += grad[2 * i] * grad[2 * i] + grad[2 * i + 1] * grad[2 * i + 1];
-        x2 += sites[2 * i] * sites[2 * i] + sites[2 * i + 1] * sites[2 * i + 1];
     }
-    e.energy = energy.value();
-    e.mass = total_mass.value();
+    let (mass, cell_energy) = (&mass[..n], &cell_energy[..n]);
+    let mut second_round = [
+        SiteOrderJob::Values {
+            values: &mut spoke[..n],
+            scratch: scratch_a,
+        },
+        SiteOrderJob::FlagsAndSlots {
+            flags: &mut flags[..n],
+            slot_of_site: &mut slot_of_site[..n],
+        },
+        SiteOrderJob::SumEnergyAndMass {
+            cell_energy,
+            mass,
+            energy: 0.0,
+            total_mass: 0.0,
+        },
+        SiteOrderJob::GradientAndResiduals {
+            mass,
+            first: &mut first[..2 * n],
+            grad: &mut grad[..2 * n],
+            residual: 0.0,
+            g2: 0.0,
+        },
+    ];
+    executor.for_each(&mut second_round, |job| job.run(order));
+    let (mut residual, mut g2) = (0.0, 0.0);
+    for job in &second_round {
+        match *job {
+            SiteOrderJob::SumEnergyAndMass {
+                energy, total_mass, ..
+            } => (e.energy, e.mass) = (energy, total_mass),
+            SiteOrderJob::GradientAndResiduals {
+                residual: r, g2: g, ..
+            } => (residual, g2) = (r, g),
+            _ => {}
+        }
+    }
     e.eps = if e.mass > 0.0 {
         libm::sqrt(residual / e.mass) / libm::sqrt(e.area / n as f64)
     } else {
@@ -587,17 +597,20 @@ fn evaluate_cells<E: Executor>(
     Ok(e)
 }
 
-/// One pass from slot order to site order (`order[slot]` = site), a job of the executor.
-enum ToSiteOrder<'a> {
+/// One job after the cells: a pass from slot order to site order (`order[slot]` = site), or
+/// sums over arrays in site order (or, for the site counts, in slot order, where the neighbour
+/// lists are stored: by site, each lookup was a cache miss at 1e6 sites; counts do not depend
+/// on the order).
+enum SiteOrderJob<'a> {
     /// `values[order[s]] = values[s]` (all at once), through `scratch`.
     Values {
         values: &'a mut [f64],
         scratch: &'a mut [f64],
     },
-    /// The first moments scattered into `grad` (site order), copied back into `first`, and
-    /// `grad` made the gradient `−2·first` (`grad` is the scratch).
-    FirstAndGradient {
-        first: &'a mut [f64],
+    /// The first moments scattered into `grad` (site order), the scratch they are moved
+    /// through.
+    FirstMoments {
+        first: &'a [f64],
         grad: &'a mut [f64],
     },
     /// The boundary flags through `slot_of_site` (the mutual-edge masks, no longer needed),
@@ -608,29 +621,54 @@ enum ToSiteOrder<'a> {
     },
     /// The neighbour lists' entries from slots to sites.
     Labels { pool: &'a mut [u32] },
+    /// Sites whose cell touches the boundary, and interior ones whose valence is not 6.
+    CountSites {
+        flags: &'a [u32],
+        starts: &'a [u32],
+        boundary: usize,
+        interior_irregular: usize,
+    },
+    /// Σ |x_i|².
+    SumSquaredSites { sites: &'a [f64], x2: f64 },
+    /// F and Σ m_i, with Neumaier's compensation: near a minimum the line search compares
+    /// energies that differ in their last bits, so the sum must not add √n ulps of its own
+    /// rounding.
+    SumEnergyAndMass {
+        cell_energy: &'a [f64],
+        mass: &'a [f64],
+        energy: f64,
+        total_mass: f64,
+    },
+    /// The first moments (site order) copied from `grad` back into `first`, `grad` made the
+    /// gradient `−2·first`, and the sums Σ m_i|x_i − c_i|² (= Σ |first_i|²/m_i) and ‖∇F‖²:
+    /// one pass over both.
+    GradientAndResiduals {
+        mass: &'a [f64],
+        first: &'a mut [f64],
+        grad: &'a mut [f64],
+        residual: f64,
+        g2: f64,
+    },
 }
 
-impl ToSiteOrder<'_> {
+impl SiteOrderJob<'_> {
     fn run(&mut self, order: &[u32]) {
         match self {
-            ToSiteOrder::Values { values, scratch } => {
+            SiteOrderJob::Values { values, scratch } => {
                 scratch.copy_from_slice(values);
                 for (slot, &i) in order.iter().enumerate() {
                     values[i as usize] = scratch[slot];
                 }
             }
-            ToSiteOrder::FirstAndGradient { first, grad } => {
+            SiteOrderJob::FirstMoments { first, grad } => {
+                grad.fill(0.0);
                 for (slot, &i) in order.iter().enumerate() {
                     let i = i as usize;
                     grad[2 * i] = first[2 * slot];
                     grad[2 * i + 1] = first[2 * slot + 1];
                 }
-                first.copy_from_slice(grad);
-                for g in grad.iter_mut() {
-                    *g *= -2.0;
-                }
             }
-            ToSiteOrder::FlagsAndSlots {
+            SiteOrderJob::FlagsAndSlots {
                 flags,
                 slot_of_site,
             } => {
@@ -642,9 +680,58 @@ impl ToSiteOrder<'_> {
                     slot_of_site[i as usize] = slot as u32;
                 }
             }
-            ToSiteOrder::Labels { pool } => {
+            SiteOrderJob::Labels { pool } => {
                 for j in pool.iter_mut() {
                     *j = order[*j as usize];
+                }
+            }
+            SiteOrderJob::CountSites {
+                flags,
+                starts,
+                boundary,
+                interior_irregular,
+            } => {
+                // Without branches: a valence of 6 is a coin toss at random sites.
+                for (&f, s) in flags.iter().zip(starts.windows(2)) {
+                    let irregular = f == 0 && s[1] - s[0] != 6;
+                    *boundary += usize::from(f != 0);
+                    *interior_irregular += usize::from(irregular);
+                }
+            }
+            SiteOrderJob::SumSquaredSites { sites, x2 } => {
+                for p in sites.chunks_exact(2) {
+                    *x2 += p[0] * p[0] + p[1] * p[1];
+                }
+            }
+            SiteOrderJob::SumEnergyAndMass {
+                cell_energy,
+                mass,
+                energy,
+                total_mass,
+            } => {
+                let (mut e, mut m) = (CompensatedSum::default(), CompensatedSum::default());
+                for (&ei, &mi) in cell_energy.iter().zip(mass.iter()) {
+                    e.add(ei);
+                    m.add(mi);
+                }
+                (*energy, *total_mass) = (e.value(), m.value());
+            }
+            SiteOrderJob::GradientAndResiduals {
+                mass,
+                first,
+                grad,
+                residual,
+                g2,
+            } => {
+                let pairs = first.chunks_exact_mut(2).zip(grad.chunks_exact_mut(2));
+                for (&m, (f, g)) in mass.iter().zip(pairs) {
+                    f.copy_from_slice(g);
+                    if m > 0.0 {
+                        *residual += DVec2::new(f[0], f[1]).length_squared() / m;
+                    }
+                    g[0] *= -2.0;
+                    g[1] *= -2.0;
+                    *g2 += g[0] * g[0] + g[1] * g[1];
                 }
             }
         }
@@ -700,18 +787,7 @@ fn mark_mutual_neighbours<E: Executor>(
     pool: &[u32],
     masks: &mut [u32],
 ) {
-    let n = masks.len();
-    let jobs = job_count(executor, n);
-    let mut runs: heapless::Vec<(usize, &mut [u32]), MAX_JOBS> = heapless::Vec::new();
-    let (mut rest, mut start) = (masks, 0);
-    for j in 0..jobs {
-        let end = n * (j + 1) / jobs;
-        let (run, tail) = core::mem::take(&mut rest).split_at_mut(end - start);
-        if runs.push((start, run)).is_err() {
-            unreachable!("jobs ≤ MAX_JOBS");
-        }
-        (rest, start) = (tail, end);
-    }
+    let mut runs = runs(masks, 1, cell_jobs(executor, masks.len()));
     executor.for_each(&mut runs, |(first, masks)| {
         for (k, mask) in masks.iter_mut().enumerate() {
             let s = *first + k;
@@ -750,6 +826,18 @@ fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], masks: &[u32]) {
         let end = starts[s + 1];
         starts[s] = write;
         let mask = masks[s];
+        let len = end - read;
+        // Nearly every list is kept whole: it moves as one block (if anything before it was
+        // dropped), without a test per entry. A list of 32 or more has mask LONG_LIST, which
+        // is no full mask.
+        if len < 32 && mask == (1 << len) - 1 {
+            if write != read {
+                pool.copy_within(read as usize..end as usize, write as usize);
+            }
+            write += len;
+            read = end;
+            continue;
+        }
         for k in read..end {
             let t = pool[k as usize] as usize;
             let mutual = if mask != LONG_LIST {

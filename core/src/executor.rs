@@ -49,3 +49,42 @@ impl<E: Executor + ?Sized> Executor for &E {
         (**self).for_each(items, f);
     }
 }
+
+/// Most jobs one pass is split into (their bookkeeping lives on the stack).
+pub(crate) const MAX_JOBS: usize = 64;
+
+/// Jobs to split `n` items into: `per_thread` per thread, so that uneven runs even out, none
+/// smaller than `min_per_job` items; one on a single thread.
+pub(crate) fn job_count<E: Executor>(
+    executor: &E,
+    n: usize,
+    min_per_job: usize,
+    per_thread: usize,
+) -> usize {
+    match executor.parallelism() {
+        0 | 1 => 1,
+        p => (per_thread * p).min(n / min_per_job).clamp(1, MAX_JOBS),
+    }
+}
+
+/// `items`, in groups of `stride` (a site's x and y, say), cut into `jobs` contiguous runs
+/// (`jobs` ≤ [`MAX_JOBS`]) of about as many groups, each with the index of its first group:
+/// the partition depends on `items.len()`, `stride` and `jobs` only.
+pub(crate) fn runs<T>(
+    items: &mut [T],
+    stride: usize,
+    jobs: usize,
+) -> heapless::Vec<(usize, &mut [T]), MAX_JOBS> {
+    let groups = items.len() / stride;
+    let mut runs = heapless::Vec::new();
+    let (mut rest, mut start) = (items, 0);
+    for j in 0..jobs {
+        let end = groups * (j + 1) / jobs;
+        let (run, tail) = core::mem::take(&mut rest).split_at_mut(stride * (end - start));
+        if runs.push((start, run)).is_err() {
+            unreachable!("jobs ≤ MAX_JOBS");
+        }
+        (rest, start) = (tail, end);
+    }
+    runs
+}

@@ -7,13 +7,30 @@
 
 use glam::DVec2;
 
+use crate::executor::{job_count, runs, Executor};
 use crate::geometry::Aabb;
+
+/// Fewest sites worth a job of their own when finding buckets (a few nanoseconds each).
+const MIN_SITES_PER_JOB: usize = 8192;
 
 /// Buckets the grid uses for `n` sites (at most; a `const fn` so buffers can be sized statically).
 /// (Room for two sites per bucket, more than the grid uses, so workspace sizes stay as they
 /// were.)
 pub const fn bucket_capacity(n: usize) -> usize {
     n / 2 + 1
+}
+
+/// The caller's buffers a [`SiteGrid`] of `n` sites is built in (the caller checks the
+/// lengths).
+pub(crate) struct GridBuffers<'a, 's> {
+    /// `bucket_capacity(n) + 1` entries.
+    pub bucket_start: &'a mut [u32],
+    /// `n` entries.
+    pub order: &'a mut [u32],
+    /// `2n` entries.
+    pub positions: &'a mut [f64],
+    /// `n` entries of scratch, for the build only.
+    pub bucket_of: &'s mut [u32],
 }
 
 /// Sites sorted into a uniform grid of buckets.
@@ -30,18 +47,22 @@ pub struct SiteGrid<'a> {
 }
 
 impl<'a> SiteGrid<'a> {
-    /// Sorts `sites` (x, y pairs, already validated) into buckets over `bbox`.
-    ///
-    /// `bucket_start` needs `bucket_capacity(n) + 1` entries, `order` `n`, `positions` `2n`
-    /// (the caller checks the lengths).
-    pub(crate) fn build(
+    /// Sorts `sites` (x, y pairs, already validated) into buckets over `bbox`, in `buffers`,
+    /// finding each site's bucket and gathering the sorted positions in jobs of `executor`
+    /// (the sort itself is one stable pass, so the order does not depend on the executor).
+    pub(crate) fn build<E: Executor>(
+        executor: &E,
         bbox: Aabb,
         period: Option<DVec2>,
         sites: &[f64],
-        bucket_start: &'a mut [u32],
-        order: &'a mut [u32],
-        positions: &'a mut [f64],
+        buffers: GridBuffers<'a, '_>,
     ) -> SiteGrid<'a> {
+        let GridBuffers {
+            bucket_start,
+            order,
+            positions,
+            bucket_of,
+        } = buffers;
         let n = sites.len() / 2;
         let size = bbox.size();
         // About four sites per bucket: the 3×3 block around a site (about 36 candidates, sorted
@@ -57,29 +78,47 @@ impl<'a> SiteGrid<'a> {
         let cell = DVec2::new(size.x / gx as f64, size.y / gy as f64);
         let inv_cell = DVec2::new(1.0 / cell.x, 1.0 / cell.y);
         let nb = (gx * gy) as usize;
+        // The buckets are found once, in parallel: the count and the scatter below read them
+        // (finding each twice was a third of the sort's time, all on one thread).
+        let bucket_of = &mut bucket_of[..n];
+        executor.for_each(
+            &mut runs(bucket_of, 1, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
+            |(first, buckets)| {
+                let sites = &sites[2 * *first..];
+                for (b, p) in buckets.iter_mut().zip(sites.chunks_exact(2)) {
+                    let bx = (((p[0] - bbox.min.x) * inv_cell.x) as i32).clamp(0, gx - 1);
+                    let by = (((p[1] - bbox.min.y) * inv_cell.y) as i32).clamp(0, gy - 1);
+                    *b = (by * gx + bx) as u32;
+                }
+            },
+        );
+        let bucket_of = &*bucket_of;
         let bucket_start = &mut bucket_start[..nb + 1];
         bucket_start.fill(0);
-        let bucket_of = |x: f64, y: f64| -> usize {
-            let bx = (((x - bbox.min.x) * inv_cell.x) as i32).clamp(0, gx - 1);
-            let by = (((y - bbox.min.y) * inv_cell.y) as i32).clamp(0, gy - 1);
-            (by * gx + bx) as usize
-        };
-        for i in 0..n {
-            bucket_start[bucket_of(sites[2 * i], sites[2 * i + 1]) + 1] += 1;
+        for &b in bucket_of {
+            bucket_start[b as usize + 1] += 1;
         }
         for b in 0..nb {
             bucket_start[b + 1] += bucket_start[b];
         }
         let order = &mut order[..n];
-        let positions = &mut positions[..2 * n];
-        for i in 0..n {
-            let b = bucket_of(sites[2 * i], sites[2 * i + 1]);
-            let slot = bucket_start[b] as usize;
-            bucket_start[b] += 1;
+        for (i, &b) in bucket_of.iter().enumerate() {
+            let slot = bucket_start[b as usize] as usize;
+            bucket_start[b as usize] += 1;
             order[slot] = i as u32;
-            positions[2 * slot] = sites[2 * i];
-            positions[2 * slot + 1] = sites[2 * i + 1];
         }
+        // The positions are gathered by slot, in parallel: scattered with the order, they
+        // were most of the sort's time on one thread.
+        let positions = &mut positions[..2 * n];
+        let order = &*order;
+        executor.for_each(
+            &mut runs(positions, 2, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
+            |(first, positions)| {
+                for (p, &i) in positions.chunks_exact_mut(2).zip(&order[*first..]) {
+                    p.copy_from_slice(&sites[2 * i as usize..2 * i as usize + 2]);
+                }
+            },
+        );
         for b in (1..=nb).rev() {
             bucket_start[b] = bucket_start[b - 1];
         }
