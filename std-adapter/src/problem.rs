@@ -484,7 +484,9 @@ impl Evaluator {
             let (rule, grad) = (&s.rule, &mut s.grad);
             let e = match visit {
                 Some(visit) => evaluate_with(domain, d, rule, sites, &mut ws, grad, visit)?,
-                None => evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad)?,
+                None => s
+                    .threads
+                    .install(|| evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad))?,
             };
             let q = if with_quality {
                 gersho_core::topology::quality(domain, sites, &ws)

@@ -47,6 +47,17 @@ impl Threads {
     pub fn count(&self) -> usize {
         self.count
     }
+
+    /// Runs `op` on one of the pool's threads (without a pool, on the caller's), so that the
+    /// jobs it hands to [`Executor::for_each`] start on that thread at once: from outside,
+    /// every call woke a sleeping worker to start and the caller again to go on, a few tens
+    /// of microseconds each on these machines, at every one of an evaluation's passes.
+    pub fn install<R: Send>(&self, op: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(pool) => pool.install(op),
+            None => op(),
+        }
+    }
 }
 
 /// The machine's cores (1 if unknown).
@@ -61,7 +72,9 @@ impl Executor for Threads {
 
     fn for_each<T: Send, F: Fn(&mut T) + Sync>(&self, items: &mut [T], f: F) {
         match &self.pool {
-            Some(pool) => pool.install(|| items.par_iter_mut().for_each(&f)),
+            // Every item a task of its own: rayon otherwise runs items in pairs that cannot be
+            // split once started, and one thread waited for the other's last pair.
+            Some(pool) => pool.install(|| items.par_iter_mut().with_max_len(1).for_each(&f)),
             None => items.iter_mut().for_each(f),
         }
     }
