@@ -414,7 +414,7 @@ impl CellOutputs<'_, '_, '_> {
 
 /// Jobs to split `n` cells into: a few per thread, none smaller than [`MIN_CELLS_PER_JOB`].
 fn cell_jobs<E: Executor>(executor: &E, n: usize) -> usize {
-    job_count(executor, n, MIN_CELLS_PER_JOB, 4)
+    job_count(executor, n, MIN_CELLS_PER_JOB, 32)
 }
 
 /// Validates, builds the grid, runs `build_cells` over the workspace's per-slot arrays, then
@@ -500,88 +500,78 @@ fn evaluate_cells<E: Executor>(
     let order = &order[..n];
     let (scratch_a, scratch_b) = positions[..2 * n].split_at_mut(n);
     let used = nbr_start[n] as usize;
-    let mut first_round = [
-        SiteOrderJob::Values {
-            values: &mut mass[..n],
-            scratch: &mut *scratch_a,
-        },
-        SiteOrderJob::Values {
-            values: &mut cell_energy[..n],
-            scratch: &mut *scratch_b,
-        },
-        SiteOrderJob::FirstMoments {
-            first: &first[..2 * n],
-            grad: &mut grad[..2 * n],
-        },
-        SiteOrderJob::Labels {
-            pool: &mut pool[..used],
-        },
-        SiteOrderJob::CountSites {
-            flags: &flags[..n],
-            starts: &nbr_start[..n + 1],
-            boundary: 0,
-            interior_irregular: 0,
-        },
-        SiteOrderJob::SumSquaredSites {
-            sites: &sites[..2 * n],
-            x2: 0.0,
-        },
-    ];
-    executor.for_each(&mut first_round, |job| job.run(order));
+    let (mut boundary_sites, mut interior_irregular, mut x2) = (0, 0, 0.0);
+    let (mut energy, mut total_mass, mut residual, mut g2) = (0.0, 0.0, 0.0, 0.0);
+    // Each round's longest jobs first (as measured at 1e5 sites), so that a thread that
+    // finishes early evens out the rest with the short ones.
+    executor.for_each(
+        &mut [
+            SiteOrderJob::FirstMoments {
+                first: &first[..2 * n],
+                grad: &mut grad[..2 * n],
+            },
+            SiteOrderJob::Labels {
+                pool: &mut pool[..used],
+            },
+            SiteOrderJob::Values {
+                values: &mut mass[..n],
+                scratch: &mut *scratch_a,
+            },
+            SiteOrderJob::Values {
+                values: &mut cell_energy[..n],
+                scratch: &mut *scratch_b,
+            },
+            SiteOrderJob::SumSquaredSites {
+                sites: &sites[..2 * n],
+                x2: &mut x2,
+            },
+            SiteOrderJob::CountSites {
+                flags: &flags[..n],
+                starts: &nbr_start[..n + 1],
+                boundary: &mut boundary_sites,
+                interior_irregular: &mut interior_irregular,
+            },
+        ],
+        |job| job.run(order),
+    );
+    let mass = &mass[..n];
+    executor.for_each(
+        &mut [
+            SiteOrderJob::GradientAndResiduals {
+                mass,
+                first: &mut first[..2 * n],
+                grad: &mut grad[..2 * n],
+                residual: &mut residual,
+                g2: &mut g2,
+            },
+            SiteOrderJob::FlagsAndSlots {
+                flags: &mut flags[..n],
+                slot_of_site: &mut slot_of_site[..n],
+            },
+            SiteOrderJob::Values {
+                values: &mut spoke[..n],
+                scratch: scratch_a,
+            },
+            SiteOrderJob::CompensatedSum {
+                values: &cell_energy[..n],
+                sum: &mut energy,
+            },
+            SiteOrderJob::CompensatedSum {
+                values: mass,
+                sum: &mut total_mass,
+            },
+        ],
+        |job| job.run(order),
+    );
     let mut e = Evaluation {
         n,
+        energy,
+        mass: total_mass,
         area: domain.area(),
+        boundary_sites,
+        interior_irregular,
         ..Evaluation::default()
     };
-    let mut x2 = 0.0;
-    for job in &first_round {
-        match *job {
-            SiteOrderJob::CountSites {
-                boundary,
-                interior_irregular,
-                ..
-            } => (e.boundary_sites, e.interior_irregular) = (boundary, interior_irregular),
-            SiteOrderJob::SumSquaredSites { x2: sum, .. } => x2 = sum,
-            _ => {}
-        }
-    }
-    let (mass, cell_energy) = (&mass[..n], &cell_energy[..n]);
-    let mut second_round = [
-        SiteOrderJob::Values {
-            values: &mut spoke[..n],
-            scratch: scratch_a,
-        },
-        SiteOrderJob::FlagsAndSlots {
-            flags: &mut flags[..n],
-            slot_of_site: &mut slot_of_site[..n],
-        },
-        SiteOrderJob::SumEnergyAndMass {
-            cell_energy,
-            mass,
-            energy: 0.0,
-            total_mass: 0.0,
-        },
-        SiteOrderJob::GradientAndResiduals {
-            mass,
-            first: &mut first[..2 * n],
-            grad: &mut grad[..2 * n],
-            residual: 0.0,
-            g2: 0.0,
-        },
-    ];
-    executor.for_each(&mut second_round, |job| job.run(order));
-    let (mut residual, mut g2) = (0.0, 0.0);
-    for job in &second_round {
-        match *job {
-            SiteOrderJob::SumEnergyAndMass {
-                energy, total_mass, ..
-            } => (e.energy, e.mass) = (energy, total_mass),
-            SiteOrderJob::GradientAndResiduals {
-                residual: r, g2: g, ..
-            } => (residual, g2) = (r, g),
-            _ => {}
-        }
-    }
     e.eps = if e.mass > 0.0 {
         libm::sqrt(residual / e.mass) / libm::sqrt(e.area / n as f64)
     } else {
@@ -625,20 +615,15 @@ enum SiteOrderJob<'a> {
     CountSites {
         flags: &'a [u32],
         starts: &'a [u32],
-        boundary: usize,
-        interior_irregular: usize,
+        boundary: &'a mut usize,
+        interior_irregular: &'a mut usize,
     },
     /// Σ |x_i|².
-    SumSquaredSites { sites: &'a [f64], x2: f64 },
-    /// F and Σ m_i, with Neumaier's compensation: near a minimum the line search compares
-    /// energies that differ in their last bits, so the sum must not add √n ulps of its own
-    /// rounding.
-    SumEnergyAndMass {
-        cell_energy: &'a [f64],
-        mass: &'a [f64],
-        energy: f64,
-        total_mass: f64,
-    },
+    SumSquaredSites { sites: &'a [f64], x2: &'a mut f64 },
+    /// The sum (F, Σ m_i) with Neumaier's compensation: near a minimum the line search
+    /// compares energies that differ in their last bits, so the sum must not add √n ulps of
+    /// its own rounding.
+    CompensatedSum { values: &'a [f64], sum: &'a mut f64 },
     /// The first moments (site order) copied from `grad` back into `first`, `grad` made the
     /// gradient `−2·first`, and the sums Σ m_i|x_i − c_i|² (= Σ |first_i|²/m_i) and ‖∇F‖²:
     /// one pass over both.
@@ -646,8 +631,8 @@ enum SiteOrderJob<'a> {
         mass: &'a [f64],
         first: &'a mut [f64],
         grad: &'a mut [f64],
-        residual: f64,
-        g2: f64,
+        residual: &'a mut f64,
+        g2: &'a mut f64,
     },
 }
 
@@ -692,29 +677,24 @@ impl SiteOrderJob<'_> {
                 interior_irregular,
             } => {
                 // Without branches: a valence of 6 is a coin toss at random sites.
+                let (mut on_boundary, mut irregular) = (0, 0);
                 for (&f, s) in flags.iter().zip(starts.windows(2)) {
-                    let irregular = f == 0 && s[1] - s[0] != 6;
-                    *boundary += usize::from(f != 0);
-                    *interior_irregular += usize::from(irregular);
+                    on_boundary += usize::from(f != 0);
+                    irregular += usize::from(f == 0 && s[1] - s[0] != 6);
                 }
+                (**boundary, **interior_irregular) = (on_boundary, irregular);
             }
             SiteOrderJob::SumSquaredSites { sites, x2 } => {
-                for p in sites.chunks_exact(2) {
-                    *x2 += p[0] * p[0] + p[1] * p[1];
-                }
+                **x2 = sites
+                    .chunks_exact(2)
+                    .fold(0.0, |x2, p| x2 + (p[0] * p[0] + p[1] * p[1]));
             }
-            SiteOrderJob::SumEnergyAndMass {
-                cell_energy,
-                mass,
-                energy,
-                total_mass,
-            } => {
-                let (mut e, mut m) = (CompensatedSum::default(), CompensatedSum::default());
-                for (&ei, &mi) in cell_energy.iter().zip(mass.iter()) {
-                    e.add(ei);
-                    m.add(mi);
+            SiteOrderJob::CompensatedSum { values, sum } => {
+                let mut total = CompensatedSum::default();
+                for &x in values.iter() {
+                    total.add(x);
                 }
-                (*energy, *total_mass) = (e.value(), m.value());
+                **sum = total.value();
             }
             SiteOrderJob::GradientAndResiduals {
                 mass,
@@ -723,16 +703,18 @@ impl SiteOrderJob<'_> {
                 residual,
                 g2,
             } => {
+                let (mut r, mut gg) = (0.0, 0.0);
                 let pairs = first.chunks_exact_mut(2).zip(grad.chunks_exact_mut(2));
                 for (&m, (f, g)) in mass.iter().zip(pairs) {
                     f.copy_from_slice(g);
                     if m > 0.0 {
-                        *residual += DVec2::new(f[0], f[1]).length_squared() / m;
+                        r += DVec2::new(f[0], f[1]).length_squared() / m;
                     }
                     g[0] *= -2.0;
                     g[1] *= -2.0;
-                    *g2 += g[0] * g[0] + g[1] * g[1];
+                    gg += g[0] * g[0] + g[1] * g[1];
                 }
+                (**residual, **g2) = (r, gg);
             }
         }
     }
