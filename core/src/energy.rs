@@ -182,8 +182,8 @@ pub fn evaluate_with<D: Density>(
 ///
 /// The cells are split into contiguous runs of slots, one job each; every cell depends on the
 /// sites only, and every sum runs afterwards in site order, so the result has the same bits
-/// as [`evaluate`] whatever the executor. Below [`MIN_CELLS_PER_JOB`] cells per job the work
-/// is not split.
+/// as [`evaluate`] whatever the executor. Below two jobs of [`MIN_CELLS_PER_JOB`] cells the
+/// work is not split, and nothing is handed to the executor.
 ///
 /// # Errors
 /// As [`evaluate`] (the same error for the same input).
@@ -196,6 +196,19 @@ pub fn evaluate_on<D: Density, E: Executor>(
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
+    // Each job handed over costs a thread wake-up: below two runs of cells the passes after
+    // them cost less than that, too.
+    if cell_jobs(executor, sites.len() / 2) <= 1 {
+        return evaluate_cells(
+            &Sequential,
+            domain,
+            domain.bounding_box(),
+            sites,
+            ws,
+            grad,
+            |cells| cells.build_sequential(density, rule, &mut |_| {}),
+        );
+    }
     evaluate_cells(
         executor,
         domain,

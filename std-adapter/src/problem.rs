@@ -3,6 +3,7 @@
 use std::fmt;
 use std::sync::Arc;
 
+use gersho_core::energy::MIN_CELLS_PER_JOB;
 use gersho_core::{
     evaluate_on, evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern,
     PeriodicDomain, PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform,
@@ -484,6 +485,10 @@ impl Evaluator {
             let (rule, grad) = (&s.rule, &mut s.grad);
             let e = match visit {
                 Some(visit) => evaluate_with(domain, d, rule, sites, &mut ws, grad, visit)?,
+                // Too few cells to split (see evaluate_on): no need to move to the pool.
+                None if sites.len() / 2 < 2 * MIN_CELLS_PER_JOB => {
+                    evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad)?
+                }
                 None => s
                     .threads
                     .install(|| evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad))?,
