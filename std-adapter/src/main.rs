@@ -1999,7 +1999,10 @@ fn lu_fig1(
             h.wall_s
         );
         let mut hybrid_json = serde_json::Map::from_iter([
-            ("energy".to_string(), serde_json::json!(h.local.evaluation.energy)),
+            (
+                "energy".to_string(),
+                serde_json::json!(h.local.evaluation.energy),
+            ),
             ("quality".to_string(), gersho::output::quality_json(&q)),
             ("wall_s".to_string(), serde_json::json!(h.wall_s)),
         ]);
