@@ -406,7 +406,8 @@ enum BenchCommand {
         /// Site counts (default 1e3, 1e4, 1e5, 1e6).
         #[arg(long, value_delimiter = ',')]
         n: Vec<usize>,
-        /// Density: uniform, rho1, rho2.
+        /// Density: uniform, rho1, rho2, or image:FILE (a PGM or PNG picture stretched over the
+        /// unit square, darker denser).
         #[arg(long, default_value = "uniform")]
         density: String,
         /// Thread counts to time, comma-separated (0 = all cores); every count must give the
