@@ -965,6 +965,345 @@ fn fuzz_domain(which: usize) -> Domain<'static> {
     }
 }
 
+/// The domains of the `repair` target: the unit square, the octagon, a small hexagon
+/// pattern (non-convex), a torus.
+fn repair_domain(which: usize) -> Domain<'static> {
+    match which {
+        0 => Domain::unit(),
+        1 => Domain::oct(),
+        2 => Domain::HexPattern(HexPattern::new(4, 3).expect("valid")),
+        _ => Domain::Periodic(PeriodicDomain::new(1.0, 0.7).expect("valid")),
+    }
+}
+
+/// A bad value for a `repair` setting: raw bits, negative, NaN, ±∞ or zero.
+fn bad_setting(u: &mut Unstructured<'_>) -> ArbResult<f64> {
+    Ok(match u.int_in_range(0u8..=1)? {
+        0 => f64::from_bits(u.arbitrary()?),
+        _ => [
+            -1.0,
+            f64::NAN,
+            f64::INFINITY,
+            0.0,
+            -0.0,
+            f64::NEG_INFINITY,
+            -1e-300,
+        ][u.int_in_range(0usize..=6)?],
+    })
+}
+
+/// A valid `repair` setting around `typical`: within `(0, 2·typical]`.
+fn good_setting(u: &mut Unstructured<'_>, typical: f64) -> ArbResult<f64> {
+    Ok(typical * (1 + u.arbitrary::<u8>()? as usize) as f64 / 128.0)
+}
+
+/// What a `repair` input asks for.
+#[derive(Debug)]
+struct RepairInput {
+    which: usize,
+    sites: Vec<f64>,
+    config: gersho_core::RepairConfig,
+    centre: DVec2,
+    seed: u64,
+    /// Region capacity of the storage (`None`: room for every site).
+    capacity: Option<usize>,
+}
+
+/// Sites for `repair`: 20..300 of them, seeded random, snapped to a coarse grid, or a
+/// jittered hexagonal lattice with holes, plus near-duplicates and, rarely, raw coordinates.
+fn repair_sites_input(u: &mut Unstructured<'_>, domain: &Domain<'_>) -> ArbResult<Vec<f64>> {
+    use rand_core::SeedableRng;
+    let n = u.int_in_range(20usize..=300)?;
+    let b = domain.bounding_box();
+    let size = b.size();
+    let mut rng = crate::Lcg::new(u.arbitrary()?);
+    let mut s = Vec::with_capacity(2 * n);
+    match u.int_in_range(0u8..=2)? {
+        0 => s = crate::random_sites(domain, n, u.arbitrary()?),
+        1 => {
+            // Snapped to a grid of `cells` per side (collisions are duplicates).
+            let cells = u.int_in_range(2u32..=64)? as f64;
+            let mut random = vec![0.0; 2 * n];
+            let mut r = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(u.arbitrary()?);
+            gersho_core::sampling::uniform_sites(domain, &mut r, &mut random);
+            for p in random.chunks_exact(2) {
+                let snap =
+                    |v: f64, lo: f64, w: f64| lo + ((v - lo) / w * cells).round() * w / cells;
+                let q = DVec2::new(snap(p[0], b.min.x, size.x), snap(p[1], b.min.y, size.y));
+                let q = domain.project(q);
+                s.extend([q.x, q.y]);
+            }
+        }
+        _ => {
+            // A hexagonal lattice of about n sites, jittered, with a fraction deleted
+            // (vacancies make defects); rows and offset from the input.
+            let a = (2.0 * domain.area() / (3f64.sqrt() * n as f64)).sqrt();
+            let jitter = a * u.arbitrary::<u8>()? as f64 / 512.0;
+            let holes = u.arbitrary::<u8>()? as f64 / 1024.0;
+            let angle = u.arbitrary::<u8>()? as f64 / 256.0 * core::f64::consts::FRAC_PI_3;
+            let (c, sn) = (angle.cos(), angle.sin());
+            let centre = b.min + 0.5 * size;
+            let reach = (size.length() / a) as i64 + 1;
+            for row in -reach..=reach {
+                for col in -reach..=reach {
+                    let (x, y) = (
+                        (col as f64 + 0.5 * (row & 1) as f64) * a,
+                        row as f64 * a * 0.75f64.sqrt(),
+                    );
+                    let mut p = centre + DVec2::new(c * x - sn * y, sn * x + c * y);
+                    p +=
+                        DVec2::new(rng.next_f64() * 2.0 - 1.0, rng.next_f64() * 2.0 - 1.0) * jitter;
+                    if domain.contains(p) && rng.next_f64() >= holes && s.len() < 2 * 400 {
+                        s.extend([p.x, p.y]);
+                    }
+                }
+            }
+        }
+    }
+    // Near-duplicates of earlier sites, and rarely a raw coordinate (invalid sites).
+    for _ in 0..u.int_in_range(0u8..=3)? {
+        let m = s.len() / 2;
+        if m == 0 {
+            break;
+        }
+        let k = u.int_in_range(0..=m - 1)?;
+        // From far below to far above the duplicate threshold (1e-9 of the extent).
+        let scale = 10f64.powi(-u.int_in_range(6i32..=13)?);
+        let nudge = u.arbitrary::<i8>()? as f64 * scale * size.x;
+        let q = domain.project(DVec2::new(s[2 * k] + nudge, s[2 * k + 1] - nudge));
+        let j = u.int_in_range(0..=m - 1)?;
+        s[2 * j] = q.x;
+        s[2 * j + 1] = q.y;
+    }
+    if u.int_in_range(0u8..=15)? == 0 && !s.is_empty() {
+        let j = u.int_in_range(0..=s.len() - 1)?;
+        s[j] = coordinate(u, b.min.x, b.max.x)?;
+    }
+    Ok(s)
+}
+
+fn repair_input(u: &mut Unstructured<'_>) -> ArbResult<RepairInput> {
+    let which = u.int_in_range(0usize..=3)?;
+    let domain = repair_domain(which);
+    let sites = repair_sites_input(u, &domain)?;
+    let mut config = gersho_core::RepairConfig::new();
+    config.inner = good_setting(u, 7.0)?;
+    config.outer = config.inner + good_setting(u, 3.0)?;
+    config.relax = good_setting(u, 2.0)?;
+    config.perturbation = good_setting(u, 0.6)?;
+    config.front_tolerance = good_setting(u, 1.0 / 6.0)?;
+    config.border_band = good_setting(u, 3.0)?;
+    config.max_energy_rise = match u.int_in_range(0u8..=3)? {
+        0 => f64::INFINITY,
+        1 => 0.0,
+        _ => good_setting(u, 1e-3)?,
+    };
+    // One input in four spoils a setting (inner > outer among the ways).
+    if u.int_in_range(0u8..=3)? == 0 {
+        match u.int_in_range(0u8..=7)? {
+            0 => config.inner = bad_setting(u)?,
+            1 => config.outer = bad_setting(u)?,
+            2 => config.relax = bad_setting(u)?,
+            3 => config.perturbation = bad_setting(u)?,
+            4 => config.front_tolerance = bad_setting(u)?,
+            5 => config.border_band = bad_setting(u)?,
+            6 => config.max_energy_rise = bad_setting(u)?,
+            _ => config.inner = config.outer * (1.0 + good_setting(u, 1.0)?),
+        }
+    }
+    config.generation = u.arbitrary()?;
+    config.tries = u.int_in_range(0usize..=3)?;
+    config.max_steps = u.int_in_range(0usize..=3)?;
+    config.local.max_iterations = u.int_in_range(0usize..=8)?;
+    config.local.max_evaluations = u.int_in_range(1usize..=12)?;
+    config.local.memory = u.int_in_range(1usize..=7)?;
+    let b = domain.bounding_box();
+    let centre = DVec2::new(
+        coordinate(u, b.min.x, b.max.x)?,
+        coordinate(u, b.min.y, b.max.y)?,
+    );
+    let seed = u.arbitrary()?;
+    let capacity = match u.int_in_range(0u8..=7)? {
+        0 => Some(u.int_in_range(1usize..=64)?),
+        _ => None,
+    };
+    Ok(RepairInput {
+        which,
+        sites,
+        config,
+        centre,
+        seed,
+        capacity,
+    })
+}
+
+/// The defects of `sites` as `repair_defects` defines them, from a fresh evaluation:
+/// interior cells (off ∂Ω) of valence ≠ 6 farther than `border_band · r` from ∂Ω, `r` half
+/// the hexagonal spacing. Returns the count and the energy.
+fn count_defects(
+    domain: &Domain<'_>,
+    border_band: f64,
+    sites: &[f64],
+) -> Result<(usize, f64), Error> {
+    let n = sites.len() / 2;
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut uu = vec![0; Workspace::u32_len(n)];
+    let mut grad = vec![0.0; 2 * n];
+    let mut ws = Workspace::new(&mut f, &mut uu);
+    let e = gersho_core::evaluate(
+        domain,
+        &Uniform,
+        &QuadratureRule::default(),
+        sites,
+        &mut ws,
+        &mut grad,
+    )?;
+    let band = border_band * 0.5 * gersho_core::RegionRadii::spacing(domain.area(), n);
+    let defects = (0..n)
+        .filter(|&i| {
+            let p = DVec2::new(sites[2 * i], sites[2 * i + 1]);
+            let in_band = domain
+                .nearest_boundary_point(p)
+                .is_some_and(|q| (q - p).length() < band);
+            !ws.touches_boundary(i) && ws.neighbours(i).len() != 6 && !in_band
+        })
+        .count();
+    Ok((defects, e.energy))
+}
+
+/// Fuzz target `repair`: `repair_defects` on 20..300 sites (random, grid-snapped, jittered
+/// hexagonal lattices with holes, near-duplicates) in four domains (a torus among them),
+/// with arbitrary settings (bad ones included), centre and seed, a few steps and tiny local
+/// budgets. Either the typed error the input explains (bad settings: `InvalidParameter`; bad
+/// sites: their evaluation's errors), or: the sites end finite and in Ω, the reported energies
+/// are the bits of fresh evaluations of the start and the result, the reported defect counts
+/// are the recomputed ones, `accepted ≤ tries`, `hard ≤ steps ≤ max_steps`, one observer
+/// event per step, and a second run with the same seed gives the same bits.
+pub fn repair(data: &[u8]) {
+    let mut u = Unstructured::new(data);
+    let Ok(input) = repair_input(&mut u) else {
+        return;
+    };
+    check_repair(&input);
+}
+
+fn check_repair(input: &RepairInput) {
+    use gersho::repair::RepairStorage;
+    use rand_core::SeedableRng;
+    let domain = repair_domain(input.which);
+    let config = &input.config;
+    let n = input.sites.len() / 2;
+    let run = || {
+        let mut storage = match input.capacity {
+            Some(cap) => RepairStorage::with_capacity(n, config.local.memory, cap),
+            None => RepairStorage::with_capacity(n, config.local.memory, n),
+        };
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(input.seed);
+        let mut sites = input.sites.clone();
+        let mut events = 0usize;
+        let mut observer = |event: &Event| {
+            if let Event::Repair { step, .. } = *event {
+                events += 1;
+                assert_eq!(step, events, "steps are reported in order");
+            }
+            ControlFlow::Continue(())
+        };
+        let result = gersho_core::repair_defects(
+            &domain,
+            Uniform,
+            &QuadratureRule::default(),
+            config,
+            input.centre,
+            &mut rng,
+            storage.buffers(),
+            &mut sites,
+            &mut observer,
+        );
+        (result, sites, events)
+    };
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let non_neg = |v: f64| v.is_finite() && v >= 0.0;
+    let valid_settings = pos(config.inner)
+        && pos(config.outer)
+        && config.inner <= config.outer
+        && non_neg(config.relax)
+        && non_neg(config.perturbation)
+        && non_neg(config.front_tolerance)
+        && non_neg(config.border_band)
+        && config.max_energy_rise >= 0.0
+        && (config.tries > 0 || config.generation);
+    let start = count_defects(&domain, config.border_band, &input.sites);
+    let (result, sites, events) = run();
+    let report = match result {
+        Ok(report) => report,
+        Err(Error::InvalidParameter { .. }) => {
+            assert!(!valid_settings, "rejected valid settings {config:?}");
+            return;
+        }
+        Err(e) => {
+            assert!(valid_settings, "accepted invalid settings {config:?}");
+            assert_eq!(
+                start.as_ref().err(),
+                Some(&e),
+                "an error the start does not explain"
+            );
+            expected_site_error(&e, &input.sites, &domain);
+            assert!(
+                same_bits(&sites, &input.sites),
+                "the sites are untouched on error"
+            );
+            return;
+        }
+    };
+    assert!(valid_settings, "accepted invalid settings {config:?}");
+    let (defects_before, energy_before) = start.expect("the start evaluated in the run");
+    assert!(
+        sites.chunks_exact(2).all(|p| {
+            let p = DVec2::new(p[0], p[1]);
+            p.is_finite() && domain.contains(p)
+        }),
+        "a site left the domain"
+    );
+    let (defects_after, energy_after) =
+        count_defects(&domain, config.border_band, &sites).expect("the returned sites evaluate");
+    assert_eq!(
+        report.energy_before.to_bits(),
+        energy_before.to_bits(),
+        "{report:?}"
+    );
+    assert_eq!(
+        report.energy_after.to_bits(),
+        energy_after.to_bits(),
+        "{report:?}"
+    );
+    assert_eq!(report.defects_before, defects_before, "{report:?}");
+    assert_eq!(report.defects_after, defects_after, "{report:?}");
+    assert!(report.accepted <= report.tries, "{report:?}");
+    assert!(
+        report.hard <= report.steps && report.steps <= config.max_steps,
+        "{report:?}"
+    );
+    let per_step = usize::from(config.generation) + config.tries;
+    assert!(report.tries <= report.steps * per_step, "{report:?}");
+    // A step ends in one kept try, or its defect joins the hard set.
+    assert_eq!(report.accepted + report.hard, report.steps, "{report:?}");
+    assert_eq!(events, report.steps, "one event per step");
+    assert!(!report.interrupted);
+    if report.accepted == 0 {
+        assert!(
+            same_bits(&sites, &input.sites),
+            "nothing kept, nothing moved"
+        );
+    }
+    let (again, sites_again, _) = run();
+    assert_eq!(again, Ok(report), "same seed, same report");
+    assert!(same_bits(&sites, &sites_again), "same seed, same sites");
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// Fuzz target `parsers`: the adapter's site, polygon and picture (PGM, PNG) files and domain
 /// names: typed errors only, parsed sites written back read as the same bits, and a parsed
 /// picture's densities within [ε, 1 + ε].
@@ -1008,12 +1347,13 @@ pub fn run(target: &str, data: &[u8]) {
         "mcm_step" => mcm_step(data),
         "parsers" => parsers(data),
         "region" => region(data),
+        "repair" => repair(data),
         other => panic!("no harness named {other}"),
     }
 }
 
 /// The harness names.
-pub const TARGETS: [&str; 8] = [
+pub const TARGETS: [&str; 9] = [
     "cells",
     "polygon",
     "periodic",
@@ -1022,4 +1362,5 @@ pub const TARGETS: [&str; 8] = [
     "mcm_step",
     "parsers",
     "region",
+    "repair",
 ];

@@ -70,6 +70,7 @@ replay_tests! {
     replay_mcm_step => "mcm_step",
     replay_parsers => "parsers",
     replay_region => "region",
+    replay_repair => "repair",
 }
 
 #[test]
