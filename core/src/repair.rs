@@ -425,6 +425,9 @@ pub fn repair_defects_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obs
                 };
                 if t < generation {
                     if !regrow_pending(&pending, &current, radii.inner, rng, trial) {
+                        // A regrowth that placed nothing may still have jittered the
+                        // pending sites: undo it, or a later kept try carries them along.
+                        copy_free(region, counts.free, sites, trial);
                         continue;
                     }
                 } else {
