@@ -36,7 +36,7 @@ use crate::objective::CvtObjective;
 use crate::observer::Observer;
 use crate::quadrature::QuadratureRule;
 use crate::region::{select_band, PreparedRegion, RegionBuffers, RegionRadii};
-use crate::repair::{repair_defects_on, RepairBuffers, RepairConfig, RepairReport};
+use crate::repair::{repair_in_passes_on, RepairBuffers, RepairConfig, RepairReport};
 use crate::workspace::Workspace;
 
 /// Settings of [`hybrid_cvt_on`].
@@ -257,29 +257,19 @@ where
         if x.len() / 2 < config.repair_from {
             return Ok(false);
         }
-        let mut level: Option<RepairReport> = None;
-        for _ in 0..config.passes {
-            let pass = repair_defects_on(
-                executor,
-                domain,
-                density,
-                rule,
-                &config.repair,
-                centre,
-                rng,
-                repair.reborrow(),
-                x,
-                observer,
-            )?;
-            match &mut level {
-                Some(l) => l.then(&pass),
-                None => level = Some(pass),
-            }
-            if pass.accepted == 0 || pass.interrupted {
-                break;
-            }
-        }
-        let level = level.unwrap_or_default();
+        let level = repair_in_passes_on(
+            executor,
+            domain,
+            density,
+            rule,
+            &config.repair,
+            centre,
+            config.passes,
+            rng,
+            repair.reborrow(),
+            x,
+            observer,
+        )?;
         match &mut total {
             Some(t) => t.then(&level),
             None => total = Some(level),

@@ -125,7 +125,10 @@ pub use region::{
     minimize_region, select_band, select_region, PreparedRegion, RegionBuffers, RegionCounts,
     RegionObjective, RegionRadii, RegionReport,
 };
-pub use repair::{repair_defects, repair_defects_on, RepairBuffers, RepairConfig, RepairReport};
+pub use repair::{
+    repair_defects, repair_defects_on, repair_in_passes_on, RepairBuffers, RepairConfig,
+    RepairReport,
+};
 pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 

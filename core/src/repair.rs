@@ -424,7 +424,7 @@ pub fn repair_defects_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obs
                     inner: radii.inner,
                 };
                 if t < generation {
-                    if !regrow_pending(&pending, &current, radii.inner, rng, trial) {
+                    if !regrow_pending(&pending, &current, rng, trial) {
                         // A regrowth that placed nothing may still have jittered the
                         // pending sites: undo it, or a later kept try carries them along.
                         copy_free(region, counts.free, sites, trial);
@@ -464,7 +464,6 @@ pub fn repair_defects_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obs
                         evaluate_on(executor, domain, &density, rule, trial, &mut attempt, grad)
                     })
                     .and_then(Result::ok);
-                let region = &index[..counts.len];
                 if let Some(e) = evaluated {
                     copy_free(region, counts.free, trial, sites);
                     core::mem::swap(&mut current, &mut attempt);
@@ -503,6 +502,53 @@ pub fn repair_defects_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obs
     report.defects_after = pri.count(sites, flags, 0).count;
     report.energy_after = energy;
     Ok(report)
+}
+
+/// [`repair_defects_on`] in up to `passes` passes, each with an empty hard set (a repair
+/// elsewhere can make a hard defect repairable), while the last one kept a try and was not
+/// interrupted; the reports are added up ([`RepairReport::then`]).
+///
+/// # Errors
+/// As [`repair_defects`]; [`Error::InvalidParameter`] for no pass.
+#[allow(clippy::too_many_arguments)]
+pub fn repair_in_passes_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Observer>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: D,
+    rule: &QuadratureRule,
+    config: &RepairConfig,
+    centre: DVec2,
+    passes: usize,
+    rng: &mut R,
+    mut buffers: RepairBuffers<'_>,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<RepairReport, Error> {
+    let mut total: Option<RepairReport> = None;
+    for _ in 0..passes {
+        let pass = repair_defects_on(
+            executor,
+            domain,
+            density,
+            rule,
+            config,
+            centre,
+            rng,
+            buffers.reborrow(),
+            sites,
+            observer,
+        )?;
+        match &mut total {
+            Some(t) => t.then(&pass),
+            None => total = Some(pass),
+        }
+        if pass.accepted == 0 || pass.interrupted {
+            break;
+        }
+    }
+    total.ok_or(Error::InvalidParameter {
+        name: "repair passes",
+    })
 }
 
 /// The region storage a try borrows.
@@ -625,11 +671,10 @@ fn perturb_pending<R: Rng + ?Sized>(
 fn regrow_pending<R: Rng + ?Sized>(
     pending: &Pending<'_, '_>,
     ws: &Workspace<'_>,
-    inner: f64,
     rng: &mut R,
     trial: &mut [f64],
 ) -> bool {
-    let (pri, sites, region) = (pending.pri, pending.sites, pending.region);
+    let (pri, sites, region, inner) = (pending.pri, pending.sites, pending.region, pending.inner);
     let n = sites.len() / 2;
     let period = pri.domain.period();
     let c = at(sites, region[0] as usize);

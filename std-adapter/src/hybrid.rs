@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use gersho_core::hierarchy::HierarchyBuffers;
 use gersho_core::{
-    border_mcm_on, hybrid_levels_on, CvtObjective, DVec2, Density, Domain, Error, HybridCvtConfig,
+    border_mcm_on, hybrid_levels_on, CvtObjective, Density, Domain, Error, HybridCvtConfig,
     LbfgsMemory, LevelsReport, McmMemory, McmReport, Observer, QuadratureRule, Rho1, Rho2, Uniform,
     Workspace,
 };
@@ -17,7 +17,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use crate::image::ImageDensity;
 use crate::local::{minimize_sites_on, LocalMethod, LocalOutcome, Tolerances};
 use crate::problem::DensityKind;
-use crate::repair::RepairStorage;
+use crate::repair::{priority_centre, RepairStorage};
 use crate::threads::Threads;
 
 /// What [`hybrid_sites_on`] did.
@@ -113,17 +113,9 @@ fn hybrid<D: Density + Copy, B: Observer>(
     let mut repair = RepairStorage::with_capacity(n, m, capacity);
     let mut mcm = vec![0.0; McmMemory::f64_len(2 * capacity)];
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let b = domain.bounding_box();
-    let centre = match domain.period() {
-        Some(p) => {
-            let mut other = rng.clone();
-            other.jump();
-            let u = gersho_core::sampling::unit_f64(&mut other);
-            let v = gersho_core::sampling::unit_f64(&mut other);
-            DVec2::new(u * p.x, v * p.y)
-        }
-        None => 0.5 * (b.min + b.max),
-    };
+    let mut other = rng.clone();
+    other.jump();
+    let centre = priority_centre(domain, &mut other);
     let rule = QuadratureRule::default();
     let mut sites = vec![0.0; 2 * n];
     let start = Instant::now();

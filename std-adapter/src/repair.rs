@@ -4,8 +4,8 @@
 use std::time::Instant;
 
 use gersho_core::{
-    repair_defects, DVec2, Domain, Error, QuadratureRule, Quality, RegionBuffers, RepairBuffers,
-    RepairConfig, RepairReport, Uniform, Workspace,
+    repair_in_passes_on, DVec2, Domain, Error, QuadratureRule, Quality, RegionBuffers,
+    RepairBuffers, RepairConfig, RepairReport, Sequential, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -120,6 +120,22 @@ impl RepairStorage {
     }
 }
 
+/// The repair's priority centre: the centre of the domain's box, or on a periodic domain (no
+/// point of which may be favoured across runs) a point drawn uniformly from `rng`.
+pub fn priority_centre<R: rand_core::Rng + ?Sized>(domain: &Domain<'_>, rng: &mut R) -> DVec2 {
+    match domain.period() {
+        Some(p) => {
+            let u = gersho_core::sampling::unit_f64(rng);
+            let v = gersho_core::sampling::unit_f64(rng);
+            DVec2::new(u * p.x, v * p.y)
+        }
+        None => {
+            let b = domain.bounding_box();
+            0.5 * (b.min + b.max)
+        }
+    }
+}
+
 /// Repairs the defects of `sites` (a local minimiser, overwritten), ρ ≡ 1, priorities from
 /// `centre` (`None`: the centre of the domain's box, or on a periodic domain a point drawn
 /// from the stream), the perturbations from `Xoshiro256PlusPlus::seed_from_u64(seed)` after
@@ -142,42 +158,22 @@ pub fn repair_sites(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     rng.jump();
     rng.jump();
-    let b = domain.bounding_box();
-    let centre = centre.unwrap_or_else(|| match domain.period() {
-        Some(p) => {
-            let u = gersho_core::sampling::unit_f64(&mut rng);
-            let v = gersho_core::sampling::unit_f64(&mut rng);
-            DVec2::new(u * p.x, v * p.y)
-        }
-        None => 0.5 * (b.min + b.max),
-    });
+    let centre = centre.unwrap_or_else(|| priority_centre(domain, &mut rng));
     let mut storage = RepairStorage::new(n, config.local.memory);
     let start = Instant::now();
-    let mut total = RepairReport::default();
-    // Passes, each with an empty hard set, while they still change something (a repair
-    // elsewhere can make a hard defect repairable).
-    for pass in 0..passes.max(1) {
-        let report = repair_defects(
-            domain,
-            Uniform,
-            &QuadratureRule::default(),
-            config,
-            centre,
-            &mut rng,
-            storage.buffers(),
-            sites,
-            &mut (),
-        )?;
-        if pass == 0 {
-            total = report;
-        } else {
-            total.then(&report);
-        }
-        if report.accepted == 0 {
-            break;
-        }
-    }
-    let report = total;
+    let report = repair_in_passes_on(
+        &Sequential,
+        domain,
+        Uniform,
+        &QuadratureRule::default(),
+        config,
+        centre,
+        passes.max(1),
+        &mut rng,
+        storage.buffers(),
+        sites,
+        &mut (),
+    )?;
     let last = minimize_sites(
         domain,
         DensityKind::Uniform,
