@@ -13,8 +13,9 @@
 //!    those within [`HybridCvtConfig::border_band`] of ∂Ω, the rest fixed): Lu's moves where
 //!    the repair pushed the defects. Ye gives this stage a share `β ∈ [0.2, 0.8]` of the
 //!    wall time; a time share would make a seeded run depend on the machine, so here it is a
-//!    number of updates ([`McmConfig::updates`] of [`HybridCvtConfig::border`]), and the
-//!    adapter reports the share it took. A periodic domain has no border: the stage is
+//!    number of updates ([`McmConfig::updates`] of [`HybridCvtConfig::border`]; sized to `n`
+//!    by [`border_updates_for`]), and the adapter reports the share it took. A band of half
+//!    the sites or more frees them all. A periodic domain has no border: the stage is
 //!    skipped.
 //! 4. A final L-BFGS of all sites to the finest level's tolerances.
 //!
@@ -70,6 +71,8 @@ impl HybridCvtConfig {
     /// k/K)^6`, `T_0` from 4 neighbouring minimisers) on the band of `8r` — two `r` more than
     /// the repair leaves alone — with the updates minimised to ε ≤ 1e-5 and the best to
     /// ε ≤ 1e-6.
+    ///
+    /// [`HybridCvtConfig::for_sites`] sizes the border budget to `n` instead.
     pub fn new() -> Self {
         let mut border = McmConfig::new();
         border.updates = 20;
@@ -88,6 +91,27 @@ impl HybridCvtConfig {
             border,
         }
     }
+
+    /// [`HybridCvtConfig::new`] with the border MCM's updates sized to `n` sites:
+    /// [`border_updates_for`]`(n)`.
+    pub fn for_sites(n: usize) -> Self {
+        let mut config = Self::new();
+        config.border.updates = border_updates_for(n);
+        config
+    }
+}
+
+/// The border MCM's default budget for `n` sites: `10⁵/n` updates, at least 20 and at most
+/// 200 (Lu's `K`).
+///
+/// One update minimises the whole band, whose cells grow like `√n` (all sites at small `n`),
+/// so this keeps the stage's work within a small multiple of the levels' at every size: it
+/// is Ye's time share `β`, made a count. Measured with `gersho experiment ye-table1 --runs 4
+/// --border-updates K` at 1000 sites, improvement over the traditional column: 20 updates
+/// 0.40 %, 60 0.445 %, 200 0.452 %; at 16,000 the band's 20 updates already take about as
+/// long as the levels.
+pub fn border_updates_for(n: usize) -> usize {
+    (100_000 / n.max(1)).clamp(20, 200)
 }
 
 /// What [`hybrid_cvt_on`] did.
@@ -303,6 +327,11 @@ where
 /// (the others fixed), written back into `sites`; `buffers` as for the repair, with region
 /// buffers that fit the band. Returns the MCM report and the band's free-site count.
 ///
+/// A band that holds at least half the sites frees them all: the few fixed ones left in the
+/// middle only stop the chain from moving the whole pattern (at 250 sites in `unit`, 200
+/// updates gained 0.34 % over the traditional run on the `8r` band and 0.43 % on all sites,
+/// `gersho run --method hybrid --n 250 --border-band 16 --border-updates 200`, seeds 1–4).
+///
 /// # Errors
 /// [`Error::InvalidParameter`] on a periodic domain, for bad MCM settings or different
 /// history lengths of its two stages; short buffers; an evaluation error of the start.
@@ -358,7 +387,11 @@ where
         &mut grad[..2 * n],
     )?;
     let r = 0.5 * RegionRadii::spacing(domain.area(), n);
-    let counts = select_band(domain, sites, &graph, band * r, marks, index)?;
+    let mut counts = select_band(domain, sites, &graph, band * r, marks, index)?;
+    if 2 * counts.free >= n {
+        // Every site lies within twice the extent of ∂Ω.
+        counts = select_band(domain, sites, &graph, 2.0 * domain.extent(), marks, index)?;
+    }
     let memory = mcm_config.intermediate.memory;
     if mcm_config.polish.memory != memory {
         return Err(Error::InvalidParameter {

@@ -107,8 +107,8 @@ pub use executor::{Executor, Sequential};
 pub use geometry::{Aabb, Moments};
 pub use hessian::{evaluate_hessian, Hessian};
 pub use hybrid_cvt::{
-    border_mcm_on, hybrid_cvt_on, hybrid_levels_on, HybridCvtBuffers, HybridCvtConfig,
-    HybridCvtReport, LevelsReport,
+    border_mcm_on, border_updates_for, hybrid_cvt_on, hybrid_levels_on, HybridCvtBuffers,
+    HybridCvtConfig, HybridCvtReport, LevelsReport,
 };
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};

@@ -471,8 +471,8 @@ pub struct YeTable1 {
     pub mcm_k: usize,
     /// The MCM column only up to this many sites (0: none).
     pub mcm_up_to: usize,
-    /// The hybrid's border MCM updates.
-    pub border_updates: usize,
+    /// The hybrid's border MCM updates (`None`: [`gersho_core::border_updates_for`] n).
+    pub border_updates: Option<usize>,
     /// Threads (0: every core).
     pub threads: usize,
 }
@@ -563,8 +563,10 @@ pub fn ye_runs(
         crate::local::multilevel_sites_on(threads, &domain, uniform, n, seed, fine, &mut ())?;
     let (e, w) = (hier.evaluation.energy, hier.wall_s);
     record("hierarchical", built, e, &hier.quality, w);
-    let mut config = gersho_core::HybridCvtConfig::new();
-    config.border.updates = settings.border_updates;
+    let mut config = gersho_core::HybridCvtConfig::for_sites(n);
+    if let Some(k) = settings.border_updates {
+        config.border.updates = k;
+    }
     let (built, hybrid) =
         crate::hybrid::hybrid_sites_on(threads, &domain, uniform, n, seed, fine, &config, &mut ())?;
     let (e, w) = (hybrid.local.evaluation.energy, hybrid.wall_s);

@@ -121,9 +121,9 @@ enum Command {
         chains: usize,
         /// Hybrid: MCM updates on the border band after the levels (Ye's last stage; a count,
         /// not Ye's time share β, so that seeded runs do not depend on the machine — the
-        /// report gives the share it took).
-        #[arg(long, default_value_t = 20)]
-        border_updates: usize,
+        /// report gives the share it took). Default: 100000/n, at least 20 and at most 200.
+        #[arg(long)]
+        border_updates: Option<usize>,
         /// Hybrid: defect-repair passes per level (each with an empty hard set, while the
         /// last changed something).
         #[arg(long, default_value_t = 3)]
@@ -308,9 +308,10 @@ enum ExperimentCommand {
         /// 1914 s at 16000; 0: no MCM column).
         #[arg(long, default_value_t = 1000)]
         mcm_up_to: usize,
-        /// Hybrid: MCM updates on the border band.
-        #[arg(long, default_value_t = 20)]
-        border_updates: usize,
+        /// Hybrid: MCM updates on the border band (default: 100000/n, at least 20 and at
+        /// most 200).
+        #[arg(long)]
+        border_updates: Option<usize>,
         /// Threads (0 = every core; the results are the same bits for every count).
         #[arg(long, default_value_t = 0)]
         threads: usize,
@@ -776,7 +777,7 @@ fn dispatch(
 struct GlobalArgs {
     checkpoint_every: Option<f64>,
     chains: usize,
-    border_updates: usize,
+    border_updates: Option<usize>,
     repair_passes: usize,
     border_band: f64,
     border_tol: f64,
@@ -852,8 +853,10 @@ fn run_method(
             if global.repair_passes == 0 {
                 return Err("--repair-passes must be at least 1".into());
             }
-            let mut config = gersho::core::HybridCvtConfig::new();
-            config.border.updates = global.border_updates;
+            let mut config = gersho::core::HybridCvtConfig::for_sites(n);
+            if let Some(k) = global.border_updates {
+                config.border.updates = k;
+            }
             config.passes = global.repair_passes;
             if !(global.border_band > 0.0 && global.border_band.is_finite()) {
                 return Err("--border-band must be a positive number".into());
@@ -1946,7 +1949,7 @@ fn lu_fig1(
             eps: 1e-6,
             ..Default::default()
         };
-        let config = gersho::core::HybridCvtConfig::new();
+        let config = gersho::core::HybridCvtConfig::for_sites(n);
         gersho::hybrid::hybrid_sites_on(
             &single,
             &spec.domain(),

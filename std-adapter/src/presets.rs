@@ -90,7 +90,7 @@ pub const PRESETS: [Preset; 13] = [
     Preset {
         name: "ye-table1",
         reproduces: "Ye 2019 Tables 1–2 on unit: traditional, MCM (K = 200, up to 1000 sites), hierarchical and hybrid energies as improvements over our traditional column beside Ye's, and times",
-        command: "gersho experiment ye-table1 --sizes 100,250,500,1000,2000,4000,8000,16000 --runs 1 --mcm-k 200 --mcm-up-to 1000 --border-updates 20 --threads 0 --json ye-table1.json",
+        command: "gersho experiment ye-table1 --sizes 100,250,500,1000,2000,4000,8000,16000 --runs 1 --mcm-k 200 --mcm-up-to 1000 --threads 0 --json ye-table1.json",
         default: true,
     },
     Preset {

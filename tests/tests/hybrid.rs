@@ -8,9 +8,9 @@ use gersho::hybrid::hybrid_sites_on;
 use gersho::{DensityKind, Threads, Tolerances};
 use gersho_core::hierarchy::HierarchyBuffers;
 use gersho_core::{
-    evaluate, hybrid_cvt_on, select_band, CvtObjective, DVec2, Domain, Error, HybridCvtBuffers,
-    HybridCvtConfig, LbfgsMemory, McmMemory, PeriodicDomain, QuadratureRule, RegionBuffers,
-    RepairBuffers, Sequential, Uniform, Workspace,
+    border_updates_for, evaluate, hybrid_cvt_on, select_band, CvtObjective, DVec2, Domain, Error,
+    HybridCvtBuffers, HybridCvtConfig, LbfgsMemory, McmMemory, PeriodicDomain, QuadratureRule,
+    RegionBuffers, RepairBuffers, Sequential, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 
@@ -67,7 +67,8 @@ fn hybrid_lowers_the_hierarchical_energy_and_its_defects() {
         let fin = out.levels.finest_repair;
         assert!(fin.defects_after <= fin.defects_before, "{fin:?}");
         let border = out.border.expect("a square has a border band");
-        assert!(border.updates == 20 && out.band_sites > 0 && out.band_sites < n);
+        // At 600 sites the 8r band holds more than half of them, so it frees them all.
+        assert!(border.updates == 20 && out.band_sites == n);
         assert!(border.best_energy <= border.start_energy);
         assert!(out.levels.levels >= 3);
         // The reported energy is that of the returned sites.
@@ -75,6 +76,33 @@ fn hybrid_lowers_the_hierarchical_energy_and_its_defects() {
         assert_eq!(fresh.to_bits(), e.to_bits());
         assert!(out.border_share() > 0.0 && out.border_share() < 1.0);
     }
+}
+
+#[test]
+fn a_band_of_fewer_than_half_the_sites_stays_a_band() {
+    let domain = Domain::unit();
+    let n = 600;
+    let mut config = HybridCvtConfig::new();
+    config.border_band = 3.0;
+    config.border.updates = 2;
+    let (_, out) = hybrid(&domain, n, 1, 1, &config).unwrap();
+    assert!(
+        out.band_sites > 0 && 2 * out.band_sites < n,
+        "{}",
+        out.band_sites
+    );
+    assert_eq!(out.border.unwrap().updates, 2);
+}
+
+#[test]
+fn the_border_budget_falls_with_n_between_20_and_200_updates() {
+    let k: Vec<usize> = [0, 100, 500, 1000, 2000, 4000, 5000, 16000, 1_000_000]
+        .into_iter()
+        .map(border_updates_for)
+        .collect();
+    assert_eq!(k, [200, 200, 200, 100, 50, 25, 20, 20, 20]);
+    assert_eq!(HybridCvtConfig::for_sites(1000).border.updates, 100);
+    assert_eq!(HybridCvtConfig::new().border.updates, 20);
 }
 
 #[test]
