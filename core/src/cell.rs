@@ -200,6 +200,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
     }
 
+    /// The site in grid slot `slot`.
+    pub(crate) fn site_of_slot(&self, slot: usize) -> usize {
+        self.grid.site_of_slot(slot)
+    }
+
     /// The cell of the site in grid slot `slot`, with its moments under `density`.
     ///
     /// # Errors

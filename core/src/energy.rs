@@ -170,7 +170,7 @@ pub fn evaluate_with<D: Density>(
     evaluate_cells(
         &Sequential,
         domain,
-        domain.bounding_box(),
+        Scope::whole(domain),
         sites,
         ws,
         grad,
@@ -202,7 +202,7 @@ pub fn evaluate_on<D: Density, E: Executor>(
         return evaluate_cells(
             &Sequential,
             domain,
-            domain.bounding_box(),
+            Scope::whole(domain),
             sites,
             ws,
             grad,
@@ -212,7 +212,7 @@ pub fn evaluate_on<D: Density, E: Executor>(
     evaluate_cells(
         executor,
         domain,
-        domain.bounding_box(),
+        Scope::whole(domain),
         sites,
         ws,
         grad,
@@ -222,21 +222,54 @@ pub fn evaluate_on<D: Density, E: Executor>(
 
 /// [`evaluate`] of sites that all lie in `grid_box`, a part of the domain: the spatial grid
 /// covers that box only, so a few hundred sites of a region (the `region` module) are indexed
-/// as finely as if they filled the domain. The cells are those of these sites alone.
+/// as finely as if they filled the domain, and its buckets are sized to `site_area` per site
+/// (the whole problem's `|Ω|/n`) where the sites fill only part of the box (a band along
+/// ∂Ω). The cells are those of these sites alone, and only the first `cells_for` sites get
+/// one: the others only shape them (a region's context, whose own cells reach out to the
+/// box and cost rings of buckets each). Their moments are zero and their lists empty, and
+/// an edge to one of them is kept on the word of the cell that has it (there is no other
+/// side to agree).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate_in_box<D: Density, E: Executor>(
     executor: &E,
     domain: &Domain<'_>,
     grid_box: Aabb,
+    site_area: f64,
+    cells_for: usize,
     density: &D,
     rule: &QuadratureRule,
     sites: &[f64],
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
-    evaluate_cells(executor, domain, grid_box, sites, ws, grad, |cells| {
+    let scope = Scope {
+        grid_box,
+        site_area: Some(site_area),
+        cells_for,
+    };
+    evaluate_cells(executor, domain, scope, sites, ws, grad, |cells| {
         cells.build_parallel(executor, density, rule)
     })
+}
+
+/// What one evaluation covers: the box its grid spans, the area per site it sizes buckets to
+/// (`None`: the box's own), and the sites that get a cell (`..cells_for`).
+#[derive(Clone, Copy)]
+struct Scope {
+    grid_box: Aabb,
+    site_area: Option<f64>,
+    cells_for: usize,
+}
+
+impl Scope {
+    /// Every site's cell, on a grid over the domain's box.
+    fn whole(domain: &Domain<'_>) -> Self {
+        Scope {
+            grid_box: domain.bounding_box(),
+            site_area: None,
+            cells_for: usize::MAX,
+        }
+    }
 }
 
 /// Fewest cells worth a job of their own: a job costs a thread wake-up (microseconds), a cell
@@ -266,6 +299,8 @@ struct CellRun<'a> {
     pool: &'a mut [u32],
     /// Entries of `pool` used, or the first error.
     outcome: Result<usize, Error>,
+    /// Only sites of lower index get a cell (the others are geometry: no moments, no list).
+    cells_for: usize,
 }
 
 impl CellRun<'_> {
@@ -279,6 +314,16 @@ impl CellRun<'_> {
     ) {
         let mut used = 0usize;
         for k in 0..self.mass.len() {
+            if builder.site_of_slot(self.start + k) >= self.cells_for {
+                self.mass[k] = 0.0;
+                self.first[2 * k] = 0.0;
+                self.first[2 * k + 1] = 0.0;
+                self.energy[k] = 0.0;
+                self.flags[k] = 0;
+                self.nbr_start[k] = used as u32;
+                self.spoke[k] = 0.0;
+                continue;
+            }
             let cell = match builder.build(self.start + k, density, rule) {
                 Ok(cell) => cell,
                 Err(e) => {
@@ -325,6 +370,7 @@ impl CellOutputs<'_, '_, '_> {
             &mut self.all.nbr_start[..n],
         );
         let mut pool = &mut *self.all.pool;
+        let cells_for = self.all.cells_for;
         let mut start = 0;
         for j in 0..jobs {
             let end = n * (j + 1) / jobs;
@@ -353,6 +399,7 @@ impl CellOutputs<'_, '_, '_> {
                 nbr_start: ns,
                 pool: p,
                 outcome: Ok(0),
+                cells_for,
             };
             if runs.push(run).is_err() {
                 unreachable!("jobs ≤ MAX_JOBS");
@@ -438,7 +485,7 @@ fn cell_jobs<E: Executor>(executor: &E, n: usize) -> usize {
 fn evaluate_cells<E: Executor>(
     executor: &E,
     domain: &Domain<'_>,
-    grid_box: Aabb,
+    scope: Scope,
     sites: &[f64],
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
@@ -480,7 +527,14 @@ fn evaluate_cells<E: Executor>(
             positions: &mut *positions,
             bucket_of: &mut slot_of_site[..n],
         };
-        let grid = SiteGrid::build(executor, grid_box, domain.period(), sites, buffers);
+        let grid = SiteGrid::build(
+            executor,
+            scope.grid_box,
+            scope.site_area,
+            domain.period(),
+            sites,
+            buffers,
+        );
         // Per-cell results are stored by slot (the order cells are computed in), so the stores
         // are sequential; they are moved to site order below. Scattering them by site index
         // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
@@ -498,6 +552,7 @@ fn evaluate_cells<E: Executor>(
                 nbr_start: &mut nbr_start[..n],
                 pool: &mut *pool,
                 outcome: Ok(0),
+                cells_for: scope.cells_for,
             },
         };
         used = build_cells(&mut outputs)?;
@@ -506,8 +561,9 @@ fn evaluate_cells<E: Executor>(
     // `slot_of_site` is filled only at the end: until then it holds the sites' buckets, then
     // the mutual-edge masks.
     let masks = &mut slot_of_site[..n];
-    mark_mutual_neighbours(executor, nbr_start, pool, masks);
-    symmetrize_neighbours(nbr_start, pool, masks);
+    let geometry_only = |slot: usize| order[slot] as usize >= scope.cells_for;
+    mark_mutual_neighbours(executor, nbr_start, pool, masks, &geometry_only);
+    symmetrize_neighbours(nbr_start, pool, masks, &geometry_only);
     // Slot order to site order: independent passes (each one tight scatter loop, whose misses
     // overlap), and the sums over what each round has put in site order, run as jobs of the
     // executor, in two rounds because the passes share the scratch. Every sum is the same loop
@@ -783,6 +839,7 @@ fn mark_mutual_neighbours<E: Executor>(
     starts: &[u32],
     pool: &[u32],
     masks: &mut [u32],
+    geometry_only: &(impl Fn(usize) -> bool + Sync),
 ) {
     let mut runs = runs(masks, 1, cell_jobs(executor, masks.len()));
     executor.for_each(&mut runs, |(first, masks)| {
@@ -794,7 +851,7 @@ fn mark_mutual_neighbours<E: Executor>(
             } else {
                 pool[a..b].iter().enumerate().fold(0, |m, (bit, &t)| {
                     let t = t as usize;
-                    let mutual = t == s || {
+                    let mutual = t == s || geometry_only(t) || {
                         let (ta, tb) = (starts[t] as usize, starts[t + 1] as usize);
                         list_contains(pool, ta, tb, s as u32)
                     };
@@ -815,7 +872,12 @@ fn mark_mutual_neighbours<E: Executor>(
 /// since `s` was dropped from `t`'s list only if `t` was not in `s`'s. In slot space the lists
 /// looked up are those of nearby cells, stored close by; by site index they were a cache miss
 /// each at 1e5 sites.
-fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], masks: &[u32]) {
+fn symmetrize_neighbours(
+    starts: &mut [u32],
+    pool: &mut [u32],
+    masks: &[u32],
+    geometry_only: &impl Fn(usize) -> bool,
+) {
     let n = masks.len();
     let mut write = 0u32;
     let mut read = starts[0];
@@ -840,7 +902,7 @@ fn symmetrize_neighbours(starts: &mut [u32], pool: &mut [u32], masks: &[u32]) {
             let mutual = if mask != LONG_LIST {
                 mask >> (k - read) & 1 != 0
             } else {
-                t == s || {
+                t == s || geometry_only(t) || {
                     // Slots before `s` are compacted already, later ones not yet: either way
                     // `starts` delimits the list.
                     let (a, b) = (starts[t] as usize, starts[t + 1] as usize);
@@ -919,7 +981,7 @@ mod tests {
         let r = evaluate_cells(
             &Scoped,
             &Domain::unit(),
-            Domain::unit().bounding_box(),
+            Scope::whole(&Domain::unit()),
             sites,
             &mut ws,
             &mut grad,

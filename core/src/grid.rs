@@ -50,9 +50,16 @@ impl<'a> SiteGrid<'a> {
     /// Sorts `sites` (x, y pairs, already validated) into buckets over `bbox`, in `buffers`,
     /// finding each site's bucket and gathering the sorted positions in jobs of `executor`
     /// (the sort itself is one stable pass, so the order does not depend on the executor).
+    ///
+    /// `site_area` is the area per site where the sites lie, if they fill only part of
+    /// `bbox` (a band along ∂Ω, a disc): the buckets are then sized to it, up to
+    /// [`bucket_capacity`] of them. Sized to `bbox` instead, the buckets of a band holding
+    /// a third of the box's sites were three times too full, past what the nearest-first
+    /// sorter of [`crate::cell`] holds.
     pub(crate) fn build<E: Executor>(
         executor: &E,
         bbox: Aabb,
+        site_area: Option<f64>,
         period: Option<DVec2>,
         sites: &[f64],
         buffers: GridBuffers<'a, '_>,
@@ -69,7 +76,13 @@ impl<'a> SiteGrid<'a> {
         // nearest-first) then certifies most cells on its own. With two per bucket, three
         // cells in four also visited the next ring, whose scattered candidates cost more in
         // mispredicted branches than sorting the larger block (measured at 1e4 to 1e6 sites).
-        let target = (n / 4).max(1);
+        let mut target = (n / 4).max(1);
+        if let Some(a) = site_area {
+            let at_density = size.x * size.y / (4.0 * a);
+            if at_density.is_finite() && at_density > target as f64 {
+                target = (at_density as usize).min(bucket_capacity(n));
+            }
+        }
         let aspect = if size.y > 0.0 { size.x / size.y } else { 1.0 };
         let mut gx = libm::round(libm::sqrt(target as f64 * aspect)) as i64;
         gx = gx.clamp(1, target as i64);

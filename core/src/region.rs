@@ -538,6 +538,8 @@ impl<D: Density, E: Executor> Objective for RegionObjective<'_, '_, D, E> {
             &self.executor,
             &self.domain,
             self.grid_box,
+            self.spacing2,
+            evaluated,
             &self.density,
             &self.rule,
             &self.local[..2 * len],

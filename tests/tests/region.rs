@@ -111,6 +111,27 @@ fn check_energy_change<D: Density + Copy>(
     objective.free_sites(&mut x);
     let mut g = vec![0.0; x.len()];
     let before = objective.evaluate(&x, &mut g).unwrap();
+    // The free and frame cells have the whole diagram's neighbours (the repair counts their
+    // defects); the context only shapes them and has no cell of its own.
+    let region_ws = objective.workspace();
+    for k in 0..counts.len {
+        let mut mine: Vec<u32> = region_ws
+            .neighbours(k)
+            .iter()
+            .map(|&t| index[t as usize])
+            .collect();
+        mine.sort_unstable();
+        if k < counts.evaluated {
+            let mut whole_list = ws.neighbours(index[k] as usize).to_vec();
+            whole_list.sort_unstable();
+            assert_eq!(mine, whole_list, "{name}: neighbours of region site {k}");
+        } else {
+            assert!(
+                mine.is_empty() && region_ws.masses()[k] == 0.0,
+                "{name}: context {k}"
+            );
+        }
+    }
     // Same gradient as the whole evaluation's, up to the rounding of a different cell order.
     let scale = whole_grad.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for (a, b) in g.iter().zip(&whole_grad) {
