@@ -1,5 +1,6 @@
 //! Presets that reproduce the papers' tables (`gersho experiment …`).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::global::{global_sites, GlobalSettings};
@@ -158,14 +159,38 @@ pub fn parallel_map<T: Sync, U: Send>(
     threads: usize,
     f: impl Fn(&T) -> Result<U, String> + Sync,
 ) -> Result<Vec<U>, String> {
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    parallel_runs(items, threads, None, |item| f(item).map(Some))?
+        .into_iter()
+        // Without a stop flag every item runs, and `f` never cuts one short.
+        .map(|r| r.ok_or_else(|| "a run was cut short".to_string()))
+        .collect()
+}
+
+/// [`parallel_map`] that can be stopped: once `stop` is set no worker takes another item, and
+/// `f` returns `None` for a run it cut short (its observer saw the flag). The result has one
+/// entry per item, in item order: `None` for the items cut short or never started.
+///
+/// # Errors
+/// The first error of `f` (in item order), or a message if a worker panicked.
+pub fn parallel_runs<T: Sync, U: Send>(
+    items: &[T],
+    threads: usize,
+    stop: Option<&AtomicBool>,
+    f: impl Fn(&T) -> Result<Option<U>, String> + Sync,
+) -> Result<Vec<Option<U>>, String> {
+    use std::sync::atomic::AtomicUsize;
     use std::sync::Mutex;
     let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<Result<U, String>>>> =
-        Mutex::new((0..items.len()).map(|_| None).collect());
+    // An item's outcome once its worker has run it.
+    type Slot<U> = Option<Result<Option<U>, String>>;
+    let slots: Mutex<Vec<Slot<U>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
     std::thread::scope(|scope| {
         for _ in 0..threads.clamp(1, items.len().max(1)) {
             scope.spawn(|| loop {
+                if stopped() {
+                    break;
+                }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(item) = items.get(i) else { break };
                 let r = f(item);
@@ -176,15 +201,23 @@ pub fn parallel_map<T: Sync, U: Send>(
         }
     });
     let slots = slots.into_inner().map_err(|_| "a worker panicked")?;
+    // An empty slot is an item never started after a stop, or one whose worker panicked.
+    let stopped = stopped();
     slots
         .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err("a worker panicked".into())))
+        .map(|r| match r {
+            Some(r) => r,
+            None if stopped => Ok(None),
+            None => Err("a worker panicked".into()),
+        })
         .collect()
 }
 
 /// Runs `runs` local minimisations of `row` (seeds `1..=runs`) to Lu's polish
 /// ‖∇F‖/‖X‖ ≤ 1e-12, on `threads` threads (each run is independent and seeded by its index,
-/// so the results do not depend on the thread count).
+/// so the results do not depend on the thread count). Once `stop` is set (Ctrl-C) the runs in
+/// flight stop at their next iteration and no other starts: the result holds the runs
+/// finished before, in seed order.
 ///
 /// # Errors
 /// A message if the domain cannot be built or a run fails.
@@ -194,11 +227,12 @@ pub fn lu_local_row(
     start: Start,
     threads: usize,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<Vec<LocalRun>, String> {
     let spec = DomainSpec::parse(row.domain).map_err(|e| e.to_string())?;
     let seeds: Vec<u64> = (1..=runs as u64).collect();
     progress.begin(&format!("{} sites, {}", row.n, row.domain), runs as u64);
-    let result = parallel_map(&seeds, threads, |&seed| {
+    let result = parallel_runs(&seeds, threads, stop, |&seed| {
         let domain = spec.domain();
         let mut sites = start_sites(&domain, row.density, row.n, seed, start);
         let tol = Tolerances {
@@ -207,15 +241,19 @@ pub fn lu_local_row(
             max_iterations: 100_000,
         };
         let t = Instant::now();
+        let mut watch = Watch::stop_only(stop);
         let out = minimize_sites(
             &domain,
             row.density,
             LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )
         .map_err(|e| format!("{} n={} seed {seed}: {e}", row.domain, row.n))?;
+        if watch.stopped() {
+            return Ok(None);
+        }
         let run = LocalRun {
             seed,
             energy: out.evaluation.energy,
@@ -226,10 +264,10 @@ pub fn lu_local_row(
             wall_s: t.elapsed().as_secs_f64(),
         };
         progress.advance(1);
-        Ok(run)
+        Ok(Some(run))
     });
     progress.clear();
-    result
+    Ok(result?.into_iter().flatten().collect())
 }
 
 /// A random start of `n` sites from `seed`.
@@ -306,7 +344,9 @@ pub enum GlobalStart<'a> {
 
 /// Runs a global method once per seed on `threads` threads; each run's start and stream are
 /// set by its seed alone, so the results do not depend on the thread count. `progress`
-/// counts the updates of all runs.
+/// counts the updates of all runs. Once `stop` is set (Ctrl-C) the runs in flight stop at
+/// their next iteration or update and no other starts: the result holds the runs finished
+/// before, in seed order.
 ///
 /// # Errors
 /// A message naming the failed run.
@@ -320,13 +360,14 @@ pub fn global_runs(
     seeds: &[u64],
     threads: usize,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<Vec<GlobalRun>, String> {
     let spec = DomainSpec::parse(domain).map_err(|e| e.to_string())?;
     progress.begin(
         &format!("{} sites, {domain}, {} runs", n, seeds.len()),
         (seeds.len() * settings.config.updates) as u64,
     );
-    let result = parallel_map(seeds, threads, |&seed| {
+    let result = parallel_runs(seeds, threads, stop, |&seed| {
         let domain_ref = spec.domain();
         let mut sites = match start {
             GlobalStart::Random(s) => start_sites(&domain_ref, density, n, seed, s),
@@ -335,10 +376,14 @@ pub fn global_runs(
         let mut run_settings = settings.clone();
         run_settings.seed = seed;
         let t = Instant::now();
-        let mut watch = Watch::new(progress, None, Measure::Shared);
+        let mut watch = Watch::new(progress, stop, Measure::Shared);
         let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut watch)
             .map_err(|e| format!("{domain} n={n} seed {seed}: {e}"))?;
-        Ok(GlobalRun {
+        // A run stopped early still returns its best so far, polished: not a finished run.
+        if watch.stopped() {
+            return Ok(None);
+        }
+        Ok(Some(GlobalRun {
             seed,
             start_energy: out.report.start_energy,
             energy: out.evaluation.energy,
@@ -351,15 +396,19 @@ pub fn global_runs(
             quality: out.quality,
             best_trace: out.trace.iter().map(|r| r.best).collect(),
             sites,
-        })
+        }))
     });
     progress.clear();
-    result
+    Ok(result?.into_iter().flatten().collect())
 }
 
-/// Mean, best and mean wall time of a set of runs.
+/// Mean, best and mean wall time of a set of runs (NaN for none: Ctrl-C before the first
+/// run ended).
 pub fn summary(runs: &[GlobalRun]) -> (f64, f64, f64) {
-    let k = runs.len().max(1) as f64;
+    if runs.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let k = runs.len() as f64;
     let mean = runs.iter().map(|r| r.energy).sum::<f64>() / k;
     let best = runs.iter().map(|r| r.energy).fold(f64::INFINITY, f64::min);
     let t = runs.iter().map(|r| r.wall_s).sum::<f64>() / k;
@@ -499,7 +548,9 @@ pub struct YeRun {
 /// The runs of `ye-table1` for `n` sites on `unit` from `seed`: traditional (uniform random
 /// start of the seed, L-BFGS to ε ≤ 1e-4), MCM from that local minimiser (Lu's settings,
 /// `mcm_k` updates minimised to ε ≤ 1e-5 and the best to 1e-6; only if `n ≤ mcm_up_to`),
-/// hierarchical and hybrid (their own starts from the seed, to ε ≤ 1e-6).
+/// hierarchical and hybrid (their own starts from the seed, to ε ≤ 1e-6). Once `stop` is set
+/// (Ctrl-C) the method running stops at its next event and no other starts: the result holds
+/// the methods finished before, in this order.
 ///
 /// # Errors
 /// The core's errors.
@@ -508,6 +559,7 @@ pub fn ye_runs(
     threads: &std::sync::Arc<crate::Threads>,
     n: usize,
     seed: u64,
+    stop: Option<&AtomicBool>,
 ) -> Result<Vec<YeRun>, gersho_core::Error> {
     let domain = gersho_core::Domain::unit();
     let uniform = DensityKind::Uniform;
@@ -528,6 +580,7 @@ pub fn ye_runs(
         })
     };
     let mut sites = random_sites(&domain, n, seed);
+    let mut watch = Watch::stop_only(stop);
     let trad = crate::local::minimize_sites_on(
         threads,
         &domain,
@@ -539,8 +592,11 @@ pub fn ye_runs(
             ..Default::default()
         },
         &mut sites,
-        &mut (),
+        &mut watch,
     )?;
+    if watch.stopped() {
+        return Ok(runs);
+    }
     let t = trad.wall_s;
     record(
         "traditional",
@@ -554,19 +610,29 @@ pub fn ye_runs(
         s.threads = std::sync::Arc::clone(threads);
         s.config.updates = settings.mcm_k;
         crate::global::set_tolerances(&mut s.config, (1e-5, 0.0), (1e-6, 0.0));
-        let out = global_sites(&domain, uniform, &s, &mut sites, &mut ())?;
+        let out = global_sites(&domain, uniform, &s, &mut sites, &mut watch)?;
+        if watch.stopped() {
+            return Ok(runs);
+        }
         // The MCM starts from the traditional minimiser: its time includes that one's.
         let w = t + out.wall_s;
         record("mcm", sites, out.evaluation.energy, &out.quality, w);
     }
     let (built, hier) =
-        crate::local::multilevel_sites_on(threads, &domain, uniform, n, seed, fine, &mut ())?;
+        crate::local::multilevel_sites_on(threads, &domain, uniform, n, seed, fine, &mut watch)?;
+    if watch.stopped() {
+        return Ok(runs);
+    }
     let (e, w) = (hier.evaluation.energy, hier.wall_s);
     record("hierarchical", built, e, &hier.quality, w);
     let mut config = gersho_core::HybridCvtConfig::new();
     config.border.updates = settings.border_updates;
-    let (built, hybrid) =
-        crate::hybrid::hybrid_sites_on(threads, &domain, uniform, n, seed, fine, &config, &mut ())?;
+    let (built, hybrid) = crate::hybrid::hybrid_sites_on(
+        threads, &domain, uniform, n, seed, fine, &config, &mut watch,
+    )?;
+    if watch.stopped() {
+        return Ok(runs);
+    }
     let (e, w) = (hybrid.local.evaluation.energy, hybrid.wall_s);
     record("hybrid", built, e, &hybrid.local.quality, w);
     Ok(runs)

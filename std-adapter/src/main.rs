@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
 
 use clap::{Parser, Subcommand};
 use gersho::progress::{Measure, Progress, Watch};
@@ -585,77 +586,16 @@ fn dispatch(
                 .map_err(|e| format!("{}: {e}", saved.cwd.display()))?;
             dispatch(stored.command, progress, Some(saved))
         }
-        Command::Experiment { which } => match which {
-            ExperimentCommand::List => {
-                print!("{}", gersho::presets::listing());
-                Ok(())
-            }
-            ExperimentCommand::LuLocal {
-                runs,
-                rows,
-                start,
-                threads,
-                json,
-            } => lu_local(runs, &rows, &start, threads, &json, progress),
-            ExperimentCommand::LuTable3 {
-                common,
-                rows,
-                full,
-                json,
-            } => lu_table3(&common, &rows, full, &json, progress),
-            ExperimentCommand::LuTable2 {
-                common,
-                cases,
-                k,
-                json,
-            } => lu_table2(&common, &cases, &k, &json, progress),
-            ExperimentCommand::LuFig11 {
-                common,
-                case,
-                random_starts,
-                k,
-                json,
-            } => lu_fig11(&common, &case, random_starts, k, &json, progress),
-            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress),
-            ExperimentCommand::YeFig7 {
-                domain,
-                n,
-                runs,
-                tries,
-                max_energy_rise,
-                passes,
-                json,
-            } => ye_fig7(&domain, n, runs, tries, max_energy_rise, passes, &json),
-            ExperimentCommand::Hexpat {
-                common,
-                size,
-                k,
-                json,
-            } => hexpat(&common, &size, k, &json, progress),
-            ExperimentCommand::YeTable1 {
-                sizes,
-                runs,
-                mcm_k,
-                mcm_up_to,
-                border_updates,
-                threads,
-                json,
-            } => ye_table1(
-                &gersho::experiment::YeTable1 {
-                    sizes: if sizes.is_empty() {
-                        gersho::experiment::YE_TABLE1_SIZES.to_vec()
-                    } else {
-                        sizes
-                    },
-                    runs,
-                    mcm_k,
-                    mcm_up_to,
-                    border_updates,
-                    threads,
-                },
-                &json,
-            ),
-        },
+        Command::Experiment { which } => {
+            // Ctrl-C stops the runs in flight at their next event; the finished ones are
+            // printed and written with "interrupted": true. Without a handler (it cannot be
+            // installed twice) the experiment is only not interruptible.
+            let stop = match which {
+                ExperimentCommand::List => None,
+                _ => gersho::progress::interrupt_flag().ok(),
+            };
+            experiment(which, progress, stop)
+        }
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
                 n,
@@ -770,6 +710,100 @@ fn dispatch(
             }
         },
     }
+}
+
+/// Runs an experiment preset; `stop` is the Ctrl-C flag.
+fn experiment(
+    which: ExperimentCommand,
+    progress: &Progress,
+    stop: Option<&AtomicBool>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    match which {
+        ExperimentCommand::List => {
+            print!("{}", gersho::presets::listing());
+            Ok(())
+        }
+        ExperimentCommand::LuLocal {
+            runs,
+            rows,
+            start,
+            threads,
+            json,
+        } => lu_local(runs, &rows, &start, threads, &json, progress, stop),
+        ExperimentCommand::LuTable3 {
+            common,
+            rows,
+            full,
+            json,
+        } => lu_table3(&common, &rows, full, &json, progress, stop),
+        ExperimentCommand::LuTable2 {
+            common,
+            cases,
+            k,
+            json,
+        } => lu_table2(&common, &cases, &k, &json, progress, stop),
+        ExperimentCommand::LuFig11 {
+            common,
+            case,
+            random_starts,
+            k,
+            json,
+        } => lu_fig11(&common, &case, random_starts, k, &json, progress, stop),
+        ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress, stop),
+        ExperimentCommand::YeFig7 {
+            domain,
+            n,
+            runs,
+            tries,
+            max_energy_rise,
+            passes,
+            json,
+        } => ye_fig7(
+            &domain,
+            n,
+            runs,
+            tries,
+            max_energy_rise,
+            passes,
+            &json,
+            stop,
+        ),
+        ExperimentCommand::Hexpat {
+            common,
+            size,
+            k,
+            json,
+        } => hexpat(&common, &size, k, &json, progress, stop),
+        ExperimentCommand::YeTable1 {
+            sizes,
+            runs,
+            mcm_k,
+            mcm_up_to,
+            border_updates,
+            threads,
+            json,
+        } => ye_table1(
+            &gersho::experiment::YeTable1 {
+                sizes: if sizes.is_empty() {
+                    gersho::experiment::YE_TABLE1_SIZES.to_vec()
+                } else {
+                    sizes
+                },
+                runs,
+                mcm_k,
+                mcm_up_to,
+                border_updates,
+                threads,
+            },
+            &json,
+            stop,
+        ),
+    }
+}
+
+/// True once Ctrl-C stopped the experiment: no further run starts.
+fn stopped(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
 }
 
 /// The options of `gersho run` that only the global and hybrid methods use.
@@ -1284,6 +1318,7 @@ fn lu_local(
     threads: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{lu_local_row, Start, LU_TABLE3};
     let start = match start {
@@ -1311,14 +1346,22 @@ fn lu_local(
     );
     let mut report = Vec::new();
     for &r in &chosen {
+        if stopped(stop) {
+            break;
+        }
         let row = &LU_TABLE3[r - 1];
-        let runs_out = lu_local_row(row, runs, start, threads, progress)?;
-        let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / runs as f64;
+        let runs_out = lu_local_row(row, runs, start, threads, progress, stop)?;
+        if runs_out.is_empty() {
+            continue;
+        }
+        // Fewer than `runs` only after Ctrl-C: the means are of the runs finished.
+        let done = runs_out.len() as f64;
+        let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / done;
         let best = runs_out
             .iter()
             .map(|x| x.energy)
             .fold(f64::INFINITY, f64::min);
-        let t = runs_out.iter().map(|x| x.wall_s).sum::<f64>() / runs as f64;
+        let t = runs_out.iter().map(|x| x.wall_s).sum::<f64>() / done;
         println!(
             "{:>5} {:>4} {:>8} | {:>11.4e} {:>11.4e} {:>8.4} {:>11.4e} | {:>9.3} {:>9.2}",
             row.n,
@@ -1340,12 +1383,11 @@ fn lu_local(
             })).collect::<Vec<_>>(),
         }));
     }
-    let text = serde_json::to_string_pretty(
-        &serde_json::json!({ "experiment": "lu-local", "start": format!("{start:?}"), "rows": report }),
-    )?;
-    gersho::output::write_atomic(json, text.as_bytes())?;
-    println!("every run: {}", json.display());
-    Ok(())
+    write_json_as(
+        json,
+        serde_json::json!({ "experiment": "lu-local", "start": format!("{start:?}"), "rows": report }),
+        true,
+    )
 }
 
 fn seeds(common: &GlobalCommon) -> Result<Vec<u64>, String> {
@@ -1355,13 +1397,35 @@ fn seeds(common: &GlobalCommon) -> Result<Vec<u64>, String> {
     Ok((1..=common.runs as u64).collect())
 }
 
+/// Writes an experiment's JSON file (with `"interrupted"`: whether Ctrl-C cut it short, so
+/// that it holds only the runs finished before) and says where it is.
 fn write_json(
     path: &std::path::Path,
-    value: &serde_json::Value,
+    value: serde_json::Value,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let mut text = serde_json::to_string(value)?;
+    write_json_as(path, value, false)
+}
+
+/// [`write_json`], indented if `pretty`.
+fn write_json_as(
+    path: &std::path::Path,
+    mut value: serde_json::Value,
+    pretty: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let interrupted = gersho::progress::interrupted();
+    if let serde_json::Value::Object(m) = &mut value {
+        m.insert("interrupted".into(), serde_json::json!(interrupted));
+    }
+    let mut text = if pretty {
+        serde_json::to_string_pretty(&value)?
+    } else {
+        serde_json::to_string(&value)?
+    };
     text.push('\n');
     gersho::output::write_atomic(path, text.as_bytes())?;
+    if interrupted {
+        println!("(interrupted by Ctrl-C: only the runs finished before it are shown and written)");
+    }
     println!("every run: {}", path.display());
     Ok(())
 }
@@ -1372,6 +1436,7 @@ fn lu_table3(
     full: bool,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
     let seeds = seeds(common)?;
@@ -1403,6 +1468,9 @@ fn lu_table3(
     );
     let mut out = Vec::new();
     for &r in &chosen {
+        if stopped(stop) {
+            break;
+        }
         let row = &LU_TABLE3[r - 1];
         let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density, 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
@@ -1419,7 +1487,11 @@ fn lu_table3(
             &seeds,
             common.threads,
             progress,
+            stop,
         )?;
+        if runs.is_empty() {
+            continue;
+        }
         let (mean, best, t) = summary(&runs);
         let (lu_f, lu_t) = if full {
             (row.f_mcm, row.t_mcm)
@@ -1447,7 +1519,7 @@ fn lu_table3(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
+        serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
     )
 }
 
@@ -1464,6 +1536,7 @@ fn lu_table2(
     ks: &[usize],
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE2_K};
     let seeds = seeds(common)?;
@@ -1495,6 +1568,9 @@ fn lu_table2(
             return Err(format!("case '{name}' is not in Lu Table 2").into());
         }
         for &k in &ks {
+            if stopped(stop) {
+                break;
+            }
             let mut settings =
                 gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density, 0);
             settings.search = gersho::global::Search::parse(&common.search)?;
@@ -1509,7 +1585,11 @@ fn lu_table2(
                 &seeds,
                 common.threads,
                 progress,
+                stop,
             )?;
+            if runs.is_empty() {
+                continue;
+            }
             let (mean, best, t) = summary(&runs);
             let lu = LU_TABLE2_K
                 .iter()
@@ -1531,7 +1611,7 @@ fn lu_table2(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-table2", "rows": out}),
+        serde_json::json!({"experiment": "lu-table2", "rows": out}),
     )
 }
 
@@ -1542,6 +1622,7 @@ fn lu_fig11(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, start_sites, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1560,14 +1641,16 @@ fn lu_fig11(
             grad_rel: 1e-7,
             max_iterations: 100_000,
         };
+        let mut watch = Watch::stop_only(stop);
         gersho::minimize_sites(
             &spec.domain(),
             case.density,
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )?;
+        // If Ctrl-C stopped this, the flag is set and the loop below starts no run from it.
         Some(sites)
     };
     let start = match &fixed {
@@ -1600,6 +1683,9 @@ fn lu_fig11(
     .into_iter()
     .enumerate()
     {
+        if stopped(stop) {
+            break;
+        }
         let mut settings = gersho::GlobalSettings::lu(method, case.density, 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = case.h;
@@ -1613,7 +1699,11 @@ fn lu_fig11(
             &seeds,
             common.threads,
             progress,
+            stop,
         )?;
+        if runs.is_empty() {
+            continue;
+        }
         let (mean, best, t) = summary(&runs);
         let lu = case.methods[i];
         println!(
@@ -1632,7 +1722,7 @@ fn lu_fig11(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+        serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
     )
 }
 
@@ -1641,6 +1731,7 @@ fn lu_fig11(
 fn ye_table1(
     settings: &gersho::experiment::YeTable1,
     json: &std::path::Path,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{ye_runs, YE_METHODS, YE_TABLE1, YE_TABLE2};
     if settings.runs == 0
@@ -1672,12 +1763,18 @@ fn ye_table1(
     );
     let mut all = Vec::new();
     for &n in &settings.sizes {
+        if stopped(stop) {
+            break;
+        }
         let mut energy = [0.0f64; 4];
         let mut time = [0.0f64; 4];
         let mut count = [0usize; 4];
         let mut defects = 0usize;
         for seed in 1..=settings.runs as u64 {
-            for run in ye_runs(settings, &pool, n, seed)? {
+            if stopped(stop) {
+                break;
+            }
+            for run in ye_runs(settings, &pool, n, seed, stop)? {
                 let m = YE_METHODS
                     .iter()
                     .position(|&x| x == run.method)
@@ -1694,6 +1791,11 @@ fn ye_table1(
                     "defects": run.defects, "wall_s": run.wall_s, "sites": run.sites,
                 }));
             }
+        }
+        // Every method of a seed starts after the traditional one: no traditional run (Ctrl-C
+        // during the first), nothing to show.
+        if count[0] == 0 {
+            continue;
         }
         let mean = |m: usize| (count[m] > 0).then(|| energy[m] / count[m] as f64);
         let trad = mean(0).unwrap_or(f64::NAN);
@@ -1720,8 +1822,13 @@ fn ye_table1(
                 None => ours,
             }
         };
+        let defects = if count[3] > 0 {
+            format!("{:.1}", defects as f64 / count[3] as f64)
+        } else {
+            "-".into()
+        };
         println!(
-            "{:>6} | {:>9.6} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8.1}",
+            "{:>6} | {:>9.6} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8}",
             n,
             gersho::core::hexagonal_ratio(trad, 1.0, n),
             gain(1),
@@ -1731,16 +1838,17 @@ fn ye_table1(
             secs(1),
             secs(2),
             secs(3),
-            defects as f64 / settings.runs as f64
+            defects
         );
     }
     println!("(defects: interior sites of valence ≠ 6 after the hybrid, mean; Ye's traditional energies are ≈ 12× ours, so only the ratios compare)");
     write_json(
         json,
-        &serde_json::json!({"experiment": "ye-table1", "runs": settings.runs, "mcm_k": settings.mcm_k, "mcm_up_to": settings.mcm_up_to, "border_updates": settings.border_updates, "threads": pool.count(), "results": all}),
+        serde_json::json!({"experiment": "ye-table1", "runs": settings.runs, "mcm_k": settings.mcm_k, "mcm_up_to": settings.mcm_up_to, "border_updates": settings.border_updates, "threads": pool.count(), "results": all}),
     )
 }
 
+#[allow(clippy::too_many_arguments)]
 fn ye_fig7(
     domain: &str,
     n: usize,
@@ -1749,6 +1857,7 @@ fn ye_fig7(
     max_energy_rise: f64,
     passes: usize,
     json: &std::path::Path,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let spec = DomainSpec::parse(domain)?;
     if n < 10 || runs == 0 || tries == 0 {
@@ -1782,16 +1891,23 @@ fn ye_fig7(
     );
     let mut rows = Vec::new();
     for seed in 1..=runs as u64 {
+        if stopped(stop) {
+            break;
+        }
         let mut sites = gersho::random_sites(&spec.domain(), n, seed);
+        let mut watch = Watch::stop_only(stop);
         gersho::minimize_sites(
             &spec.domain(),
             DensityKind::Uniform,
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )?;
-        let out = gersho::repair::repair_sites(
+        if watch.stopped() {
+            break;
+        }
+        let out = gersho::repair::repair_sites_observed(
             &spec.domain(),
             &config,
             None,
@@ -1799,7 +1915,11 @@ fn ye_fig7(
             tol,
             passes,
             &mut sites,
+            &mut watch,
         )?;
+        if watch.stopped() {
+            break;
+        }
         let area = spec.domain().area();
         let ratio = |f: f64| gersho::core::hexagonal_ratio(f, area, n);
         let (qb, qa) = (out.quality_before, out.quality_after);
@@ -1830,7 +1950,7 @@ fn ye_fig7(
     println!("(Ye: almost no non-hexagonal cells left on the periodic square; defects = interior sites of valence ≠ 6)");
     write_json(
         json,
-        &serde_json::json!({"experiment": "ye-fig7", "domain": domain, "n": n, "tries": tries, "max_energy_rise": max_energy_rise, "runs": rows}),
+        serde_json::json!({"experiment": "ye-fig7", "domain": domain, "n": n, "tries": tries, "max_energy_rise": max_energy_rise, "runs": rows}),
     )
 }
 
@@ -1840,6 +1960,7 @@ fn hexpat(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1862,6 +1983,7 @@ fn hexpat(
         &seeds,
         common.threads,
         progress,
+        stop,
     )?;
     let (mean, best, t) = summary(&runs);
     println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
@@ -1882,7 +2004,7 @@ fn hexpat(
     println!("reached F* (to 1e-9 relative) in {reached} of {} runs; mean F = {mean:.6}, best {best:.6}, mean time {t:.2} s", runs.len());
     write_json(
         json,
-        &serde_json::json!({
+        serde_json::json!({
             "experiment": "hexpat", "domain": name, "n": n, "k": k, "optimum": optimum,
             "reached": reached, "mean": mean, "best": best,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
@@ -1895,33 +2017,38 @@ fn lu_fig1(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use gersho::experiment::{global_runs, parallel_map, start_sites, GlobalStart, Start};
+    use gersho::experiment::{global_runs, parallel_runs, start_sites, GlobalStart, Start};
     let seeds = seeds(common)?;
     let (n, domain, density) = (2000, "oct", DensityKind::Uniform);
     let spec = DomainSpec::parse(domain)?;
     // The local minimisers (Lu's local search, to ‖g‖/‖X‖ ≤ 1e-12) of the same starts MCM uses.
+    // After Ctrl-C every stage keeps the runs it finished (`None` in seed order for the
+    // others) and the later stages start none.
     progress.begin("local minimisers", seeds.len() as u64);
-    let local = parallel_map(&seeds, common.threads, |&seed| {
+    let local = parallel_runs(&seeds, common.threads, stop, |&seed| {
         let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
         let tol = gersho::Tolerances {
             eps: 0.0,
             grad_rel: 1e-12,
             max_iterations: 100_000,
         };
-        gersho::minimize_sites(
+        let mut watch = Watch::stop_only(stop);
+        let o = gersho::minimize_sites(
             &spec.domain(),
             density,
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )
-        .map(|o| {
-            progress.advance(1);
-            (o.evaluation.energy, o.quality)
-        })
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+        if watch.stopped() {
+            return Ok(None);
+        }
+        progress.advance(1);
+        Ok(Some((o.evaluation.energy, o.quality)))
     });
     progress.clear();
     let local = local?;
@@ -1937,17 +2064,19 @@ fn lu_fig1(
         &seeds,
         common.threads,
         progress,
+        stop,
     )?;
     // Ye's hybrid from the same seeds (its own hierarchical start), one thread per run.
     progress.begin("hybrid", seeds.len() as u64);
     let single = std::sync::Arc::new(gersho::Threads::single());
-    let hybrid = parallel_map(&seeds, common.threads, |&seed| {
+    let hybrid = parallel_runs(&seeds, common.threads, stop, |&seed| {
         let tol = gersho::Tolerances {
             eps: 1e-6,
             ..Default::default()
         };
         let config = gersho::core::HybridCvtConfig::new();
-        gersho::hybrid::hybrid_sites_on(
+        let mut watch = Watch::stop_only(stop);
+        let (_, o) = gersho::hybrid::hybrid_sites_on(
             &single,
             &spec.domain(),
             density,
@@ -1955,13 +2084,14 @@ fn lu_fig1(
             seed,
             tol,
             &config,
-            &mut (),
+            &mut watch,
         )
-        .map(|(_, o)| {
-            progress.advance(1);
-            o
-        })
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+        if watch.stopped() {
+            return Ok(None);
+        }
+        progress.advance(1);
+        Ok(Some(o))
     });
     progress.clear();
     let hybrid = hybrid?;
@@ -1981,39 +2111,55 @@ fn lu_fig1(
         "regular",
         "t s"
     );
+    // The columns of a row, dashes where Ctrl-C left a stage unfinished.
+    let cells = |x: Option<(f64, &gersho::core::Quality)>| match x {
+        Some((e, q)) => format!("{e:>12.6e} {:>9} {:>8}", q.interior, q.regular),
+        None => format!("{:>12} {:>9} {:>8}", "-", "-", "-"),
+    };
+    let time = |t: Option<f64>| t.map_or(format!("{:>7}", "-"), |t| format!("{t:>7.1}"));
     let mut out = Vec::new();
-    for (((seed, (f_local, q_local)), r), h) in seeds.iter().zip(&local).zip(&runs).zip(&hybrid) {
-        let q = h.local.quality;
+    for ((seed, l), h) in seeds.iter().zip(&local).zip(&hybrid) {
+        // A seed without its local minimiser (stopped, or never started) has nothing to show.
+        let Some((f_local, q_local)) = l else {
+            continue;
+        };
+        let r = runs.iter().find(|r| r.seed == *seed);
         println!(
-            "{:>5} | {:>12.6e} {:>9} {:>8} | {:>12.6e} {:>9} {:>8} {:>7.1} | {:>12.6e} {:>9} {:>8} {:>7.1}",
-            seed,
-            f_local,
-            q_local.interior,
-            q_local.regular,
-            r.energy,
-            r.quality.interior,
-            r.quality.regular,
-            r.wall_s,
-            h.local.evaluation.energy,
-            q.interior,
-            q.regular,
-            h.wall_s
-        );
-        let mut hybrid_json = serde_json::Map::from_iter([
-            (
-                "energy".to_string(),
-                serde_json::json!(h.local.evaluation.energy),
+            "{seed:>5} | {} | {} {} | {} {}",
+            cells(Some((*f_local, q_local))),
+            cells(r.map(|r| (r.energy, &r.quality))),
+            time(r.map(|r| r.wall_s)),
+            cells(
+                h.as_ref()
+                    .map(|h| (h.local.evaluation.energy, &h.local.quality))
             ),
-            ("quality".to_string(), gersho::output::quality_json(&q)),
-            ("wall_s".to_string(), serde_json::json!(h.wall_s)),
-        ]);
-        hybrid_json.extend(gersho::hybrid::report_fields(h));
+            time(h.as_ref().map(|h| h.wall_s)),
+        );
+        let hybrid_json = h.as_ref().map(|h| {
+            let mut m = serde_json::Map::from_iter([
+                (
+                    "energy".to_string(),
+                    serde_json::json!(h.local.evaluation.energy),
+                ),
+                (
+                    "quality".to_string(),
+                    gersho::output::quality_json(&h.local.quality),
+                ),
+                ("wall_s".to_string(), serde_json::json!(h.wall_s)),
+            ]);
+            m.extend(gersho::hybrid::report_fields(h));
+            m
+        });
         out.push(serde_json::json!({
             "seed": seed, "local_energy": f_local, "local_quality": gersho::output::quality_json(q_local),
-            "mcm": r.json(), "hybrid": hybrid_json,
+            "mcm": r.map(|r| r.json()), "hybrid": hybrid_json,
         }));
     }
     let mean = |v: Vec<usize>| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64;
+    let (local, hybrid): (Vec<_>, Vec<_>) = (
+        local.iter().flatten().collect(),
+        hybrid.iter().flatten().collect(),
+    );
     println!(
         "mean regular: local {:.1} of {:.1} interior, MCM {:.1} of {:.1}, hybrid {:.1} of {:.1} (Lu: 1631 and 1767 of 1849)",
         mean(local.iter().map(|x| x.1.regular).collect()),
@@ -2025,6 +2171,6 @@ fn lu_fig1(
     );
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
+        serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
     )
 }

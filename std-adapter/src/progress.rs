@@ -20,9 +20,12 @@ pub struct Progress {
     bar: Option<ProgressBar>,
 }
 
+/// The display of a run that draws nothing (see [`Watch::stop_only`]).
+static HIDDEN: Progress = Progress::hidden();
+
 impl Progress {
     /// A display that never draws.
-    pub fn hidden() -> Self {
+    pub const fn hidden() -> Self {
         Progress { bar: None }
     }
 
@@ -121,6 +124,7 @@ pub struct Watch<'a> {
     /// The first ε and ‖∇F‖/‖X‖ of a local run.
     first: Option<(f64, f64)>,
     updates_seen: bool,
+    stopped: bool,
 }
 
 /// How far `value` has come from `first` towards `goal` on a log scale, in [0, 1]; 0 if there
@@ -144,7 +148,19 @@ impl<'a> Watch<'a> {
             measure,
             first: None,
             updates_seen: false,
+            stopped: false,
         }
+    }
+
+    /// Watches a run that draws nothing, only to stop it when `stop` becomes true.
+    pub fn stop_only(stop: Option<&'a AtomicBool>) -> Self {
+        Self::new(&HIDDEN, stop, Measure::Shared)
+    }
+
+    /// True if this watch stopped its run (it saw the stop flag at one of the run's events):
+    /// the run was cut short, and its result is not the finished run's.
+    pub fn stopped(&self) -> bool {
+        self.stopped
     }
 
     fn iteration(&mut self, iteration: usize, energy: f64, eps: f64, grad_rel: f64) {
@@ -202,6 +218,7 @@ impl Observer for Watch<'_> {
             _ => {}
         }
         if self.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            self.stopped = true;
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())

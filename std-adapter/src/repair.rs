@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use gersho_core::{
-    repair_in_passes_on, DVec2, Domain, Error, QuadratureRule, Quality, RegionBuffers,
+    repair_in_passes_on, DVec2, Domain, Error, Observer, QuadratureRule, Quality, RegionBuffers,
     RepairBuffers, RepairConfig, RepairReport, Sequential, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
@@ -152,6 +152,34 @@ pub fn repair_sites(
     passes: usize,
     sites: &mut [f64],
 ) -> Result<RepairOutcome, Error> {
+    repair_sites_observed(
+        domain,
+        config,
+        centre,
+        seed,
+        final_tol,
+        passes,
+        sites,
+        &mut (),
+    )
+}
+
+/// [`repair_sites`] watched by `observer`: it sees every repair step and every iteration of
+/// the final minimisation, and may stop either.
+///
+/// # Errors
+/// The core's [`Error`].
+#[allow(clippy::too_many_arguments)]
+pub fn repair_sites_observed<B: Observer>(
+    domain: &Domain<'_>,
+    config: &RepairConfig,
+    centre: Option<DVec2>,
+    seed: u64,
+    final_tol: Tolerances,
+    passes: usize,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<RepairOutcome, Error> {
     let n = sites.len() / 2;
     let mut ev = Evaluator::new(n);
     let (e0, quality_before) = ev.evaluate_quality(domain, DensityKind::Uniform, sites)?;
@@ -172,7 +200,7 @@ pub fn repair_sites(
         &mut rng,
         storage.buffers(),
         sites,
-        &mut (),
+        observer,
     )?;
     let last = minimize_sites(
         domain,
@@ -180,7 +208,7 @@ pub fn repair_sites(
         LocalMethod::Lbfgs,
         final_tol,
         sites,
-        &mut (),
+        observer,
     )?;
     Ok(RepairOutcome {
         report,

@@ -666,6 +666,113 @@ fn ctrl_c_stops_a_run_and_writes_its_best_so_far() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Starts `gersho experiment ARGS --json FILE`, sends SIGINT after `after_ms`, and returns
+/// its exit status, stdout and the JSON file.
+fn interrupt_experiment(
+    name: &str,
+    args: &[&str],
+    after_ms: u64,
+) -> (std::process::ExitStatus, String, serde_json::Value) {
+    let dir = temp(name);
+    let json = dir.join("runs.json");
+    let mut child = gersho()
+        .arg("experiment")
+        .args(args)
+        .arg("--json")
+        .arg(&json)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(after_ms));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = wait_for(&mut child, 120);
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut stdout).unwrap();
+    let text = std::fs::read_to_string(&json)
+        .unwrap_or_else(|e| panic!("{name}: no JSON file after Ctrl-C ({e}); stdout:\n{stdout}"));
+    std::fs::remove_dir_all(&dir).ok();
+    (status, stdout, json_of(&text))
+}
+
+#[test]
+fn ctrl_c_stops_an_experiment_and_writes_the_runs_finished() {
+    // A global preset: far more runs than can end before the signal, each of 5 updates.
+    let (status, stdout, report) = interrupt_experiment(
+        "sigint-table2",
+        &[
+            "lu-table2",
+            "--cases",
+            "sq1",
+            "--k",
+            "5",
+            "--runs",
+            "100000",
+            "--threads",
+            "2",
+        ],
+        2500,
+    );
+    assert_eq!(status.code(), Some(130), "exit status {status:?}: {stdout}");
+    assert_eq!(report["experiment"], "lu-table2");
+    assert_eq!(report["interrupted"], true);
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1, "{stdout}");
+    let runs = rows[0]["runs"].as_array().unwrap();
+    assert!(
+        !runs.is_empty() && runs.len() < 100_000,
+        "{} runs",
+        runs.len()
+    );
+    // Only finished runs: every one has all its updates and its polished minimiser, and the
+    // row's mean is theirs.
+    for r in runs {
+        assert_eq!(r["best_trace"].as_array().unwrap().len(), 5, "{r}");
+        assert!(r["grad_rel"].as_f64().unwrap() <= 1e-11, "{r}");
+    }
+    let mean = runs
+        .iter()
+        .map(|r| r["energy"].as_f64().unwrap())
+        .sum::<f64>()
+        / runs.len() as f64;
+    assert!((rows[0]["mean"].as_f64().unwrap() - mean).abs() <= 1e-15 * mean);
+    assert!(stdout.contains("interrupted"), "{stdout}");
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.trim_start().starts_with("sq1     5 |")),
+        "{stdout}"
+    );
+
+    // A local preset (lu-local, row 1: L-BFGS to ‖g‖/‖X‖ ≤ 1e-12 from each seed).
+    let (status, stdout, report) = interrupt_experiment(
+        "sigint-local",
+        &["lu-local", "--rows", "1,2", "--runs", "100000"],
+        2500,
+    );
+    assert_eq!(status.code(), Some(130), "exit status {status:?}: {stdout}");
+    assert_eq!(report["interrupted"], true);
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(
+        rows.len(),
+        1,
+        "the second row started after Ctrl-C: {stdout}"
+    );
+    let runs = rows[0]["runs"].as_array().unwrap();
+    assert!(
+        !runs.is_empty() && runs.len() < 100_000,
+        "{} runs",
+        runs.len()
+    );
+    for r in runs {
+        assert_ne!(r["termination"], "interrupted", "{r}");
+    }
+}
+
 #[test]
 fn a_killed_run_resumed_from_its_checkpoint_ends_with_the_same_bits() {
     let dir = temp("resume");
