@@ -9,7 +9,7 @@ use crate::problem::{random_sites, DensityKind, Evaluator};
 use crate::threads::Threads;
 
 /// One `bench eval` measurement.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct EvalBench {
     /// Sites.
     pub n: usize,
@@ -85,7 +85,7 @@ pub fn bench_eval(
         .collect();
     let mut energies = Vec::new();
     for ev in &mut evaluators {
-        energies.push(ev.evaluate(&domain, density, &sites)?.energy);
+        energies.push(ev.evaluate(&domain, density.clone(), &sites)?.energy);
     }
     let mut times = vec![Vec::new(); pools.len()];
     let start = Instant::now();
@@ -94,7 +94,7 @@ pub fn bench_eval(
     {
         for (k, ev) in evaluators.iter_mut().enumerate() {
             let t = Instant::now();
-            let e = ev.evaluate(&domain, density, &sites)?;
+            let e = ev.evaluate(&domain, density.clone(), &sites)?;
             times[k].push(t.elapsed().as_secs_f64());
             if e.energy.to_bits() != energies[0].to_bits() {
                 return Err(BenchError::Mismatch {
@@ -112,7 +112,7 @@ pub fn bench_eval(
         .map(|(p, t)| EvalBench {
             n,
             threads: p.count(),
-            density,
+            density: density.clone(),
             median_s: median(t.clone()),
             reps: t.len(),
             energy: energies[0],
@@ -465,14 +465,14 @@ pub fn bench_reminimize(
     let mut start = random_sites(&domain, n, 1);
     crate::local::minimize_sites(
         &domain,
-        density,
+        density.clone(),
         crate::local::LocalMethod::Lbfgs,
         tight,
         &mut start,
         &mut (),
     )?;
     let mut spokes = vec![0.0; n];
-    Evaluator::new(n).evaluate_with(&domain, density, &start, |c, _| {
+    Evaluator::new(n).evaluate_with(&domain, density.clone(), &start, |c, _| {
         spokes[c.site] = c.mean_spoke;
     })?;
     let tol = crate::local::Tolerances {
@@ -502,7 +502,7 @@ pub fn bench_reminimize(
             let out = crate::local::minimize_sites_on(
                 &Arc::new(Threads::single()),
                 &domain,
-                density,
+                density.clone(),
                 method,
                 switch,
                 tol,
@@ -523,7 +523,7 @@ pub fn bench_reminimize(
         .map(|(m, s)| ReminimizeBench {
             method: m.0,
             domain: name.to_string(),
-            density,
+            density: density.clone(),
             n,
             h,
             tol_grad_rel,

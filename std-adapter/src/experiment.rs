@@ -9,7 +9,7 @@ use crate::problem::{density_sites, random_sites, DensityKind, DomainSpec};
 use crate::progress::{Measure, Progress, Watch};
 
 /// One row of Lu 2012 Table 3 (SPEC §3): the problem and Lu's local-minimiser figures.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct LuRow {
     /// Sites.
     pub n: usize,
@@ -234,7 +234,7 @@ pub fn lu_local_row(
     progress.begin(&format!("{} sites, {}", row.n, row.domain), runs as u64);
     let result = parallel_runs(&seeds, threads, stop, |&seed| {
         let domain = spec.domain();
-        let mut sites = start_sites(&domain, row.density, row.n, seed, start);
+        let mut sites = start_sites(&domain, row.density.clone(), row.n, seed, start);
         let tol = Tolerances {
             eps: 0.0,
             grad_rel: 1e-12,
@@ -244,7 +244,7 @@ pub fn lu_local_row(
         let mut watch = Watch::stop_only(stop);
         let out = minimize_sites(
             &domain,
-            row.density,
+            row.density.clone(),
             LocalMethod::Lbfgs,
             tol,
             &mut sites,
@@ -370,15 +370,21 @@ pub fn global_runs(
     let result = parallel_runs(seeds, threads, stop, |&seed| {
         let domain_ref = spec.domain();
         let mut sites = match start {
-            GlobalStart::Random(s) => start_sites(&domain_ref, density, n, seed, s),
+            GlobalStart::Random(s) => start_sites(&domain_ref, density.clone(), n, seed, s),
             GlobalStart::Given(x) => x.to_vec(),
         };
         let mut run_settings = settings.clone();
         run_settings.seed = seed;
         let t = Instant::now();
         let mut watch = Watch::new(progress, stop, Measure::Shared);
-        let out = global_sites(&domain_ref, density, &run_settings, &mut sites, &mut watch)
-            .map_err(|e| format!("{domain} n={n} seed {seed}: {e}"))?;
+        let out = global_sites(
+            &domain_ref,
+            density.clone(),
+            &run_settings,
+            &mut sites,
+            &mut watch,
+        )
+        .map_err(|e| format!("{domain} n={n} seed {seed}: {e}"))?;
         // A run stopped early still returns its best so far, polished: not a finished run.
         if watch.stopped() {
             return Ok(None);
@@ -416,7 +422,7 @@ pub fn summary(runs: &[GlobalRun]) -> (f64, f64, f64) {
 }
 
 /// One example of Lu Table 2 (K sweep) and Figs. 11–13 (methods compared), SPEC §3.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct LuCase {
     /// Short name used on the command line.
     pub name: &'static str,
@@ -562,7 +568,6 @@ pub fn ye_runs(
     stop: Option<&AtomicBool>,
 ) -> Result<Vec<YeRun>, gersho_core::Error> {
     let domain = gersho_core::Domain::unit();
-    let uniform = DensityKind::Uniform;
     let fine = Tolerances {
         eps: 1e-6,
         ..Default::default()
@@ -584,7 +589,7 @@ pub fn ye_runs(
     let trad = crate::local::minimize_sites_on(
         threads,
         &domain,
-        uniform,
+        DensityKind::Uniform,
         LocalMethod::Lbfgs,
         crate::local::HYBRID_SWITCH_EPS,
         Tolerances {
@@ -606,11 +611,11 @@ pub fn ye_runs(
         t,
     );
     if n <= settings.mcm_up_to && settings.mcm_k > 0 {
-        let mut s = GlobalSettings::lu(crate::GlobalMethod::Mcm, uniform, seed);
+        let mut s = GlobalSettings::lu(crate::GlobalMethod::Mcm, DensityKind::Uniform, seed);
         s.threads = std::sync::Arc::clone(threads);
         s.config.updates = settings.mcm_k;
         crate::global::set_tolerances(&mut s.config, (1e-5, 0.0), (1e-6, 0.0));
-        let out = global_sites(&domain, uniform, &s, &mut sites, &mut watch)?;
+        let out = global_sites(&domain, DensityKind::Uniform, &s, &mut sites, &mut watch)?;
         if watch.stopped() {
             return Ok(runs);
         }
@@ -618,8 +623,15 @@ pub fn ye_runs(
         let w = t + out.wall_s;
         record("mcm", sites, out.evaluation.energy, &out.quality, w);
     }
-    let (built, hier) =
-        crate::local::multilevel_sites_on(threads, &domain, uniform, n, seed, fine, &mut watch)?;
+    let (built, hier) = crate::local::multilevel_sites_on(
+        threads,
+        &domain,
+        DensityKind::Uniform,
+        n,
+        seed,
+        fine,
+        &mut watch,
+    )?;
     if watch.stopped() {
         return Ok(runs);
     }
@@ -628,7 +640,14 @@ pub fn ye_runs(
     let mut config = gersho_core::HybridCvtConfig::new();
     config.border.updates = settings.border_updates;
     let (built, hybrid) = crate::hybrid::hybrid_sites_on(
-        threads, &domain, uniform, n, seed, fine, &config, &mut watch,
+        threads,
+        &domain,
+        DensityKind::Uniform,
+        n,
+        seed,
+        fine,
+        &config,
+        &mut watch,
     )?;
     if watch.stopped() {
         return Ok(runs);

@@ -19,13 +19,11 @@ use gersho_core::mcm::{
 };
 use gersho_core::{
     CvtHessianObjective, CvtObjective, Density, Domain, Error, Evaluation, Event, Hessian,
-    LbfgsConfig, LbfgsMemory, NewtonConfig, NewtonMemory, Observer, QuadratureRule, Rho1, Rho2,
-    Uniform, Workspace,
+    LbfgsConfig, LbfgsMemory, NewtonConfig, NewtonMemory, Observer, QuadratureRule, Workspace,
 };
 
 use crate::checkpoint::{CountingRng, Resume, Snapshot};
-use crate::image::ImageDensity;
-use crate::problem::DensityKind;
+use crate::problem::{DensityKind, WithDensity};
 use crate::threads::Threads;
 
 /// The global methods.
@@ -229,7 +227,7 @@ pub fn global_chains(
         s.chain = chain;
         s.threads = Arc::new(Threads::single());
         let mut mine = start.to_vec();
-        Ok(global_sites(domain, density, &s, &mut mine, &mut ()).map(|o| (o, mine)))
+        Ok(global_sites(domain, density.clone(), &s, &mut mine, &mut ()).map(|o| (o, mine)))
     })
     // Only a panicking worker is an error of the map itself.
     .map_err(|_| Error::InvalidParameter {
@@ -318,15 +316,46 @@ pub fn global_sites_checkpointed<B: Observer, C: FnMut(&Snapshot<'_>)>(
             return Err(Error::InvalidParameter { name: "resume" });
         }
     }
-    let (s, o, c) = (settings, observer, checkpoint);
-    match density {
-        DensityKind::Uniform => run(domain, Uniform, density, s, sites, o, resume, c),
-        DensityKind::Rho1 => run(domain, Rho1, density, s, sites, o, resume, c),
-        DensityKind::Rho2 => run(domain, Rho2, density, s, sites, o, resume, c),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            run(domain, d, density, s, sites, o, resume, c)
-        }
+    density.with_density(
+        domain,
+        Global {
+            domain,
+            kind: &density,
+            settings,
+            sites,
+            observer,
+            resume,
+            checkpoint,
+        },
+    )
+}
+
+/// A global run waiting for its density ([`WithDensity`]).
+struct Global<'a, 'd, B, C> {
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    settings: &'a GlobalSettings,
+    sites: &'a mut [f64],
+    observer: &'a mut B,
+    resume: Option<&'a Resume>,
+    checkpoint: &'a mut C,
+}
+
+impl<B: Observer, C: FnMut(&Snapshot<'_>)> WithDensity for Global<'_, '_, B, C> {
+    type Output = Result<GlobalOutcome, Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let s = self;
+        run(
+            s.domain,
+            density,
+            s.kind,
+            s.settings,
+            s.sites,
+            s.observer,
+            s.resume,
+            s.checkpoint,
+        )
     }
 }
 
@@ -334,7 +363,7 @@ pub fn global_sites_checkpointed<B: Observer, C: FnMut(&Snapshot<'_>)>(
 fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     domain: &Domain<'_>,
     density: D,
-    kind: DensityKind,
+    kind: &DensityKind,
     settings: &GlobalSettings,
     sites: &mut [f64],
     observer: &mut B,
@@ -469,7 +498,7 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     let wall_s = start.elapsed().as_secs_f64();
     let (evaluation, quality) = crate::problem::Evaluator::new(n)
         .with_threads(Arc::clone(&settings.threads))
-        .evaluate_quality(domain, kind, sites)?;
+        .evaluate_quality(domain, kind.clone(), sites)?;
     Ok(GlobalOutcome {
         report,
         evaluation,
@@ -483,7 +512,7 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
 #[allow(clippy::too_many_arguments)]
 fn drive<O, L, B, C>(
     method: GlobalMethod,
-    kind: DensityKind,
+    kind: &DensityKind,
     domain: &Domain<'_>,
     objective: &mut O,
     sites: &mut [f64],

@@ -8,15 +8,13 @@ use std::time::Instant;
 use gersho_core::hierarchy::HierarchyBuffers;
 use gersho_core::{
     border_mcm_on, hybrid_levels_on, CvtObjective, Density, Domain, Error, HybridCvtConfig,
-    LbfgsMemory, LevelsReport, McmMemory, McmReport, Observer, QuadratureRule, Rho1, Rho2, Uniform,
-    Workspace,
+    LbfgsMemory, LevelsReport, McmMemory, McmReport, Observer, QuadratureRule, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::image::ImageDensity;
 use crate::local::{minimize_sites_on, LocalMethod, LocalOutcome, Tolerances};
-use crate::problem::DensityKind;
+use crate::problem::{DensityKind, WithDensity};
 use crate::repair::{priority_centre, RepairStorage};
 use crate::threads::Threads;
 
@@ -70,15 +68,41 @@ pub fn hybrid_sites_on<B: Observer>(
     config: &HybridCvtConfig,
     observer: &mut B,
 ) -> Result<(Vec<f64>, HybridOutcome), Error> {
-    let (t, p, c) = (tolerances, threads, config);
-    match density {
-        DensityKind::Uniform => hybrid(p, domain, Uniform, density, n, seed, t, c, observer),
-        DensityKind::Rho1 => hybrid(p, domain, Rho1, density, n, seed, t, c, observer),
-        DensityKind::Rho2 => hybrid(p, domain, Rho2, density, n, seed, t, c, observer),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            hybrid(p, domain, &d, density, n, seed, t, c, observer)
-        }
+    density.with_density(
+        domain,
+        Hybrid {
+            threads,
+            domain,
+            kind: &density,
+            n,
+            seed,
+            tol: tolerances,
+            config,
+            observer,
+        },
+    )
+}
+
+/// A hybrid CVT waiting for its density ([`WithDensity`]).
+struct Hybrid<'a, 'd, B> {
+    threads: &'a Arc<Threads>,
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    n: usize,
+    seed: u64,
+    tol: Tolerances,
+    config: &'a HybridCvtConfig,
+    observer: &'a mut B,
+}
+
+impl<B: Observer> WithDensity for Hybrid<'_, '_, B> {
+    type Output = Result<(Vec<f64>, HybridOutcome), Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let s = self;
+        hybrid(
+            s.threads, s.domain, density, s.kind, s.n, s.seed, s.tol, s.config, s.observer,
+        )
     }
 }
 
@@ -87,7 +111,7 @@ fn hybrid<D: Density + Copy, B: Observer>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
-    kind: DensityKind,
+    kind: &DensityKind,
     n: usize,
     seed: u64,
     tol: Tolerances,
@@ -160,7 +184,7 @@ fn hybrid<D: Density + Copy, B: Observer>(
     let local = minimize_sites_on(
         threads,
         domain,
-        kind,
+        kind.clone(),
         LocalMethod::Lbfgs,
         crate::local::HYBRID_SWITCH_EPS,
         tol,

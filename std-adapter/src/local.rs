@@ -6,11 +6,10 @@ use std::time::Instant;
 use gersho_core::{
     lloyd, minimize, minimize_hybrid, minimize_newton, CvtHessianObjective, CvtObjective, Density,
     Domain, Error, Evaluation, Hessian, LbfgsConfig, LbfgsMemory, LloydConfig, NewtonConfig,
-    NewtonMemory, Observer, QuadratureRule, Report, Rho1, Rho2, Uniform, Workspace,
+    NewtonMemory, Observer, QuadratureRule, Report, Workspace,
 };
 
-use crate::image::ImageDensity;
-use crate::problem::DensityKind;
+use crate::problem::{DensityKind, WithDensity};
 use crate::threads::Threads;
 
 /// The local methods.
@@ -117,30 +116,50 @@ pub fn minimize_sites_on<B: Observer>(
     observer: &mut B,
 ) -> Result<LocalOutcome, Error> {
     gersho_core::validate_sites(domain, sites)?;
-    let (m, t) = (method, tolerances);
-    match density {
-        DensityKind::Uniform => run(
-            threads, domain, Uniform, density, m, switch, t, sites, observer,
-        ),
-        DensityKind::Rho1 => run(
-            threads, domain, Rho1, density, m, switch, t, sites, observer,
-        ),
-        DensityKind::Rho2 => run(
-            threads, domain, Rho2, density, m, switch, t, sites, observer,
-        ),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            run(threads, domain, d, density, m, switch, t, sites, observer)
-        }
+    density.with_density(
+        domain,
+        Local {
+            threads,
+            domain,
+            kind: &density,
+            method,
+            switch,
+            tol: tolerances,
+            sites,
+            observer,
+        },
+    )
+}
+
+/// A local minimisation waiting for its density ([`WithDensity`]).
+struct Local<'a, 'd, B> {
+    threads: &'a Arc<Threads>,
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    method: LocalMethod,
+    switch: f64,
+    tol: Tolerances,
+    sites: &'a mut [f64],
+    observer: &'a mut B,
+}
+
+impl<B: Observer> WithDensity for Local<'_, '_, B> {
+    type Output = Result<LocalOutcome, Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let s = self;
+        local(
+            s.threads, s.domain, density, s.kind, s.method, s.switch, s.tol, s.sites, s.observer,
+        )
     }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run<D: Density, B: Observer>(
+fn local<D: Density, B: Observer>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
-    kind: DensityKind,
+    kind: &DensityKind,
     method: LocalMethod,
     switch: f64,
     tol: Tolerances,
@@ -205,7 +224,7 @@ fn run<D: Density, B: Observer>(
             let wall_s = start.elapsed().as_secs_f64();
             let (evaluation, quality) = crate::problem::Evaluator::new(n)
                 .with_threads(Arc::clone(threads))
-                .evaluate_quality(domain, kind, sites)?;
+                .evaluate_quality(domain, kind.clone(), sites)?;
             return Ok(LocalOutcome {
                 report,
                 evaluation,
@@ -219,7 +238,7 @@ fn run<D: Density, B: Observer>(
     // A fresh evaluation of exactly the sites that are returned (and written).
     let (evaluation, quality) = crate::problem::Evaluator::new(n)
         .with_threads(Arc::clone(threads))
-        .evaluate_quality(domain, kind, sites)?;
+        .evaluate_quality(domain, kind.clone(), sites)?;
     Ok(LocalOutcome {
         report,
         evaluation,
@@ -268,16 +287,19 @@ pub fn multilevel_sites_on<B: Observer>(
     tolerances: Tolerances,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    let (t, p) = (tolerances, threads);
-    match density {
-        DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, None, observer),
-        DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, None, observer),
-        DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, None, observer),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            multilevel(p, domain, &d, density, n, seed, t, None, observer)
-        }
-    }
+    density.with_density(
+        domain,
+        Multilevel {
+            threads,
+            domain,
+            kind: &density,
+            n,
+            seed,
+            tol: tolerances,
+            newton_from: None,
+            observer,
+        },
+    )
 }
 
 /// [`multilevel_sites`] whose finest level runs L-BFGS only down to ε ≤ `switch_eps`, then
@@ -295,15 +317,50 @@ pub fn multilevel_newton_sites<B: Observer>(
     switch_eps: f64,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    let (t, s, p) = (tolerances, Some(switch_eps), &Arc::new(Threads::single()));
-    match density {
-        DensityKind::Uniform => multilevel(p, domain, Uniform, density, n, seed, t, s, observer),
-        DensityKind::Rho1 => multilevel(p, domain, Rho1, density, n, seed, t, s, observer),
-        DensityKind::Rho2 => multilevel(p, domain, Rho2, density, n, seed, t, s, observer),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            multilevel(p, domain, &d, density, n, seed, t, s, observer)
-        }
+    density.with_density(
+        domain,
+        Multilevel {
+            threads: &Arc::new(Threads::single()),
+            domain,
+            kind: &density,
+            n,
+            seed,
+            tol: tolerances,
+            newton_from: Some(switch_eps),
+            observer,
+        },
+    )
+}
+
+/// A multilevel CVT waiting for its density ([`WithDensity`]).
+struct Multilevel<'a, 'd, B> {
+    threads: &'a Arc<Threads>,
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    n: usize,
+    seed: u64,
+    tol: Tolerances,
+    /// Where the finest level hands over to truncated Newton (`None`: L-BFGS throughout).
+    newton_from: Option<f64>,
+    observer: &'a mut B,
+}
+
+impl<B: Observer> WithDensity for Multilevel<'_, '_, B> {
+    type Output = Result<(Vec<f64>, LocalOutcome), Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let s = self;
+        multilevel(
+            s.threads,
+            s.domain,
+            density,
+            s.kind,
+            s.n,
+            s.seed,
+            s.tol,
+            s.newton_from,
+            s.observer,
+        )
     }
 }
 
@@ -312,7 +369,7 @@ fn multilevel<D: Density + Copy, B: Observer>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
-    kind: DensityKind,
+    kind: &DensityKind,
     n: usize,
     seed: u64,
     tol: Tolerances,
@@ -381,7 +438,7 @@ fn multilevel<D: Density + Copy, B: Observer>(
     let wall_s = start.elapsed().as_secs_f64();
     let (evaluation, quality) = crate::problem::Evaluator::new(n)
         .with_threads(Arc::clone(threads))
-        .evaluate_quality(domain, kind, &sites)?;
+        .evaluate_quality(domain, kind.clone(), &sites)?;
     Ok((
         sites,
         LocalOutcome {

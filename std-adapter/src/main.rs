@@ -537,7 +537,7 @@ fn dispatch(
             };
             let n = sites.len() / 2;
             let mut ev = Evaluator::new(n);
-            let (e, quality) = ev.evaluate_quality(&spec.domain(), density, &sites)?;
+            let (e, quality) = ev.evaluate_quality(&spec.domain(), density.clone(), &sites)?;
             let ratio = if density == DensityKind::Uniform {
                 serde_json::json!(e.ratio())
             } else {
@@ -560,9 +560,12 @@ fn dispatch(
             });
             if let Some(dir) = &out {
                 std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-                let t =
-                    gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
-                let caption = caption("eval", spec.name(), density, &t.evaluation);
+                let t = gersho::tessellation::Tessellation::capture(
+                    &spec.domain(),
+                    density.clone(),
+                    &sites,
+                )?;
+                let caption = caption("eval", spec.name(), &density, &t.evaluation);
                 gersho::pictures::write_all(dir, &t, &caption, None, !no_pictures)
                     .map_err(|e| format!("{}: {e}", dir.display()))?;
             }
@@ -700,7 +703,7 @@ fn dispatch(
                     if n == 0 {
                         return Err("bench eval: n must be positive".into());
                     }
-                    let results = bench::bench_eval(n, density, reps.max(5), &pools)?;
+                    let results = bench::bench_eval(n, density.clone(), reps.max(5), &pools)?;
                     for b in &results {
                         let baseline = (!std::ptr::eq(b, &results[0])).then(|| &results[0]);
                         println!("{}", b.json(baseline));
@@ -901,7 +904,7 @@ fn run_method(
         }
         other => match gersho::GlobalMethod::parse(other) {
             Some(g) => {
-                let mut settings = gersho::GlobalSettings::lu(g, density, seed);
+                let mut settings = gersho::GlobalSettings::lu(g, density.clone(), seed);
                 settings.search = gersho::global::Search::parse(&global.search)?;
                 settings.threads = std::sync::Arc::clone(&pool);
                 let c = &mut settings.config;
@@ -973,7 +976,7 @@ fn run_method(
             }
             match start {
                 "uniform" => gersho::random_sites(&spec.domain(), n, seed),
-                "density" => gersho::density_sites(&spec.domain(), density, n, seed),
+                "density" => gersho::density_sites(&spec.domain(), density.clone(), n, seed),
                 other => {
                     return Err(
                         format!("unknown --start '{other}' (expected uniform or density)").into(),
@@ -1035,7 +1038,7 @@ fn run_method(
             let r = gersho::local::minimize_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 *m,
                 gersho::local::HYBRID_SWITCH_EPS,
                 tolerances,
@@ -1056,7 +1059,7 @@ fn run_method(
             let (built, r) = gersho::local::multilevel_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 n,
                 seed,
                 tolerances,
@@ -1077,7 +1080,7 @@ fn run_method(
             let (built, r) = gersho::hybrid::hybrid_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 n,
                 seed,
                 tolerances,
@@ -1102,7 +1105,7 @@ fn run_method(
             let r = if global.chains > 1 {
                 let (r, summaries) = gersho::global::global_chains(
                     &spec.domain(),
-                    density,
+                    density.clone(),
                     settings,
                     &mut sites,
                     global.chains,
@@ -1122,7 +1125,7 @@ fn run_method(
             } else {
                 gersho::checkpoint::run_global(
                     &spec.domain(),
-                    density,
+                    density.clone(),
                     settings,
                     &mut sites,
                     &mut observe,
@@ -1213,7 +1216,7 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
-    if let DensityKind::Image(h) = density {
+    if let DensityKind::Image(h) = &density {
         extra.insert(
             "density_image".into(),
             serde_json::json!({
@@ -1250,11 +1253,11 @@ fn run_method(
     if let Some(trace) = &trace {
         gersho::output::write_atomic(&out.join("energy.csv"), trace.as_bytes())?;
     }
-    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density.clone(), &sites)?;
     let files = gersho::pictures::write_all(
         out,
         &t,
-        &caption(method_name, spec.name(), density, &e),
+        &caption(method_name, spec.name(), &density, &e),
         energy_plot.as_ref(),
         pictures,
     )
@@ -1293,8 +1296,13 @@ fn run_method(
 }
 
 /// The caption of the pictures: what was run and its energy.
-fn caption(what: &str, domain: &str, density: DensityKind, e: &gersho::core::Evaluation) -> String {
-    let r = if density == DensityKind::Uniform {
+fn caption(
+    what: &str,
+    domain: &str,
+    density: &DensityKind,
+    e: &gersho::core::Evaluation,
+) -> String {
+    let r = if *density == DensityKind::Uniform {
         format!(", R = {:.6}", e.ratio())
     } else {
         String::new()
@@ -1472,7 +1480,8 @@ fn lu_table3(
             break;
         }
         let row = &LU_TABLE3[r - 1];
-        let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density, 0);
+        let mut settings =
+            gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density.clone(), 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = row.h;
         if full {
@@ -1480,7 +1489,7 @@ fn lu_table3(
         }
         let runs = global_runs(
             row.domain,
-            row.density,
+            row.density.clone(),
             row.n,
             &settings,
             GlobalStart::Random(Start::Density),
@@ -1572,13 +1581,13 @@ fn lu_table2(
                 break;
             }
             let mut settings =
-                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density, 0);
+                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density.clone(), 0);
             settings.search = gersho::global::Search::parse(&common.search)?;
             settings.config.h = case.h;
             settings.config.updates = k;
             let runs = global_runs(
                 case.domain,
-                case.density,
+                case.density.clone(),
                 case.n,
                 &settings,
                 GlobalStart::Random(Start::Density),
@@ -1635,7 +1644,13 @@ fn lu_fig11(
     let fixed = if random_starts {
         None
     } else {
-        let mut sites = start_sites(&spec.domain(), case.density, case.n, 0, Start::Density);
+        let mut sites = start_sites(
+            &spec.domain(),
+            case.density.clone(),
+            case.n,
+            0,
+            Start::Density,
+        );
         let tol = gersho::Tolerances {
             eps: 0.0,
             grad_rel: 1e-7,
@@ -1644,7 +1659,7 @@ fn lu_fig11(
         let mut watch = Watch::stop_only(stop);
         gersho::minimize_sites(
             &spec.domain(),
-            case.density,
+            case.density.clone(),
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
@@ -1686,13 +1701,13 @@ fn lu_fig11(
         if stopped(stop) {
             break;
         }
-        let mut settings = gersho::GlobalSettings::lu(method, case.density, 0);
+        let mut settings = gersho::GlobalSettings::lu(method, case.density.clone(), 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = case.h;
         settings.config.updates = k;
         let runs = global_runs(
             case.domain,
-            case.density,
+            case.density.clone(),
             case.n,
             &settings,
             start,
@@ -2028,7 +2043,7 @@ fn lu_fig1(
     // others) and the later stages start none.
     progress.begin("local minimisers", seeds.len() as u64);
     let local = parallel_runs(&seeds, common.threads, stop, |&seed| {
-        let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
+        let mut sites = start_sites(&spec.domain(), density.clone(), n, seed, Start::Density);
         let tol = gersho::Tolerances {
             eps: 0.0,
             grad_rel: 1e-12,
@@ -2037,7 +2052,7 @@ fn lu_fig1(
         let mut watch = Watch::stop_only(stop);
         let o = gersho::minimize_sites(
             &spec.domain(),
-            density,
+            density.clone(),
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
@@ -2052,12 +2067,12 @@ fn lu_fig1(
     });
     progress.clear();
     let local = local?;
-    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
+    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density.clone(), 0);
     settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
     let runs = global_runs(
         domain,
-        density,
+        density.clone(),
         n,
         &settings,
         GlobalStart::Random(Start::Density),
@@ -2079,7 +2094,7 @@ fn lu_fig1(
         let (_, o) = gersho::hybrid::hybrid_sites_on(
             &single,
             &spec.domain(),
-            density,
+            density.clone(),
             n,
             seed,
             tol,

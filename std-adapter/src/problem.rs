@@ -206,7 +206,9 @@ fn parse_pair<T: std::str::FromStr>(s: &str) -> Option<(T, T)> {
 }
 
 /// The densities of SPEC §2.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+///
+/// Cloning is cheap (a picture's pixels are shared, not copied).
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DensityKind {
     /// ρ ≡ 1 (exact moments).
     Uniform,
@@ -219,15 +221,12 @@ pub enum DensityKind {
     Image(ImageHandle),
 }
 
-/// A picture read for [`DensityKind::Image`], kept until the process ends.
+/// A picture read for [`DensityKind::Image`], with the name it was read under.
 ///
-/// `DensityKind` is a small `Copy` name that every run, experiment and benchmark passes by
-/// value; a picture is read once per command, so [`DensityKind::from_arg`] leaks it (one
-/// allocation per call) rather than making every one of those signatures borrow or clone. A
-/// long-lived program reading many pictures should use [`ImageDensity`] directly, which owns
-/// its pixels through an `Arc`.
-#[derive(Clone, Copy)]
-pub struct ImageHandle(&'static LoadedImage);
+/// The picture is shared (`Arc`): cloning the handle, or the [`DensityKind`] holding it,
+/// copies no pixels, and the picture is freed with its last clone.
+#[derive(Clone)]
+pub struct ImageHandle(Arc<LoadedImage>);
 
 struct LoadedImage {
     name: String,
@@ -241,7 +240,7 @@ impl ImageHandle {
     }
 
     /// `image:FILE`, as given.
-    pub fn name(&self) -> &'static str {
+    pub fn name(&self) -> &str {
         &self.0.name
     }
 }
@@ -250,7 +249,7 @@ impl PartialEq for ImageHandle {
     /// The same reading of a file (two readings of one file are different densities only
     /// in name; comparing pixels here would cost a pass over the picture).
     fn eq(&self, other: &Self) -> bool {
-        std::ptr::eq(self.0, other.0)
+        Arc::ptr_eq(&self.0, &other.0)
     }
 }
 
@@ -290,17 +289,17 @@ impl DensityKind {
             Some(path) => {
                 let image = GreyImage::load(std::path::Path::new(path))
                     .map_err(|e| SpecError(format!("{s}: {e}")))?;
-                Ok(Self::Image(ImageHandle(Box::leak(Box::new(LoadedImage {
+                Ok(Self::Image(ImageHandle(Arc::new(LoadedImage {
                     name: s.to_string(),
                     image: Arc::new(image),
-                })))))
+                }))))
             }
             None => Self::parse(s),
         }
     }
 
     /// The name used in reports.
-    pub fn name(&self) -> &'static str {
+    pub fn name(&self) -> &str {
         match self {
             Self::Uniform => "uniform",
             Self::Rho1 => "rho1",
@@ -316,6 +315,32 @@ impl DensityKind {
             _ => None,
         }
     }
+
+    /// Runs `work` with the core density this names on `domain` (a picture stretched over
+    /// the domain's bounding box): the one place where a name becomes a [`Density`], so that
+    /// every run and evaluation is generic over the density and compiled for each.
+    pub fn with_density<W: WithDensity>(&self, domain: &Domain<'_>, work: W) -> W::Output {
+        match self {
+            Self::Uniform => work.run(Uniform),
+            Self::Rho1 => work.run(Rho1),
+            Self::Rho2 => work.run(Rho2),
+            Self::Image(h) => {
+                let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
+                work.run(&d)
+            }
+        }
+    }
+}
+
+/// Work generic over the core density ([`DensityKind::with_density`]): a closure cannot be
+/// generic over its argument's type, so each caller packs its arguments into a value of its
+/// own type with this `run`.
+pub trait WithDensity {
+    /// What the work returns.
+    type Output;
+
+    /// Does the work with `density` (`Copy`: a picture is passed by reference).
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output;
 }
 
 /// Sites distributed by the density (rejection against ρ's maximum on SPEC §2's domains:
@@ -323,14 +348,14 @@ impl DensityKind {
 pub fn density_sites(domain: &Domain<'_>, density: DensityKind, n: usize, seed: u64) -> Vec<f64> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut out = vec![0.0; 2 * n];
-    sample_by_density(domain, density, &mut rng, &mut out);
+    sample_by_density(domain, &density, &mut rng, &mut out);
     out
 }
 
 /// Fills `out` with sites distributed by the density (as [`density_sites`]) from `rng`.
 pub fn sample_by_density<R: rand_core::Rng + ?Sized>(
     domain: &Domain<'_>,
-    density: DensityKind,
+    density: &DensityKind,
     rng: &mut R,
     out: &mut [f64],
 ) {
@@ -408,7 +433,7 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
     ) -> Result<Evaluation, Error> {
-        self.run(domain, density, sites, false, None, |_| {})
+        self.run(domain, &density, sites, false, None, |_| {})
             .map(|(e, _)| e)
     }
 
@@ -421,10 +446,10 @@ impl Evaluator {
         domain: &Domain<'_>,
         density: DensityKind,
         sites: &[f64],
-        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+        mut visit: impl FnMut(&Cell<'_>, &DensityKind),
     ) -> Result<Evaluation, Error> {
-        let mut v = |c: &Cell<'_>| visit(c, density);
-        self.run(domain, density, sites, false, Some(&mut v), |_| {})
+        let mut v = |c: &Cell<'_>| visit(c, &density);
+        self.run(domain, &density, sites, false, Some(&mut v), |_| {})
             .map(|(e, _)| e)
     }
 
@@ -439,7 +464,7 @@ impl Evaluator {
         density: DensityKind,
         sites: &[f64],
     ) -> Result<(Evaluation, Quality), Error> {
-        self.run(domain, density, sites, true, None, |_| {})
+        self.run(domain, &density, sites, true, None, |_| {})
     }
 
     /// [`Evaluator::evaluate_with`], then `inspect` with the workspace of the evaluation (its
@@ -453,68 +478,138 @@ impl Evaluator {
         domain: &Domain<'_>,
         density: DensityKind,
         sites: &[f64],
-        mut visit: impl FnMut(&Cell<'_>, DensityKind),
+        mut visit: impl FnMut(&Cell<'_>, &DensityKind),
         inspect: impl FnOnce(&Workspace<'_>),
     ) -> Result<Evaluation, Error> {
-        let mut v = |c: &Cell<'_>| visit(c, density);
-        self.run(domain, density, sites, false, Some(&mut v), inspect)
+        let mut v = |c: &Cell<'_>| visit(c, &density);
+        self.run(domain, &density, sites, false, Some(&mut v), inspect)
             .map(|(e, _)| e)
     }
 
     fn run(
         &mut self,
         domain: &Domain<'_>,
-        density: DensityKind,
+        density: &DensityKind,
         sites: &[f64],
         with_quality: bool,
         visit: Option<&mut dyn FnMut(&Cell<'_>)>,
         inspect: impl FnOnce(&Workspace<'_>),
     ) -> Result<(Evaluation, Quality), Error> {
-        let n = sites.len() / 2;
-        self.reserve(n);
-        fn run<D: Density>(
-            s: &mut Evaluator,
-            domain: &Domain<'_>,
-            d: &D,
-            sites: &[f64],
-            with_quality: bool,
-            visit: Option<&mut dyn FnMut(&Cell<'_>)>,
-            inspect: impl FnOnce(&Workspace<'_>),
-        ) -> Result<(Evaluation, Quality), Error> {
-            let mut ws = Workspace::new(&mut s.f, &mut s.u);
-            let (rule, grad) = (&s.rule, &mut s.grad);
-            let e = match visit {
-                Some(visit) => evaluate_with(domain, d, rule, sites, &mut ws, grad, visit)?,
-                // Too few cells to split (see evaluate_on): no need to move to the pool.
-                None if sites.len() / 2 < 2 * MIN_CELLS_PER_JOB => {
-                    evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad)?
-                }
-                None => s
-                    .threads
-                    .install(|| evaluate_on(&*s.threads, domain, d, rule, sites, &mut ws, grad))?,
-            };
-            let q = if with_quality {
-                gersho_core::topology::quality(domain, sites, &ws)
-            } else {
-                Quality::default()
-            };
-            inspect(&ws);
-            Ok((e, q))
-        }
-        let (wq, i) = (with_quality, inspect);
-        match density {
-            DensityKind::Uniform => run(self, domain, &Uniform, sites, wq, visit, i),
-            DensityKind::Rho1 => run(self, domain, &Rho1, sites, wq, visit, i),
-            DensityKind::Rho2 => run(self, domain, &Rho2, sites, wq, visit, i),
-            DensityKind::Image(h) => {
-                let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-                run(self, domain, &d, sites, wq, visit, i)
-            }
-        }
+        self.reserve(sites.len() / 2);
+        density.with_density(
+            domain,
+            Evaluate {
+                evaluator: self,
+                domain,
+                sites,
+                with_quality,
+                visit,
+                inspect,
+            },
+        )
     }
 
     /// The gradient of the last evaluation (`2n` values).
     pub fn gradient(&self, n: usize) -> &[f64] {
         &self.grad[..2 * n]
+    }
+}
+
+/// An evaluation waiting for its density ([`WithDensity`]).
+struct Evaluate<'a, 'd, 'v, I> {
+    evaluator: &'a mut Evaluator,
+    domain: &'a Domain<'d>,
+    sites: &'a [f64],
+    with_quality: bool,
+    visit: Option<&'a mut (dyn FnMut(&Cell<'_>) + 'v)>,
+    inspect: I,
+}
+
+impl<I: FnOnce(&Workspace<'_>)> WithDensity for Evaluate<'_, '_, '_, I> {
+    type Output = Result<(Evaluation, Quality), Error>;
+
+    fn run<D: Density + Copy>(self, d: D) -> Self::Output {
+        let Evaluate {
+            evaluator: s,
+            domain,
+            sites,
+            with_quality,
+            visit,
+            inspect,
+        } = self;
+        let mut ws = Workspace::new(&mut s.f, &mut s.u);
+        let (rule, grad) = (&s.rule, &mut s.grad);
+        let e = match visit {
+            Some(visit) => evaluate_with(domain, &d, rule, sites, &mut ws, grad, visit)?,
+            // Too few cells to split (see evaluate_on): no need to move to the pool.
+            None if sites.len() / 2 < 2 * MIN_CELLS_PER_JOB => {
+                evaluate_on(&*s.threads, domain, &d, rule, sites, &mut ws, grad)?
+            }
+            None => s
+                .threads
+                .install(|| evaluate_on(&*s.threads, domain, &d, rule, sites, &mut ws, grad))?,
+        };
+        let q = if with_quality {
+            gersho_core::topology::quality(domain, sites, &ws)
+        } else {
+            Quality::default()
+        };
+        inspect(&ws);
+        Ok((e, q))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_picture_is_shared_by_its_clones_and_freed_with_the_last() {
+        let path = std::env::temp_dir().join(format!("gersho-arc-{}.pgm", std::process::id()));
+        std::fs::write(&path, b"P2\n2 1\n255\n0 255\n").unwrap();
+        let density = DensityKind::from_arg(&format!("image:{}", path.display())).unwrap();
+        std::fs::remove_file(&path).ok();
+        let DensityKind::Image(h) = &density else {
+            panic!("not an image: {density:?}");
+        };
+        let weak = Arc::downgrade(&h.0);
+        let copy = density.clone();
+        assert_eq!(copy, density, "a clone is the same reading");
+        assert_eq!(Arc::strong_count(&h.0), 2);
+        drop(density);
+        assert!(
+            weak.upgrade().is_some(),
+            "the clone still holds the picture"
+        );
+        drop(copy);
+        assert!(
+            weak.upgrade().is_none(),
+            "the picture outlived its last handle"
+        );
+    }
+
+    #[test]
+    fn with_density_hands_over_the_density_named() {
+        struct Uniformity;
+        impl WithDensity for Uniformity {
+            type Output = (bool, f64);
+            fn run<D: Density + Copy>(self, d: D) -> (bool, f64) {
+                (D::UNIFORM, d.value(DVec2::new(0.25, 0.5)))
+            }
+        }
+        let unit = Domain::unit();
+        assert_eq!(
+            DensityKind::Uniform.with_density(&unit, Uniformity),
+            (true, 1.0)
+        );
+        let p = DVec2::new(0.25, 0.5);
+        assert_eq!(
+            DensityKind::Rho1.with_density(&unit, Uniformity),
+            (false, Rho1.value(p))
+        );
+        assert_eq!(
+            DensityKind::Rho2.with_density(&unit, Uniformity),
+            (false, Rho2.value(p))
+        );
     }
 }

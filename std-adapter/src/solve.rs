@@ -187,7 +187,7 @@ impl Problem {
     /// # Errors
     /// [`SolveError::NoSites`] if `n` is 0.
     pub fn with_density_sites(self, n: usize, seed: u64) -> Result<Self, SolveError> {
-        let sites = density_sites(&self.domain.domain(), self.density, n, seed);
+        let sites = density_sites(&self.domain.domain(), self.density.clone(), n, seed);
         self.with_sites(sites)
     }
 
@@ -211,8 +211,8 @@ impl Problem {
     }
 
     /// The density.
-    pub fn density(&self) -> DensityKind {
-        self.density
+    pub fn density(&self) -> &DensityKind {
+        &self.density
     }
 
     /// The start sites.
@@ -229,7 +229,7 @@ impl Problem {
             return Err(SolveError::NoSites);
         }
         let mut evaluator = crate::Evaluator::new(self.sites.len() / 2);
-        Ok(evaluator.evaluate(&self.domain.domain(), self.density, &self.sites)?)
+        Ok(evaluator.evaluate(&self.domain.domain(), self.density.clone(), &self.sites)?)
     }
 
     /// Minimises by `method` from the start sites, watched by `observer` (every local
@@ -277,7 +277,7 @@ impl Problem {
                 let mut sites = self.sites.clone();
                 let r = crate::local::minimize_sites(
                     &domain,
-                    self.density,
+                    self.density.clone(),
                     m,
                     tolerances,
                     &mut sites,
@@ -289,7 +289,7 @@ impl Problem {
             Method::Multilevel { tolerances, seed } => {
                 let (sites, r) = crate::local::multilevel_sites(
                     &domain,
-                    self.density,
+                    self.density.clone(),
                     n,
                     seed,
                     tolerances,
@@ -302,7 +302,7 @@ impl Problem {
                 let mut sites = self.sites.clone();
                 let r = crate::global::global_sites(
                     &domain,
-                    self.density,
+                    self.density.clone(),
                     &settings,
                     &mut sites,
                     &mut watch,

@@ -73,7 +73,7 @@ impl Tessellation {
         let n = sites.len() / 2;
         let mut cells = vec![CellShape::default(); n];
         let mut boundary = Vec::new();
-        let visit = |cell: &Cell<'_>, _: DensityKind| {
+        let visit = |cell: &Cell<'_>, _: &DensityKind| {
             let p = cell.position;
             let shape = &mut cells[cell.site];
             shape.site = p;
