@@ -55,10 +55,13 @@ impl HybridOutcome {
 /// then MCM on the border band from the same stream, then L-BFGS on all sites to
 /// `tolerances`. `config`'s finest-level tolerances are replaced by `tolerances`.
 ///
+/// It all runs on one of `threads`' pool ([`Threads::install`]), so the observer must be
+/// `Send`.
+///
 /// # Errors
 /// The core's [`Error`].
 #[allow(clippy::too_many_arguments)]
-pub fn hybrid_sites_on<B: Observer>(
+pub fn hybrid_sites_on<B: Observer + Send>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: DensityKind,
@@ -68,19 +71,17 @@ pub fn hybrid_sites_on<B: Observer>(
     config: &HybridCvtConfig,
     observer: &mut B,
 ) -> Result<(Vec<f64>, HybridOutcome), Error> {
-    density.with_density(
+    let work = Hybrid {
+        threads,
         domain,
-        Hybrid {
-            threads,
-            domain,
-            kind: &density,
-            n,
-            seed,
-            tol: tolerances,
-            config,
-            observer,
-        },
-    )
+        kind: &density,
+        n,
+        seed,
+        tol: tolerances,
+        config,
+        observer,
+    };
+    threads.install(|| density.with_density(domain, work))
 }
 
 /// A hybrid CVT waiting for its density ([`WithDensity`]).
@@ -95,7 +96,7 @@ struct Hybrid<'a, 'd, B> {
     observer: &'a mut B,
 }
 
-impl<B: Observer> WithDensity for Hybrid<'_, '_, B> {
+impl<B: Observer + Send> WithDensity for Hybrid<'_, '_, B> {
     type Output = Result<(Vec<f64>, HybridOutcome), Error>;
 
     fn run<D: Density + Copy>(self, density: D) -> Self::Output {
@@ -107,7 +108,7 @@ impl<B: Observer> WithDensity for Hybrid<'_, '_, B> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn hybrid<D: Density + Copy, B: Observer>(
+fn hybrid<D: Density + Copy, B: Observer + Send>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,

@@ -87,25 +87,28 @@ pub fn minimize_sites<B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<LocalOutcome, Error> {
-    minimize_sites_on(
-        &Arc::new(Threads::single()),
+    // One thread: no pool to move into, so the observer need not be Send.
+    let local = Local {
+        threads: &Arc::new(Threads::single()),
         domain,
-        density,
+        kind: &density,
         method,
-        HYBRID_SWITCH_EPS,
-        tolerances,
+        switch: HYBRID_SWITCH_EPS,
+        tol: tolerances,
         sites,
         observer,
-    )
+    };
+    local.start()
 }
 
 /// [`minimize_sites`] with the cells computed on `threads` (same bits whatever their number),
-/// [`LocalMethod::Hybrid`] handing over to Newton at ε ≤ `switch`.
+/// [`LocalMethod::Hybrid`] handing over to Newton at ε ≤ `switch`. The whole minimisation
+/// runs on one of the pool's threads ([`Threads::install`]), so the observer must be `Send`.
 ///
 /// # Errors
 /// The core's [`Error`].
 #[allow(clippy::too_many_arguments)]
-pub fn minimize_sites_on<B: Observer>(
+pub fn minimize_sites_on<B: Observer + Send>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: DensityKind,
@@ -115,20 +118,17 @@ pub fn minimize_sites_on<B: Observer>(
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<LocalOutcome, Error> {
-    gersho_core::validate_sites(domain, sites)?;
-    density.with_density(
+    let local = Local {
+        threads,
         domain,
-        Local {
-            threads,
-            domain,
-            kind: &density,
-            method,
-            switch,
-            tol: tolerances,
-            sites,
-            observer,
-        },
-    )
+        kind: &density,
+        method,
+        switch,
+        tol: tolerances,
+        sites,
+        observer,
+    };
+    threads.install(|| local.start())
 }
 
 /// A local minimisation waiting for its density ([`WithDensity`]).
@@ -141,6 +141,15 @@ struct Local<'a, 'd, B> {
     tol: Tolerances,
     sites: &'a mut [f64],
     observer: &'a mut B,
+}
+
+impl<B: Observer> Local<'_, '_, B> {
+    /// Checks the start and minimises.
+    fn start(self) -> Result<LocalOutcome, Error> {
+        gersho_core::validate_sites(self.domain, self.sites)?;
+        let (kind, domain) = (self.kind, self.domain);
+        kind.with_density(domain, self)
+    }
 }
 
 impl<B: Observer> WithDensity for Local<'_, '_, B> {
@@ -270,27 +279,11 @@ pub fn multilevel_sites<B: Observer>(
     tolerances: Tolerances,
     observer: &mut B,
 ) -> Result<(Vec<f64>, LocalOutcome), Error> {
-    let single = Arc::new(Threads::single());
-    multilevel_sites_on(&single, domain, density, n, seed, tolerances, observer)
-}
-
-/// [`multilevel_sites`] with the cells computed on `threads` (same bits).
-///
-/// # Errors
-/// The core's [`Error`].
-pub fn multilevel_sites_on<B: Observer>(
-    threads: &Arc<Threads>,
-    domain: &Domain<'_>,
-    density: DensityKind,
-    n: usize,
-    seed: u64,
-    tolerances: Tolerances,
-    observer: &mut B,
-) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    // One thread: no pool to move into, so the observer need not be Send.
     density.with_density(
         domain,
         Multilevel {
-            threads,
+            threads: &Arc::new(Threads::single()),
             domain,
             kind: &density,
             n,
@@ -300,6 +293,33 @@ pub fn multilevel_sites_on<B: Observer>(
             observer,
         },
     )
+}
+
+/// [`multilevel_sites`] with the cells computed on `threads` (same bits), all of it on one of
+/// the pool's threads ([`Threads::install`]), so the observer must be `Send`.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn multilevel_sites_on<B: Observer + Send>(
+    threads: &Arc<Threads>,
+    domain: &Domain<'_>,
+    density: DensityKind,
+    n: usize,
+    seed: u64,
+    tolerances: Tolerances,
+    observer: &mut B,
+) -> Result<(Vec<f64>, LocalOutcome), Error> {
+    let work = Multilevel {
+        threads,
+        domain,
+        kind: &density,
+        n,
+        seed,
+        tol: tolerances,
+        newton_from: None,
+        observer,
+    };
+    threads.install(|| density.with_density(domain, work))
 }
 
 /// [`multilevel_sites`] whose finest level runs L-BFGS only down to ε ≤ `switch_eps`, then

@@ -51,7 +51,9 @@ impl Threads {
     /// Runs `op` on one of the pool's threads (without a pool, on the caller's), so that the
     /// jobs it hands to [`Executor::for_each`] start on that thread at once: from outside,
     /// every call woke a sleeping worker to start and the caller again to go on, a few tens
-    /// of microseconds each on these machines, at every one of an evaluation's passes.
+    /// of microseconds each on these machines, at every one of an evaluation's passes. The
+    /// evaluator and the local methods on a pool (`minimize_sites_on`, `multilevel_sites_on`,
+    /// `hybrid_sites_on`: their observers must therefore be `Send`) run inside it.
     pub fn install<R: Send>(&self, op: impl FnOnce() -> R + Send) -> R {
         match &self.pool {
             Some(pool) => pool.install(op),
