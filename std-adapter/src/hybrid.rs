@@ -8,15 +8,13 @@ use std::time::Instant;
 use gersho_core::hierarchy::HierarchyBuffers;
 use gersho_core::{
     border_mcm_on, hybrid_levels_on, CvtObjective, Density, Domain, Error, HybridCvtConfig,
-    LbfgsMemory, LevelsReport, McmMemory, McmReport, Observer, QuadratureRule, Rho1, Rho2, Uniform,
-    Workspace,
+    LbfgsMemory, LevelsReport, McmMemory, McmReport, Observer, QuadratureRule, Workspace,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::image::ImageDensity;
 use crate::local::{minimize_sites_on, LocalMethod, LocalOutcome, Tolerances};
-use crate::problem::DensityKind;
+use crate::problem::{DensityKind, WithDensity};
 use crate::repair::{priority_centre, RepairStorage};
 use crate::threads::Threads;
 
@@ -57,10 +55,13 @@ impl HybridOutcome {
 /// then MCM on the border band from the same stream, then L-BFGS on all sites to
 /// `tolerances`. `config`'s finest-level tolerances are replaced by `tolerances`.
 ///
+/// It all runs on one of `threads`' pool ([`Threads::install`]), so the observer must be
+/// `Send`.
+///
 /// # Errors
 /// The core's [`Error`].
 #[allow(clippy::too_many_arguments)]
-pub fn hybrid_sites_on<B: Observer>(
+pub fn hybrid_sites_on<B: Observer + Send>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: DensityKind,
@@ -70,24 +71,48 @@ pub fn hybrid_sites_on<B: Observer>(
     config: &HybridCvtConfig,
     observer: &mut B,
 ) -> Result<(Vec<f64>, HybridOutcome), Error> {
-    let (t, p, c) = (tolerances, threads, config);
-    match density {
-        DensityKind::Uniform => hybrid(p, domain, Uniform, density, n, seed, t, c, observer),
-        DensityKind::Rho1 => hybrid(p, domain, Rho1, density, n, seed, t, c, observer),
-        DensityKind::Rho2 => hybrid(p, domain, Rho2, density, n, seed, t, c, observer),
-        DensityKind::Image(h) => {
-            let d = ImageDensity::new(h.image().clone(), domain.bounding_box());
-            hybrid(p, domain, &d, density, n, seed, t, c, observer)
-        }
+    let work = Hybrid {
+        threads,
+        domain,
+        kind: &density,
+        n,
+        seed,
+        tol: tolerances,
+        config,
+        observer,
+    };
+    threads.install(|| density.with_density(domain, work))
+}
+
+/// A hybrid CVT waiting for its density ([`WithDensity`]).
+struct Hybrid<'a, 'd, B> {
+    threads: &'a Arc<Threads>,
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    n: usize,
+    seed: u64,
+    tol: Tolerances,
+    config: &'a HybridCvtConfig,
+    observer: &'a mut B,
+}
+
+impl<B: Observer + Send> WithDensity for Hybrid<'_, '_, B> {
+    type Output = Result<(Vec<f64>, HybridOutcome), Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let s = self;
+        hybrid(
+            s.threads, s.domain, density, s.kind, s.n, s.seed, s.tol, s.config, s.observer,
+        )
     }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn hybrid<D: Density + Copy, B: Observer>(
+fn hybrid<D: Density + Copy, B: Observer + Send>(
     threads: &Arc<Threads>,
     domain: &Domain<'_>,
     density: D,
-    kind: DensityKind,
+    kind: &DensityKind,
     n: usize,
     seed: u64,
     tol: Tolerances,
@@ -160,7 +185,7 @@ fn hybrid<D: Density + Copy, B: Observer>(
     let local = minimize_sites_on(
         threads,
         domain,
-        kind,
+        kind.clone(),
         LocalMethod::Lbfgs,
         crate::local::HYBRID_SWITCH_EPS,
         tol,

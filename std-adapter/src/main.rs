@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
 
 use clap::{Parser, Subcommand};
 use gersho::progress::{Measure, Progress, Watch};
@@ -537,7 +538,7 @@ fn dispatch(
             };
             let n = sites.len() / 2;
             let mut ev = Evaluator::new(n);
-            let (e, quality) = ev.evaluate_quality(&spec.domain(), density, &sites)?;
+            let (e, quality) = ev.evaluate_quality(&spec.domain(), density.clone(), &sites)?;
             let ratio = if density == DensityKind::Uniform {
                 serde_json::json!(e.ratio())
             } else {
@@ -560,9 +561,12 @@ fn dispatch(
             });
             if let Some(dir) = &out {
                 std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-                let t =
-                    gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
-                let caption = caption("eval", spec.name(), density, &t.evaluation);
+                let t = gersho::tessellation::Tessellation::capture(
+                    &spec.domain(),
+                    density.clone(),
+                    &sites,
+                )?;
+                let caption = caption("eval", spec.name(), &density, &t.evaluation);
                 gersho::pictures::write_all(dir, &t, &caption, None, !no_pictures)
                     .map_err(|e| format!("{}: {e}", dir.display()))?;
             }
@@ -586,77 +590,16 @@ fn dispatch(
                 .map_err(|e| format!("{}: {e}", saved.cwd.display()))?;
             dispatch(stored.command, progress, Some(saved))
         }
-        Command::Experiment { which } => match which {
-            ExperimentCommand::List => {
-                print!("{}", gersho::presets::listing());
-                Ok(())
-            }
-            ExperimentCommand::LuLocal {
-                runs,
-                rows,
-                start,
-                threads,
-                json,
-            } => lu_local(runs, &rows, &start, threads, &json, progress),
-            ExperimentCommand::LuTable3 {
-                common,
-                rows,
-                full,
-                json,
-            } => lu_table3(&common, &rows, full, &json, progress),
-            ExperimentCommand::LuTable2 {
-                common,
-                cases,
-                k,
-                json,
-            } => lu_table2(&common, &cases, &k, &json, progress),
-            ExperimentCommand::LuFig11 {
-                common,
-                case,
-                random_starts,
-                k,
-                json,
-            } => lu_fig11(&common, &case, random_starts, k, &json, progress),
-            ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress),
-            ExperimentCommand::YeFig7 {
-                domain,
-                n,
-                runs,
-                tries,
-                max_energy_rise,
-                passes,
-                json,
-            } => ye_fig7(&domain, n, runs, tries, max_energy_rise, passes, &json),
-            ExperimentCommand::Hexpat {
-                common,
-                size,
-                k,
-                json,
-            } => hexpat(&common, &size, k, &json, progress),
-            ExperimentCommand::YeTable1 {
-                sizes,
-                runs,
-                mcm_k,
-                mcm_up_to,
-                border_updates,
-                threads,
-                json,
-            } => ye_table1(
-                &gersho::experiment::YeTable1 {
-                    sizes: if sizes.is_empty() {
-                        gersho::experiment::YE_TABLE1_SIZES.to_vec()
-                    } else {
-                        sizes
-                    },
-                    runs,
-                    mcm_k,
-                    mcm_up_to,
-                    border_updates,
-                    threads,
-                },
-                &json,
-            ),
-        },
+        Command::Experiment { which } => {
+            // Ctrl-C stops the runs in flight at their next event; the finished ones are
+            // printed and written with "interrupted": true. Without a handler (it cannot be
+            // installed twice) the experiment is only not interruptible.
+            let stop = match which {
+                ExperimentCommand::List => None,
+                _ => gersho::progress::interrupt_flag().ok(),
+            };
+            experiment(which, progress, stop)
+        }
         Command::Bench { which } => match which {
             BenchCommand::Lbfgs {
                 n,
@@ -761,7 +704,7 @@ fn dispatch(
                     if n == 0 {
                         return Err("bench eval: n must be positive".into());
                     }
-                    let results = bench::bench_eval(n, density, reps.max(5), &pools)?;
+                    let results = bench::bench_eval(n, density.clone(), reps.max(5), &pools)?;
                     for b in &results {
                         let baseline = (!std::ptr::eq(b, &results[0])).then(|| &results[0]);
                         println!("{}", b.json(baseline));
@@ -771,6 +714,100 @@ fn dispatch(
             }
         },
     }
+}
+
+/// Runs an experiment preset; `stop` is the Ctrl-C flag.
+fn experiment(
+    which: ExperimentCommand,
+    progress: &Progress,
+    stop: Option<&AtomicBool>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    match which {
+        ExperimentCommand::List => {
+            print!("{}", gersho::presets::listing());
+            Ok(())
+        }
+        ExperimentCommand::LuLocal {
+            runs,
+            rows,
+            start,
+            threads,
+            json,
+        } => lu_local(runs, &rows, &start, threads, &json, progress, stop),
+        ExperimentCommand::LuTable3 {
+            common,
+            rows,
+            full,
+            json,
+        } => lu_table3(&common, &rows, full, &json, progress, stop),
+        ExperimentCommand::LuTable2 {
+            common,
+            cases,
+            k,
+            json,
+        } => lu_table2(&common, &cases, &k, &json, progress, stop),
+        ExperimentCommand::LuFig11 {
+            common,
+            case,
+            random_starts,
+            k,
+            json,
+        } => lu_fig11(&common, &case, random_starts, k, &json, progress, stop),
+        ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress, stop),
+        ExperimentCommand::YeFig7 {
+            domain,
+            n,
+            runs,
+            tries,
+            max_energy_rise,
+            passes,
+            json,
+        } => ye_fig7(
+            &domain,
+            n,
+            runs,
+            tries,
+            max_energy_rise,
+            passes,
+            &json,
+            stop,
+        ),
+        ExperimentCommand::Hexpat {
+            common,
+            size,
+            k,
+            json,
+        } => hexpat(&common, &size, k, &json, progress, stop),
+        ExperimentCommand::YeTable1 {
+            sizes,
+            runs,
+            mcm_k,
+            mcm_up_to,
+            border_updates,
+            threads,
+            json,
+        } => ye_table1(
+            &gersho::experiment::YeTable1 {
+                sizes: if sizes.is_empty() {
+                    gersho::experiment::YE_TABLE1_SIZES.to_vec()
+                } else {
+                    sizes
+                },
+                runs,
+                mcm_k,
+                mcm_up_to,
+                border_updates,
+                threads,
+            },
+            &json,
+            stop,
+        ),
+    }
+}
+
+/// True once Ctrl-C stopped the experiment: no further run starts.
+fn stopped(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
 }
 
 /// The options of `gersho run` that only the global and hybrid methods use.
@@ -870,7 +907,7 @@ fn run_method(
         }
         other => match gersho::GlobalMethod::parse(other) {
             Some(g) => {
-                let mut settings = gersho::GlobalSettings::lu(g, density, seed);
+                let mut settings = gersho::GlobalSettings::lu(g, density.clone(), seed);
                 settings.search = gersho::global::Search::parse(&global.search)?;
                 settings.threads = std::sync::Arc::clone(&pool);
                 let c = &mut settings.config;
@@ -942,7 +979,7 @@ fn run_method(
             }
             match start {
                 "uniform" => gersho::random_sites(&spec.domain(), n, seed),
-                "density" => gersho::density_sites(&spec.domain(), density, n, seed),
+                "density" => gersho::density_sites(&spec.domain(), density.clone(), n, seed),
                 other => {
                     return Err(
                         format!("unknown --start '{other}' (expected uniform or density)").into(),
@@ -1004,7 +1041,7 @@ fn run_method(
             let r = gersho::local::minimize_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 *m,
                 gersho::local::HYBRID_SWITCH_EPS,
                 tolerances,
@@ -1025,7 +1062,7 @@ fn run_method(
             let (built, r) = gersho::local::multilevel_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 n,
                 seed,
                 tolerances,
@@ -1046,7 +1083,7 @@ fn run_method(
             let (built, r) = gersho::hybrid::hybrid_sites_on(
                 &pool,
                 &spec.domain(),
-                density,
+                density.clone(),
                 n,
                 seed,
                 tolerances,
@@ -1071,7 +1108,7 @@ fn run_method(
             let r = if global.chains > 1 {
                 let (r, summaries) = gersho::global::global_chains(
                     &spec.domain(),
-                    density,
+                    density.clone(),
                     settings,
                     &mut sites,
                     global.chains,
@@ -1091,7 +1128,7 @@ fn run_method(
             } else {
                 gersho::checkpoint::run_global(
                     &spec.domain(),
-                    density,
+                    density.clone(),
                     settings,
                     &mut sites,
                     &mut observe,
@@ -1182,7 +1219,7 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
-    if let DensityKind::Image(h) = density {
+    if let DensityKind::Image(h) = &density {
         extra.insert(
             "density_image".into(),
             serde_json::json!({
@@ -1219,11 +1256,11 @@ fn run_method(
     if let Some(trace) = &trace {
         gersho::output::write_atomic(&out.join("energy.csv"), trace.as_bytes())?;
     }
-    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density, &sites)?;
+    let t = gersho::tessellation::Tessellation::capture(&spec.domain(), density.clone(), &sites)?;
     let files = gersho::pictures::write_all(
         out,
         &t,
-        &caption(method_name, spec.name(), density, &e),
+        &caption(method_name, spec.name(), &density, &e),
         energy_plot.as_ref(),
         pictures,
     )
@@ -1262,8 +1299,13 @@ fn run_method(
 }
 
 /// The caption of the pictures: what was run and its energy.
-fn caption(what: &str, domain: &str, density: DensityKind, e: &gersho::core::Evaluation) -> String {
-    let r = if density == DensityKind::Uniform {
+fn caption(
+    what: &str,
+    domain: &str,
+    density: &DensityKind,
+    e: &gersho::core::Evaluation,
+) -> String {
+    let r = if *density == DensityKind::Uniform {
         format!(", R = {:.6}", e.ratio())
     } else {
         String::new()
@@ -1287,6 +1329,7 @@ fn lu_local(
     threads: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{lu_local_row, Start, LU_TABLE3};
     let start = match start {
@@ -1314,14 +1357,22 @@ fn lu_local(
     );
     let mut report = Vec::new();
     for &r in &chosen {
+        if stopped(stop) {
+            break;
+        }
         let row = &LU_TABLE3[r - 1];
-        let runs_out = lu_local_row(row, runs, start, threads, progress)?;
-        let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / runs as f64;
+        let runs_out = lu_local_row(row, runs, start, threads, progress, stop)?;
+        if runs_out.is_empty() {
+            continue;
+        }
+        // Fewer than `runs` only after Ctrl-C: the means are of the runs finished.
+        let done = runs_out.len() as f64;
+        let mean = runs_out.iter().map(|x| x.energy).sum::<f64>() / done;
         let best = runs_out
             .iter()
             .map(|x| x.energy)
             .fold(f64::INFINITY, f64::min);
-        let t = runs_out.iter().map(|x| x.wall_s).sum::<f64>() / runs as f64;
+        let t = runs_out.iter().map(|x| x.wall_s).sum::<f64>() / done;
         println!(
             "{:>5} {:>4} {:>8} | {:>11.4e} {:>11.4e} {:>8.4} {:>11.4e} | {:>9.3} {:>9.2}",
             row.n,
@@ -1343,12 +1394,11 @@ fn lu_local(
             })).collect::<Vec<_>>(),
         }));
     }
-    let text = serde_json::to_string_pretty(
-        &serde_json::json!({ "experiment": "lu-local", "start": format!("{start:?}"), "rows": report }),
-    )?;
-    gersho::output::write_atomic(json, text.as_bytes())?;
-    println!("every run: {}", json.display());
-    Ok(())
+    write_json_as(
+        json,
+        serde_json::json!({ "experiment": "lu-local", "start": format!("{start:?}"), "rows": report }),
+        true,
+    )
 }
 
 fn seeds(common: &GlobalCommon) -> Result<Vec<u64>, String> {
@@ -1358,13 +1408,35 @@ fn seeds(common: &GlobalCommon) -> Result<Vec<u64>, String> {
     Ok((1..=common.runs as u64).collect())
 }
 
+/// Writes an experiment's JSON file (with `"interrupted"`: whether Ctrl-C cut it short, so
+/// that it holds only the runs finished before) and says where it is.
 fn write_json(
     path: &std::path::Path,
-    value: &serde_json::Value,
+    value: serde_json::Value,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let mut text = serde_json::to_string(value)?;
+    write_json_as(path, value, false)
+}
+
+/// [`write_json`], indented if `pretty`.
+fn write_json_as(
+    path: &std::path::Path,
+    mut value: serde_json::Value,
+    pretty: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let interrupted = gersho::progress::interrupted();
+    if let serde_json::Value::Object(m) = &mut value {
+        m.insert("interrupted".into(), serde_json::json!(interrupted));
+    }
+    let mut text = if pretty {
+        serde_json::to_string_pretty(&value)?
+    } else {
+        serde_json::to_string(&value)?
+    };
     text.push('\n');
     gersho::output::write_atomic(path, text.as_bytes())?;
+    if interrupted {
+        println!("(interrupted by Ctrl-C: only the runs finished before it are shown and written)");
+    }
     println!("every run: {}", path.display());
     Ok(())
 }
@@ -1375,6 +1447,7 @@ fn lu_table3(
     full: bool,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
     let seeds = seeds(common)?;
@@ -1406,8 +1479,12 @@ fn lu_table3(
     );
     let mut out = Vec::new();
     for &r in &chosen {
+        if stopped(stop) {
+            break;
+        }
         let row = &LU_TABLE3[r - 1];
-        let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density, 0);
+        let mut settings =
+            gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density.clone(), 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = row.h;
         if full {
@@ -1415,14 +1492,18 @@ fn lu_table3(
         }
         let runs = global_runs(
             row.domain,
-            row.density,
+            row.density.clone(),
             row.n,
             &settings,
             GlobalStart::Random(Start::Density),
             &seeds,
             common.threads,
             progress,
+            stop,
         )?;
+        if runs.is_empty() {
+            continue;
+        }
         let (mean, best, t) = summary(&runs);
         let (lu_f, lu_t) = if full {
             (row.f_mcm, row.t_mcm)
@@ -1450,7 +1531,7 @@ fn lu_table3(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
+        serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
     )
 }
 
@@ -1467,6 +1548,7 @@ fn lu_table2(
     ks: &[usize],
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE2_K};
     let seeds = seeds(common)?;
@@ -1498,21 +1580,28 @@ fn lu_table2(
             return Err(format!("case '{name}' is not in Lu Table 2").into());
         }
         for &k in &ks {
+            if stopped(stop) {
+                break;
+            }
             let mut settings =
-                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density, 0);
+                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density.clone(), 0);
             settings.search = gersho::global::Search::parse(&common.search)?;
             settings.config.h = case.h;
             settings.config.updates = k;
             let runs = global_runs(
                 case.domain,
-                case.density,
+                case.density.clone(),
                 case.n,
                 &settings,
                 GlobalStart::Random(Start::Density),
                 &seeds,
                 common.threads,
                 progress,
+                stop,
             )?;
+            if runs.is_empty() {
+                continue;
+            }
             let (mean, best, t) = summary(&runs);
             let lu = LU_TABLE2_K
                 .iter()
@@ -1534,7 +1623,7 @@ fn lu_table2(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-table2", "rows": out}),
+        serde_json::json!({"experiment": "lu-table2", "rows": out}),
     )
 }
 
@@ -1545,6 +1634,7 @@ fn lu_fig11(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, start_sites, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1557,20 +1647,28 @@ fn lu_fig11(
     let fixed = if random_starts {
         None
     } else {
-        let mut sites = start_sites(&spec.domain(), case.density, case.n, 0, Start::Density);
+        let mut sites = start_sites(
+            &spec.domain(),
+            case.density.clone(),
+            case.n,
+            0,
+            Start::Density,
+        );
         let tol = gersho::Tolerances {
             eps: 0.0,
             grad_rel: 1e-7,
             max_iterations: 100_000,
         };
+        let mut watch = Watch::stop_only(stop);
         gersho::minimize_sites(
             &spec.domain(),
-            case.density,
+            case.density.clone(),
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )?;
+        // If Ctrl-C stopped this, the flag is set and the loop below starts no run from it.
         Some(sites)
     };
     let start = match &fixed {
@@ -1603,20 +1701,27 @@ fn lu_fig11(
     .into_iter()
     .enumerate()
     {
-        let mut settings = gersho::GlobalSettings::lu(method, case.density, 0);
+        if stopped(stop) {
+            break;
+        }
+        let mut settings = gersho::GlobalSettings::lu(method, case.density.clone(), 0);
         settings.search = gersho::global::Search::parse(&common.search)?;
         settings.config.h = case.h;
         settings.config.updates = k;
         let runs = global_runs(
             case.domain,
-            case.density,
+            case.density.clone(),
             case.n,
             &settings,
             start,
             &seeds,
             common.threads,
             progress,
+            stop,
         )?;
+        if runs.is_empty() {
+            continue;
+        }
         let (mean, best, t) = summary(&runs);
         let lu = case.methods[i];
         println!(
@@ -1635,7 +1740,7 @@ fn lu_fig11(
     }
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+        serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
     )
 }
 
@@ -1644,6 +1749,7 @@ fn lu_fig11(
 fn ye_table1(
     settings: &gersho::experiment::YeTable1,
     json: &std::path::Path,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{ye_runs, YE_METHODS, YE_TABLE1, YE_TABLE2};
     if settings.runs == 0
@@ -1675,12 +1781,18 @@ fn ye_table1(
     );
     let mut all = Vec::new();
     for &n in &settings.sizes {
+        if stopped(stop) {
+            break;
+        }
         let mut energy = [0.0f64; 4];
         let mut time = [0.0f64; 4];
         let mut count = [0usize; 4];
         let mut defects = 0usize;
         for seed in 1..=settings.runs as u64 {
-            for run in ye_runs(settings, &pool, n, seed)? {
+            if stopped(stop) {
+                break;
+            }
+            for run in ye_runs(settings, &pool, n, seed, stop)? {
                 let m = YE_METHODS
                     .iter()
                     .position(|&x| x == run.method)
@@ -1697,6 +1809,11 @@ fn ye_table1(
                     "defects": run.defects, "wall_s": run.wall_s, "sites": run.sites,
                 }));
             }
+        }
+        // Every method of a seed starts after the traditional one: no traditional run (Ctrl-C
+        // during the first), nothing to show.
+        if count[0] == 0 {
+            continue;
         }
         let mean = |m: usize| (count[m] > 0).then(|| energy[m] / count[m] as f64);
         let trad = mean(0).unwrap_or(f64::NAN);
@@ -1723,8 +1840,13 @@ fn ye_table1(
                 None => ours,
             }
         };
+        let defects = if count[3] > 0 {
+            format!("{:.1}", defects as f64 / count[3] as f64)
+        } else {
+            "-".into()
+        };
         println!(
-            "{:>6} | {:>9.6} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8.1}",
+            "{:>6} | {:>9.6} | {:>15} {:>15} {:>15} | {:>12} {:>13} {:>13} {:>13} | {:>8}",
             n,
             gersho::core::hexagonal_ratio(trad, 1.0, n),
             gain(1),
@@ -1734,16 +1856,17 @@ fn ye_table1(
             secs(1),
             secs(2),
             secs(3),
-            defects as f64 / settings.runs as f64
+            defects
         );
     }
     println!("(defects: interior sites of valence ≠ 6 after the hybrid, mean; Ye's traditional energies are ≈ 12× ours, so only the ratios compare)");
     write_json(
         json,
-        &serde_json::json!({"experiment": "ye-table1", "runs": settings.runs, "mcm_k": settings.mcm_k, "mcm_up_to": settings.mcm_up_to, "border_updates": settings.border_updates, "threads": pool.count(), "results": all}),
+        serde_json::json!({"experiment": "ye-table1", "runs": settings.runs, "mcm_k": settings.mcm_k, "mcm_up_to": settings.mcm_up_to, "border_updates": settings.border_updates, "threads": pool.count(), "results": all}),
     )
 }
 
+#[allow(clippy::too_many_arguments)]
 fn ye_fig7(
     domain: &str,
     n: usize,
@@ -1752,6 +1875,7 @@ fn ye_fig7(
     max_energy_rise: f64,
     passes: usize,
     json: &std::path::Path,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let spec = DomainSpec::parse(domain)?;
     if n < 10 || runs == 0 || tries == 0 {
@@ -1785,16 +1909,23 @@ fn ye_fig7(
     );
     let mut rows = Vec::new();
     for seed in 1..=runs as u64 {
+        if stopped(stop) {
+            break;
+        }
         let mut sites = gersho::random_sites(&spec.domain(), n, seed);
+        let mut watch = Watch::stop_only(stop);
         gersho::minimize_sites(
             &spec.domain(),
             DensityKind::Uniform,
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )?;
-        let out = gersho::repair::repair_sites(
+        if watch.stopped() {
+            break;
+        }
+        let out = gersho::repair::repair_sites_observed(
             &spec.domain(),
             &config,
             None,
@@ -1802,7 +1933,11 @@ fn ye_fig7(
             tol,
             passes,
             &mut sites,
+            &mut watch,
         )?;
+        if watch.stopped() {
+            break;
+        }
         let area = spec.domain().area();
         let ratio = |f: f64| gersho::core::hexagonal_ratio(f, area, n);
         let (qb, qa) = (out.quality_before, out.quality_after);
@@ -1833,7 +1968,7 @@ fn ye_fig7(
     println!("(Ye: almost no non-hexagonal cells left on the periodic square; defects = interior sites of valence ≠ 6)");
     write_json(
         json,
-        &serde_json::json!({"experiment": "ye-fig7", "domain": domain, "n": n, "tries": tries, "max_energy_rise": max_energy_rise, "runs": rows}),
+        serde_json::json!({"experiment": "ye-fig7", "domain": domain, "n": n, "tries": tries, "max_energy_rise": max_energy_rise, "runs": rows}),
     )
 }
 
@@ -1843,6 +1978,7 @@ fn hexpat(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     use gersho::experiment::{global_runs, summary, GlobalStart, Start};
     let seeds = seeds(common)?;
@@ -1865,6 +2001,7 @@ fn hexpat(
         &seeds,
         common.threads,
         progress,
+        stop,
     )?;
     let (mean, best, t) = summary(&runs);
     println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
@@ -1885,7 +2022,7 @@ fn hexpat(
     println!("reached F* (to 1e-9 relative) in {reached} of {} runs; mean F = {mean:.6}, best {best:.6}, mean time {t:.2} s", runs.len());
     write_json(
         json,
-        &serde_json::json!({
+        serde_json::json!({
             "experiment": "hexpat", "domain": name, "n": n, "k": k, "optimum": optimum,
             "reached": reached, "mean": mean, "best": best,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
@@ -1898,73 +2035,81 @@ fn lu_fig1(
     k: usize,
     json: &std::path::Path,
     progress: &Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use gersho::experiment::{global_runs, parallel_map, start_sites, GlobalStart, Start};
+    use gersho::experiment::{global_runs, parallel_runs, start_sites, GlobalStart, Start};
     let seeds = seeds(common)?;
     let (n, domain, density) = (2000, "oct", DensityKind::Uniform);
     let spec = DomainSpec::parse(domain)?;
     // The local minimisers (Lu's local search, to ‖g‖/‖X‖ ≤ 1e-12) of the same starts MCM uses.
+    // After Ctrl-C every stage keeps the runs it finished (`None` in seed order for the
+    // others) and the later stages start none.
     progress.begin("local minimisers", seeds.len() as u64);
-    let local = parallel_map(&seeds, common.threads, |&seed| {
-        let mut sites = start_sites(&spec.domain(), density, n, seed, Start::Density);
+    let local = parallel_runs(&seeds, common.threads, stop, |&seed| {
+        let mut sites = start_sites(&spec.domain(), density.clone(), n, seed, Start::Density);
         let tol = gersho::Tolerances {
             eps: 0.0,
             grad_rel: 1e-12,
             max_iterations: 100_000,
         };
-        gersho::minimize_sites(
+        let mut watch = Watch::stop_only(stop);
+        let o = gersho::minimize_sites(
             &spec.domain(),
-            density,
+            density.clone(),
             gersho::LocalMethod::Lbfgs,
             tol,
             &mut sites,
-            &mut (),
+            &mut watch,
         )
-        .map(|o| {
-            progress.advance(1);
-            (o.evaluation.energy, o.quality)
-        })
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+        if watch.stopped() {
+            return Ok(None);
+        }
+        progress.advance(1);
+        Ok(Some((o.evaluation.energy, o.quality)))
     });
     progress.clear();
     let local = local?;
-    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density, 0);
+    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density.clone(), 0);
     settings.search = gersho::global::Search::parse(&common.search)?;
     settings.config.updates = k;
     let runs = global_runs(
         domain,
-        density,
+        density.clone(),
         n,
         &settings,
         GlobalStart::Random(Start::Density),
         &seeds,
         common.threads,
         progress,
+        stop,
     )?;
     // Ye's hybrid from the same seeds (its own hierarchical start), one thread per run.
     progress.begin("hybrid", seeds.len() as u64);
     let single = std::sync::Arc::new(gersho::Threads::single());
-    let hybrid = parallel_map(&seeds, common.threads, |&seed| {
+    let hybrid = parallel_runs(&seeds, common.threads, stop, |&seed| {
         let tol = gersho::Tolerances {
             eps: 1e-6,
             ..Default::default()
         };
         let config = gersho::core::HybridCvtConfig::for_sites(n);
-        gersho::hybrid::hybrid_sites_on(
+        let mut watch = Watch::stop_only(stop);
+        let (_, o) = gersho::hybrid::hybrid_sites_on(
             &single,
             &spec.domain(),
-            density,
+            density.clone(),
             n,
             seed,
             tol,
             &config,
-            &mut (),
+            &mut watch,
         )
-        .map(|(_, o)| {
-            progress.advance(1);
-            o
-        })
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+        if watch.stopped() {
+            return Ok(None);
+        }
+        progress.advance(1);
+        Ok(Some(o))
     });
     progress.clear();
     let hybrid = hybrid?;
@@ -1984,39 +2129,55 @@ fn lu_fig1(
         "regular",
         "t s"
     );
+    // The columns of a row, dashes where Ctrl-C left a stage unfinished.
+    let cells = |x: Option<(f64, &gersho::core::Quality)>| match x {
+        Some((e, q)) => format!("{e:>12.6e} {:>9} {:>8}", q.interior, q.regular),
+        None => format!("{:>12} {:>9} {:>8}", "-", "-", "-"),
+    };
+    let time = |t: Option<f64>| t.map_or(format!("{:>7}", "-"), |t| format!("{t:>7.1}"));
     let mut out = Vec::new();
-    for (((seed, (f_local, q_local)), r), h) in seeds.iter().zip(&local).zip(&runs).zip(&hybrid) {
-        let q = h.local.quality;
+    for ((seed, l), h) in seeds.iter().zip(&local).zip(&hybrid) {
+        // A seed without its local minimiser (stopped, or never started) has nothing to show.
+        let Some((f_local, q_local)) = l else {
+            continue;
+        };
+        let r = runs.iter().find(|r| r.seed == *seed);
         println!(
-            "{:>5} | {:>12.6e} {:>9} {:>8} | {:>12.6e} {:>9} {:>8} {:>7.1} | {:>12.6e} {:>9} {:>8} {:>7.1}",
-            seed,
-            f_local,
-            q_local.interior,
-            q_local.regular,
-            r.energy,
-            r.quality.interior,
-            r.quality.regular,
-            r.wall_s,
-            h.local.evaluation.energy,
-            q.interior,
-            q.regular,
-            h.wall_s
-        );
-        let mut hybrid_json = serde_json::Map::from_iter([
-            (
-                "energy".to_string(),
-                serde_json::json!(h.local.evaluation.energy),
+            "{seed:>5} | {} | {} {} | {} {}",
+            cells(Some((*f_local, q_local))),
+            cells(r.map(|r| (r.energy, &r.quality))),
+            time(r.map(|r| r.wall_s)),
+            cells(
+                h.as_ref()
+                    .map(|h| (h.local.evaluation.energy, &h.local.quality))
             ),
-            ("quality".to_string(), gersho::output::quality_json(&q)),
-            ("wall_s".to_string(), serde_json::json!(h.wall_s)),
-        ]);
-        hybrid_json.extend(gersho::hybrid::report_fields(h));
+            time(h.as_ref().map(|h| h.wall_s)),
+        );
+        let hybrid_json = h.as_ref().map(|h| {
+            let mut m = serde_json::Map::from_iter([
+                (
+                    "energy".to_string(),
+                    serde_json::json!(h.local.evaluation.energy),
+                ),
+                (
+                    "quality".to_string(),
+                    gersho::output::quality_json(&h.local.quality),
+                ),
+                ("wall_s".to_string(), serde_json::json!(h.wall_s)),
+            ]);
+            m.extend(gersho::hybrid::report_fields(h));
+            m
+        });
         out.push(serde_json::json!({
             "seed": seed, "local_energy": f_local, "local_quality": gersho::output::quality_json(q_local),
-            "mcm": r.json(), "hybrid": hybrid_json,
+            "mcm": r.map(|r| r.json()), "hybrid": hybrid_json,
         }));
     }
     let mean = |v: Vec<usize>| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64;
+    let (local, hybrid): (Vec<_>, Vec<_>) = (
+        local.iter().flatten().collect(),
+        hybrid.iter().flatten().collect(),
+    );
     println!(
         "mean regular: local {:.1} of {:.1} interior, MCM {:.1} of {:.1}, hybrid {:.1} of {:.1} (Lu: 1631 and 1767 of 1849)",
         mean(local.iter().map(|x| x.1.regular).collect()),
@@ -2028,6 +2189,6 @@ fn lu_fig1(
     );
     write_json(
         json,
-        &serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
+        serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
     )
 }
