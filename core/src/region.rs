@@ -165,8 +165,12 @@ pub fn select_region(
     walk.hop(0..free);
     let h1 = walk.len;
     walk.hop(free..h1);
+    // What small free cells may share an edge with that the graph omits.
+    walk.debris_neighbours(domain, sites, 0..free);
     walk.spread(free, |j| within(j, radii.outer));
     let evaluated = walk.len;
+    // (and what frame cells that small may share an omitted edge with, as context).
+    walk.debris_neighbours(domain, sites, free..evaluated);
     // Context: two rings of neighbours around the frame (a frame cell's cell is that of its
     // Delaunay neighbours, and those change only where free sites move), and what they connect
     // to within R_context.
@@ -299,6 +303,41 @@ impl Walk<'_, '_> {
             let graph = self.graph;
             for &j in graph.neighbours(self.index[h] as usize) {
                 self.push(j as usize);
+            }
+        }
+    }
+
+    /// Appends the sites that may share an edge the graph omits (no longer than `1e-10` of the
+    /// extent) with a small cell among `index[from]`: for a cell whose mean spoke `w` is below
+    /// `1e-7` of the extent, or that has no neighbour in the graph, every site within `2·k·w`
+    /// (`k` bounds its vertex count, so `k·w` bounds its radius `r`, and only sites within
+    /// `2r` can cut it; `k` is [`crate::cell::FRAGMENT_CAPACITY`]). Without them such a cell is cut by none of its neighbours in the
+    /// region's evaluation (found by fuzzing: a site at a corner of the hexagon and one 3e-11
+    /// from it, whose cells share a 6e-11 edge, gave the region the whole hexagon as the free
+    /// cell). Larger cells lose at most slivers of about an omitted edge's length squared. The
+    /// scan over all sites runs only for such cells.
+    fn debris_neighbours(
+        &mut self,
+        domain: &Domain<'_>,
+        sites: &[f64],
+        from: core::ops::Range<usize>,
+    ) {
+        let n = sites.len() / 2;
+        let period = domain.period();
+        let small = 1e-7 * domain.extent();
+        for h in from {
+            let i = self.index[h] as usize;
+            let w = self.graph.mean_spoke(i);
+            let isolated = self.graph.neighbours(i).iter().all(|&j| j as usize == i);
+            if n < 2 || !(w < small || isolated) {
+                continue;
+            }
+            let reach = 2.0 * crate::cell::FRAGMENT_CAPACITY as f64 * w;
+            let p = site(sites, i);
+            for j in 0..n {
+                if j != i && offset(period, p, site(sites, j)).length_squared() <= reach * reach {
+                    self.push(j);
+                }
             }
         }
     }
