@@ -113,7 +113,8 @@ fn site(sites: &[f64], i: usize) -> DVec2 {
 /// is `n` zeros, used as visit marks and zero again on return. Only sites connected to the
 /// centre through sites within `R_context` are found, so the work is the region's, not `n`'s.
 /// (The graph omits edges below 1e-10 of the extent: sites that much closer than the
-/// spacing may miss a ring.)
+/// spacing may miss a ring. Free and frame cells small enough to have such edges get the sites
+/// that may share them by a scan, see `Walk::debris_neighbours`.)
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for bad radii or a centre out of range,
@@ -309,13 +310,13 @@ impl Walk<'_, '_> {
 
     /// Appends the sites that may share an edge the graph omits (no longer than `1e-10` of the
     /// extent) with a small cell among `index[from]`: for a cell whose mean spoke `w` is below
-    /// `1e-7` of the extent, or that has no neighbour in the graph, every site within `2·k·w`
-    /// (`k` bounds its vertex count, so `k·w` bounds its radius `r`, and only sites within
-    /// `2r` can cut it; `k` is [`crate::cell::FRAGMENT_CAPACITY`]). Without them such a cell is cut by none of its neighbours in the
-    /// region's evaluation (found by fuzzing: a site at a corner of the hexagon and one 3e-11
-    /// from it, whose cells share a 6e-11 edge, gave the region the whole hexagon as the free
-    /// cell). Larger cells lose at most slivers of about an omitted edge's length squared. The
-    /// scan over all sites runs only for such cells.
+    /// `1e-7` of the extent, or that has no neighbour in the graph, every site within `2·k·w`,
+    /// `k` = [`crate::cell::FRAGMENT_CAPACITY`] (`k` bounds its vertex count, so `k·w` bounds
+    /// its radius `r`, and only sites within `2r` can cut it). Without them such a cell is cut
+    /// by none of its neighbours in the region's evaluation (found by fuzzing: a site at a
+    /// corner of the hexagon and one 3e-11 from it, whose cells share a 6e-11 edge, gave the
+    /// region the whole hexagon as the free cell). Larger cells lose at most slivers of about
+    /// an omitted edge's length squared. The scan over all sites runs only for such cells.
     fn debris_neighbours(
         &mut self,
         domain: &Domain<'_>,
