@@ -858,7 +858,10 @@ impl<'w, 'd, D: Density, E: Executor> PreparedRegion<'w, 'd, D, E> {
 /// Those of [`select_region`], [`PreparedRegion::new`] and [`minimize`];
 /// [`Error::RegionFrameBreached`] if the start itself breaches (from a fresh
 /// [`select_region`] only on a torus whose few sites have cells reaching the region's
-/// rectangle); [`Error::RegionSpansPeriod`] for a region that wraps around a torus.
+/// rectangle, or where sites closer than about `1e-8` of the extent make the diagram's
+/// topology depend on rounding: the region's cells, clipped in another order, may then
+/// share a rounding-level edge with a context site that the whole evaluation did not find);
+/// [`Error::RegionSpansPeriod`] for a region that wraps around a torus.
 #[allow(clippy::too_many_arguments)]
 pub fn minimize_region<D: Density, B: Observer>(
     domain: &Domain<'_>,

@@ -860,6 +860,15 @@ fn check_region(input: &RegionInput) {
         {
             return
         }
+        // Sites 1e-12 of the extent apart on a line: their strip cells' bisectors are known
+        // only to ε·extent/distance, so the region's grid (another clipping order) may find a
+        // rounding-level edge to a context site that the whole evaluation did not. A typed
+        // error, as documented at `minimize_region`.
+        Err(Error::RegionFrameBreached { .. })
+            if f64::EPSILON * domain.extent() / min_distance(s).max(f64::MIN_POSITIVE) > 1e-8 =>
+        {
+            return
+        }
         Err(e) => panic!("a fresh region fails to evaluate: {e:?}"),
     };
     // The region's cells are clipped in another order than the whole's (its grid covers
