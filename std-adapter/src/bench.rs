@@ -702,9 +702,11 @@ pub struct ChainsBench {
     pub chains: usize,
     /// Threads of the parallel run.
     pub threads: usize,
-    /// Wall time on one thread, seconds.
+    /// Timed repetitions of each run.
+    pub reps: usize,
+    /// Median wall time on one thread, seconds.
     pub one_s: f64,
-    /// Wall time on `threads`, seconds.
+    /// Median wall time on `threads`, seconds.
     pub many_s: f64,
     /// The best energy (the same on both).
     pub energy: f64,
@@ -719,6 +721,7 @@ impl ChainsBench {
             "k": self.k,
             "chains": self.chains,
             "threads": self.threads,
+            "reps": self.reps,
             "one_thread_s": self.one_s,
             "threads_s": self.many_s,
             "speedup": self.one_s / self.many_s,
@@ -729,7 +732,8 @@ impl ChainsBench {
 }
 
 /// Runs `chains` MCM chains of `k` updates on `n` random sites in `sq1` (seed 1, each from
-/// its local minimiser) on one thread and on `threads`, Lu's "Fast" settings.
+/// its local minimiser) on one thread and on `threads`, Lu's "Fast" settings, `reps` times
+/// each, interleaved; the medians are reported (one run each swung by 2× on a shared machine).
 ///
 /// # Errors
 /// An evaluation error, or results that differ between the thread counts.
@@ -738,6 +742,7 @@ pub fn bench_chains(
     k: usize,
     chains: usize,
     threads: usize,
+    reps: usize,
 ) -> Result<ChainsBench, BenchError> {
     use crate::global::{global_chains, GlobalMethod, GlobalSettings};
     let domain = Domain::sq1();
@@ -770,25 +775,34 @@ pub fn bench_chains(
         )?;
         Ok((clock.elapsed().as_secs_f64(), sites, o.evaluation.energy))
     };
-    let (one_s, one_sites, energy) = run(1)?;
-    let (many_s, many_sites, many_energy) = run(threads)?;
-    if one_sites
-        .iter()
-        .zip(&many_sites)
-        .any(|(a, b)| a.to_bits() != b.to_bits())
-    {
-        return Err(BenchError::Mismatch {
-            n,
-            threads,
-            energy: many_energy,
-            expected: energy,
-        });
+    let (mut one, mut many) = (Vec::new(), Vec::new());
+    let mut energy = 0.0;
+    for _ in 0..reps.max(1) {
+        let (one_s, one_sites, e) = run(1)?;
+        let (many_s, many_sites, many_energy) = run(threads)?;
+        if one_sites
+            .iter()
+            .zip(&many_sites)
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            return Err(BenchError::Mismatch {
+                n,
+                threads,
+                energy: many_energy,
+                expected: e,
+            });
+        }
+        one.push(one_s);
+        many.push(many_s);
+        energy = e;
     }
+    let (one_s, many_s) = (median(one), median(many));
     Ok(ChainsBench {
         n,
         k,
         chains,
         threads,
+        reps: reps.max(1),
         one_s,
         many_s,
         energy,

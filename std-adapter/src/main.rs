@@ -389,6 +389,9 @@ enum BenchCommand {
         /// Threads of the parallel run (default 2).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Timed repetitions of each run, interleaved (the medians are reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
     },
     /// Region-restricted minimisation (about 100 free sites) inside ever larger problems: the
     /// time per region should not grow with n.
@@ -660,11 +663,17 @@ fn dispatch(
                 k,
                 chains,
                 threads,
+                reps,
             } => {
-                if n < 3 || k == 0 || chains == 0 || threads == 0 {
-                    return Err("bench chains: --n ≥ 3, --k, --chains and --threads ≥ 1".into());
+                if n < 3 || k == 0 || chains == 0 || threads == 0 || reps == 0 {
+                    return Err(
+                        "bench chains: --n ≥ 3, --k, --chains, --threads and --reps ≥ 1".into(),
+                    );
                 }
-                println!("{}", bench::bench_chains(n, k, chains, threads)?.json());
+                println!(
+                    "{}",
+                    bench::bench_chains(n, k, chains, threads, reps)?.json()
+                );
                 Ok(())
             }
             BenchCommand::Region { n, centres, inner } => {

@@ -470,7 +470,7 @@ fn every_command_has_complete_help() {
         ),
         (
             vec!["bench", "chains"],
-            vec!["--n=", "--k=", "--chains=", "--threads="],
+            vec!["--n=", "--k=", "--chains=", "--threads=", "--reps="],
         ),
         (
             vec!["bench", "region"],
