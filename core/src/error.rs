@@ -93,6 +93,112 @@ impl fmt::Display for DomainError {
 
 impl core::error::Error for DomainError {}
 
+/// Why a triangle mesh (or its vertex density) was rejected as a surface.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MeshError {
+    /// The mesh has no triangles.
+    NoTriangles,
+    /// More triangles or vertices than `u32` indices (and the buffers' offsets) hold.
+    TooLarge,
+    /// A vertex coordinate is NaN, infinite or beyond
+    /// [`crate::surface::MAX_COORDINATE`].
+    NonFiniteVertex {
+        /// Index of the vertex.
+        vertex: usize,
+    },
+    /// A triangle names a vertex that does not exist.
+    IndexOutOfRange {
+        /// Index of the triangle.
+        triangle: usize,
+        /// The vertex index it names.
+        index: u32,
+    },
+    /// A triangle repeats a vertex or has (next to) no area
+    /// ([`crate::surface::DEGENERATE_TRIANGLE`]).
+    DegenerateTriangle {
+        /// Index of the triangle.
+        triangle: usize,
+    },
+    /// An edge is shared by more than two triangles.
+    NonManifoldEdge {
+        /// The lowest-numbered triangle holding it.
+        triangle: usize,
+        /// Its edge (corner `edge` to corner `edge + 1`).
+        edge: usize,
+    },
+    /// Two triangles run along their shared edge in the same direction: their orientations
+    /// disagree (or the surface is not orientable).
+    InconsistentOrientation {
+        /// The higher-numbered of the two triangles.
+        triangle: usize,
+        /// Its edge (corner `edge` to corner `edge + 1`).
+        edge: usize,
+    },
+    /// The vertex density is negative, NaN or infinite at a vertex.
+    BadDensity {
+        /// Index of the vertex.
+        vertex: usize,
+    },
+    /// The vertex density has a different number of values than the mesh has vertices.
+    DensityLength {
+        /// Values needed (the vertex count).
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// The density integrates to zero over the mesh.
+    ZeroMass,
+    /// The mesh needs more storage than the caller's buffer holds.
+    BufferTooSmall {
+        /// Elements needed.
+        needed: usize,
+        /// Elements provided.
+        got: usize,
+    },
+}
+
+impl fmt::Display for MeshError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::NoTriangles => write!(f, "the mesh has no triangles"),
+            Self::TooLarge => write!(f, "the mesh has more triangles or vertices than u32 indices hold"),
+            Self::NonFiniteVertex { vertex } => write!(
+                f,
+                "vertex {vertex} is not finite or is out of the accepted range"
+            ),
+            Self::IndexOutOfRange { triangle, index } => write!(
+                f,
+                "triangle {triangle} names vertex {index}, which does not exist"
+            ),
+            Self::DegenerateTriangle { triangle } => {
+                write!(f, "triangle {triangle} repeats a vertex or has no area")
+            }
+            Self::NonManifoldEdge { triangle, edge } => write!(
+                f,
+                "edge {edge} of triangle {triangle} is shared by more than two triangles (non-manifold)"
+            ),
+            Self::InconsistentOrientation { triangle, edge } => write!(
+                f,
+                "edge {edge} of triangle {triangle} runs the same way as in its neighbour (inconsistent orientation)"
+            ),
+            Self::BadDensity { vertex } => {
+                write!(f, "the density at vertex {vertex} is negative or not finite")
+            }
+            Self::DensityLength { expected, got } => write!(
+                f,
+                "the density has {got} values for {expected} vertices"
+            ),
+            Self::ZeroMass => write!(f, "the density integrates to zero over the mesh"),
+            Self::BufferTooSmall { needed, got } => {
+                write!(f, "mesh buffer too small: needed {needed}, got {got}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for MeshError {}
+
 /// Errors of the cell, energy and gradient evaluation.
 #[non_exhaustive]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -115,6 +221,8 @@ pub enum Error {
     },
     /// The sites slice has odd length (it holds x, y pairs).
     OddCoordinateCount,
+    /// The sites slice of a surface problem is not a whole number of x, y, z triples.
+    SurfaceCoordinateCount,
     /// A site has a NaN or infinite coordinate, or one beyond the accepted range.
     NonFiniteSite {
         /// Index of the site.
@@ -149,6 +257,8 @@ pub enum Error {
     },
     /// The domain is invalid.
     InvalidDomain(DomainError),
+    /// The surface mesh (or its density) is invalid.
+    InvalidMesh(MeshError),
     /// A setting of an optimiser is out of its range (negative, NaN, infinite, …).
     InvalidParameter {
         /// The setting's name.
@@ -178,6 +288,12 @@ impl fmt::Display for Error {
                 write!(f, "{n} sites exceed the capacity of {capacity}")
             }
             Self::OddCoordinateCount => write!(f, "the coordinate slice has odd length"),
+            Self::SurfaceCoordinateCount => {
+                write!(
+                    f,
+                    "the coordinate slice is not a whole number of x, y, z triples"
+                )
+            }
             Self::NonFiniteSite { index } => {
                 write!(
                     f,
@@ -199,6 +315,7 @@ impl fmt::Display for Error {
                 )
             }
             Self::InvalidDomain(e) => write!(f, "invalid domain: {e}"),
+            Self::InvalidMesh(e) => write!(f, "invalid mesh: {e}"),
             Self::InvalidParameter { name } => write!(f, "invalid setting: {name}"),
             Self::RegionFrameBreached { site } => write!(
                 f,
@@ -215,6 +332,7 @@ impl core::error::Error for Error {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
             Self::InvalidDomain(e) => Some(e),
+            Self::InvalidMesh(e) => Some(e),
             _ => None,
         }
     }
@@ -223,5 +341,11 @@ impl core::error::Error for Error {
 impl From<DomainError> for Error {
     fn from(e: DomainError) -> Self {
         Self::InvalidDomain(e)
+    }
+}
+
+impl From<MeshError> for Error {
+    fn from(e: MeshError) -> Self {
+        Self::InvalidMesh(e)
     }
 }

@@ -208,6 +208,7 @@ pub fn minimize<O: Objective, B: Observer>(
     let (rho, alpha_hist) = rest.split_at_mut(memory.m);
 
     objective.project(x);
+    objective.retract(x);
     let mut f = objective.evaluate(x, g)?;
     let mut evaluations = 1usize;
     let mut iterations = 0usize;
@@ -353,6 +354,21 @@ pub fn minimize<O: Objective, B: Observer>(
         };
         steepest_retry = false;
         last_at_x = true;
+        let mut f_new = step.f;
+        if objective.retract(xt) {
+            let (retracted, spent) = retracted_step(objective, x, d, step.alpha, f, xt, gt)?;
+            evaluations += spent;
+            let Some(value) = retracted else {
+                settle(objective, x, g, false, &mut evaluations)?;
+                return Ok(report(
+                    Termination::Stalled,
+                    iterations,
+                    evaluations,
+                    objective,
+                ));
+            };
+            f_new = value;
+        }
         // The new pair (s, y), kept only if it has positive curvature.
         let slot = if history == 0 { 0 } else { (newest + 1) % m };
         let (mut sy, mut yy) = (0.0, 0.0);
@@ -373,8 +389,8 @@ pub fn minimize<O: Objective, B: Observer>(
         }
         x.copy_from_slice(xt);
         g.copy_from_slice(gt);
-        let decrease = f - step.f;
-        f = step.f;
+        let decrease = f - f_new;
+        f = f_new;
         iterations += 1;
         let stop = progress.after_step(
             objective,
@@ -492,6 +508,44 @@ struct SearchResult {
     /// The accepted step (its point and gradient are in `xt`, `gt`), if any.
     step: Option<Sample>,
     evaluations: usize,
+}
+
+/// Most halvings of an accepted step whose retraction raised the energy.
+const RETRACT_HALVINGS: usize = 30;
+
+/// After a line search accepted `x + α d` off the constraint manifold: the retracted point
+/// (already in `xt`) if it lowers `f`, else the retraction of `x + (α/2^k) d` for the first
+/// `k` that does (a retraction costs `O(|αd|²)` while the step gains `O(|αd|)`, so a short
+/// enough step always pays, unless `x` is a minimum to rounding). Returns the energy of the
+/// point left in `xt`, `gt` (`None` if no step paid) and the evaluations spent.
+fn retracted_step<O: Objective>(
+    o: &mut O,
+    x: &[f64],
+    d: &[f64],
+    alpha: f64,
+    f: f64,
+    xt: &mut [f64],
+    gt: &mut [f64],
+) -> Result<(Option<f64>, usize), Error> {
+    let mut alpha = alpha;
+    let mut spent = 0;
+    for halving in 0..=RETRACT_HALVINGS {
+        if halving > 0 {
+            alpha *= 0.5;
+            for k in 0..x.len() {
+                xt[k] = x[k] + alpha * d[k];
+            }
+            o.project(xt);
+            o.retract(xt);
+        }
+        spent += 1;
+        match o.evaluate(xt, gt) {
+            Ok(value) if value < f => return Ok((Some(value), spent)),
+            Ok(_) | Err(Error::DuplicateSites { .. }) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((None, spent))
 }
 
 /// φ(α) = f(P(x + α d)) and φ'(α) ≈ ∇f·d, written into `xt`, `gt`. A trial point where two

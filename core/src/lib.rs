@@ -93,6 +93,7 @@ pub mod quadrature;
 pub mod region;
 pub mod repair;
 pub mod sampling;
+pub mod surface;
 pub mod topology;
 pub mod workspace;
 
@@ -102,7 +103,7 @@ pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
 pub use energy::{
     evaluate, evaluate_on, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G,
 };
-pub use error::{DomainError, Error};
+pub use error::{DomainError, Error, MeshError};
 pub use executor::{Executor, Sequential};
 pub use geometry::{Aabb, Moments};
 pub use hessian::{evaluate_hessian, Hessian};
@@ -133,4 +134,4 @@ pub use topology::{quality, Quality};
 pub use workspace::Workspace;
 
 /// Re-exported so callers use the same vector type.
-pub use glam::DVec2;
+pub use glam::{DVec2, DVec3};

@@ -270,7 +270,8 @@ pub struct McmMemory<'a> {
 }
 
 impl<'a> McmMemory<'a> {
-    /// `f64` elements needed for `dim` variables (`dim / 2` sites in the plane).
+    /// `f64` elements needed for `dim` variables (`dim / 2` sites in the plane, `dim / 3` on
+    /// a surface: the `dim / 2` scales cover both).
     pub const fn f64_len(dim: usize) -> usize {
         2 * dim + dim / 2
     }

@@ -26,6 +26,15 @@ pub trait Objective {
     /// Maps a point into the feasible set, in place.
     fn project(&self, x: &mut [f64]);
 
+    /// Moves an accepted point back onto a constraint manifold the line search may leave
+    /// (sites on a surface, [`crate::surface::SurfaceObjective`]: the energy is smooth in
+    /// space but kinked along a piecewise flat surface, so trial points move straight and
+    /// only accepted ones are projected). Returns true if `x` moved; the optimiser then
+    /// evaluates it afresh. Nothing to do by default.
+    fn retract(&self, _x: &mut [f64]) -> bool {
+        false
+    }
+
     /// `f(x)`, writing `∇f(x)` into `grad`.
     ///
     /// # Errors

@@ -1,0 +1,551 @@
+//! Surface CVTs: the restricted Voronoi diagram on a flat mesh is the plane's restricted
+//! diagram (checked against the 2D cells, an independent code path), on a closed mesh the
+//! dual is a closed triangulation (Euler), the gradient is the energy's, nearest points are
+//! the brute force's, bad meshes and sites get typed errors, L-BFGS and MCM run unchanged.
+
+use std::collections::BTreeSet;
+
+use gersho_core::surface::{
+    evaluate_surface, for_each_surface_triangle, random_surface_sites, surface_quality,
+    SurfaceMesh, SurfaceObjective, SurfaceWorkspace, VertexDensity,
+};
+use gersho_core::topology::for_each_dual_triangle;
+use gersho_core::{
+    evaluate, mcm, minimize, DVec2, DVec3, Density, Domain, Error, LbfgsConfig, LbfgsMemory,
+    McmConfig, McmMemory, MeshError, Objective, QuadratureRule, Uniform, Workspace,
+};
+use gersho_tests::{random_sites, Lcg};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// The unit square at z = 0 as an m × m grid of squares, each split into two triangles
+/// (alternating diagonals), counter-clockwise seen from +z.
+fn flat_square(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut v = Vec::new();
+    for j in 0..=m {
+        for i in 0..=m {
+            v.push(DVec3::new(i as f64 / m as f64, j as f64 / m as f64, 0.0));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (m + 1) + i) as u32;
+    let mut t = Vec::new();
+    for j in 0..m {
+        for i in 0..m {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                t.push([a, b, c]);
+                t.push([a, c, d]);
+            } else {
+                t.push([a, b, d]);
+                t.push([b, c, d]);
+            }
+        }
+    }
+    (v, t)
+}
+
+/// A closed convex surface: the unit cube's faces split m × m, pushed onto the sphere of
+/// radius 1 (outward orientation).
+fn cube_sphere(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut v: Vec<DVec3> = Vec::new();
+    let mut t = Vec::new();
+    let mut index = std::collections::BTreeMap::new();
+    let mut vertex = |p: DVec3, v: &mut Vec<DVec3>| -> u32 {
+        // Cube-surface points are exact multiples of 1/m: key them by integers.
+        let key = [0, 1, 2].map(|a| (p[a] * m as f64).round() as i64);
+        *index.entry(key).or_insert_with(|| {
+            v.push(p.normalize());
+            (v.len() - 1) as u32
+        })
+    };
+    for axis in 0..3 {
+        for sign in [-1.0, 1.0] {
+            // Face axis = sign; (u, w) spans it so that u × w points outward.
+            let (ua, wa) = ((axis + 1) % 3, (axis + 2) % 3);
+            let point = |a: usize, b: usize| {
+                let mut p = DVec3::ZERO;
+                p[axis] = sign * 0.5;
+                p[ua] = -0.5 + a as f64 / m as f64;
+                p[wa] = -0.5 + b as f64 / m as f64;
+                p
+            };
+            for a in 0..m {
+                for b in 0..m {
+                    let q = [
+                        point(a, b),
+                        point(a + 1, b),
+                        point(a + 1, b + 1),
+                        point(a, b + 1),
+                    ]
+                    .map(|p| vertex(p, &mut v));
+                    if sign > 0.0 {
+                        t.push([q[0], q[1], q[2]]);
+                        t.push([q[0], q[2], q[3]]);
+                    } else {
+                        t.push([q[0], q[2], q[1]]);
+                        t.push([q[0], q[3], q[2]]);
+                    }
+                }
+            }
+        }
+    }
+    (v, t)
+}
+
+/// Lifts plane sites to z = 0.
+fn lift(sites: &[f64]) -> Vec<f64> {
+    sites
+        .chunks_exact(2)
+        .flat_map(|p| [p[0], p[1], 0.0])
+        .collect()
+}
+
+struct Owned {
+    f: Vec<f64>,
+    u: Vec<u32>,
+}
+
+impl Owned {
+    fn new(n: usize) -> Self {
+        Owned {
+            f: vec![0.0; SurfaceWorkspace::f64_len(n)],
+            u: vec![0; SurfaceWorkspace::u32_len(n)],
+        }
+    }
+    fn ws(&mut self) -> SurfaceWorkspace<'_> {
+        SurfaceWorkspace::new(&mut self.f, &mut self.u)
+    }
+}
+
+fn mesh_buf(t: &[[u32; 3]]) -> Vec<u32> {
+    vec![0; SurfaceMesh::u32_len(t.len())]
+}
+
+#[test]
+fn a_flat_mesh_gives_the_planes_cells() {
+    let domain = Domain::unit();
+    for (m, n, seed) in [(1, 50, 1), (7, 200, 2), (40, 300, 3), (3, 2, 4)] {
+        let (v, t) = flat_square(m);
+        let mut buf = mesh_buf(&t);
+        let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+        assert!((mesh.area() - 1.0).abs() < 1e-12);
+        let plane = random_sites(&domain, n, seed);
+        let sites = lift(&plane);
+        let mut owned = Owned::new(n);
+        let mut ws = owned.ws();
+        let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+
+        let mut f = vec![0.0; Workspace::f64_len(n)];
+        let mut u = vec![0; Workspace::u32_len(n)];
+        let mut g = vec![0.0; 2 * n];
+        let mut ws2 = Workspace::new(&mut f, &mut u);
+        let e = evaluate(
+            &domain,
+            &Uniform,
+            &QuadratureRule::default(),
+            &plane,
+            &mut ws2,
+            &mut g,
+        )
+        .unwrap();
+        assert!(
+            (s.energy - e.energy).abs() <= 1e-12 * e.energy,
+            "{m} {n}: {} {}",
+            s.energy,
+            e.energy
+        );
+        assert!((s.mass - 1.0).abs() < 1e-12 && (s.area - 1.0).abs() < 1e-12);
+        for i in 0..n {
+            let m2 = ws2.masses()[i];
+            assert!((ws.masses()[i] - m2).abs() <= 1e-12, "mass {i}");
+            assert!((ws.areas()[i] - m2).abs() <= 1e-12, "area {i}");
+            let (fx, fy) = ws2.first_moment(i);
+            let f3 = ws.first_moment(i);
+            assert!(
+                (f3 - DVec3::new(fx, fy, 0.0)).length() <= 1e-13,
+                "first {i}"
+            );
+            assert!((ws.cell_energies()[i] - ws2.cell_energies()[i]).abs() <= 1e-14);
+            assert_eq!(
+                ws.touches_boundary(i),
+                ws2.touches_boundary(i),
+                "boundary {i}"
+            );
+        }
+        // The dual triangles are the plane's (as sets of sorted triples).
+        let mut ours = BTreeSet::new();
+        for_each_surface_triangle(&mesh, &sites, &ws, |tri| {
+            let p = |i: u32| DVec2::new(plane[2 * i as usize], plane[2 * i as usize + 1]);
+            assert!((p(tri[1]) - p(tri[0])).perp_dot(p(tri[2]) - p(tri[0])) > 0.0);
+            let mut s = tri;
+            s.sort();
+            assert!(ours.insert(s), "{s:?} twice");
+        });
+        let mut theirs = BTreeSet::new();
+        for_each_dual_triangle(&domain, &plane, &ws2, |tri| {
+            let mut s = tri;
+            s.sort();
+            theirs.insert(s);
+        });
+        assert_eq!(ours, theirs, "m {m} n {n}");
+        let q = surface_quality(&mesh, &sites, &ws);
+        let q2 = gersho_core::quality(&domain, &plane, &ws2);
+        assert_eq!(
+            (q.interior, q.regular, q.triangles),
+            (q2.interior, q2.regular, q2.triangles)
+        );
+    }
+}
+
+/// ρ = 1 + x + 2y, linear: exact on every triangle.
+struct Linear;
+
+impl Density for Linear {
+    fn value(&self, p: DVec2) -> f64 {
+        1.0 + p.x + 2.0 * p.y
+    }
+}
+
+#[test]
+fn a_linear_density_is_integrated_exactly() {
+    let domain = Domain::unit();
+    let (v, t) = flat_square(5);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let values: Vec<f64> = v.iter().map(|p| 1.0 + p.x + 2.0 * p.y).collect();
+    let density = VertexDensity::new(&mesh, &values).unwrap();
+    assert!((density.mass(&mesh) - 2.5).abs() < 1e-14);
+    let n = 120;
+    let plane = random_sites(&domain, n, 9);
+    let sites = lift(&plane);
+    let mut owned = Owned::new(n);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &density, &sites, &mut ws).unwrap();
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut g = vec![0.0; 2 * n];
+    let mut ws2 = Workspace::new(&mut f, &mut u);
+    let e = evaluate(
+        &domain,
+        &Linear,
+        &QuadratureRule::default(),
+        &plane,
+        &mut ws2,
+        &mut g,
+    )
+    .unwrap();
+    assert!((s.mass - 2.5).abs() < 1e-13, "{}", s.mass);
+    assert!(
+        (s.energy - e.energy).abs() <= 1e-10 * e.energy,
+        "{} {}",
+        s.energy,
+        e.energy
+    );
+    for i in 0..n {
+        assert!((ws.masses()[i] - ws2.masses()[i]).abs() <= 1e-12);
+    }
+}
+
+#[test]
+fn a_closed_surface_has_a_closed_dual() {
+    let (v, t) = cube_sphere(12);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    assert!(!mesh.has_boundary());
+    for (n, seed) in [(40, 1), (500, 2), (3000, 3)] {
+        let mut sites = vec![0.0; 3 * n];
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+        let mut owned = Owned::new(n);
+        let mut ws = owned.ws();
+        let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+        assert!(
+            (s.area - mesh.area()).abs() < 1e-12 * mesh.area(),
+            "{} {}",
+            s.area,
+            mesh.area()
+        );
+        assert_eq!(s.boundary_sites, 0);
+        // Euler: a triangulated sphere with n vertices has 2n − 4 faces, each vertex of
+        // valence ≥ 3; the valences sum to 3F.
+        assert_eq!(s.dual_triangles, 2 * n - 4, "n {n}");
+        let mut edges = BTreeSet::new();
+        for_each_surface_triangle(&mesh, &sites, &ws, |tri| {
+            for k in 0..3 {
+                // Every directed edge once: a consistently oriented closed mesh.
+                assert!(edges.insert((tri[k], tri[(k + 1) % 3])), "{tri:?}");
+            }
+        });
+        for &(a, b) in &edges {
+            assert!(edges.contains(&(b, a)));
+        }
+        let total: usize = (0..n).map(|i| ws.valence(i)).sum();
+        assert_eq!(total, 3 * s.dual_triangles);
+    }
+}
+
+#[test]
+fn nearest_points_are_the_brute_forces() {
+    let (v, t) = cube_sphere(6);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let mut lcg = Lcg::new(5);
+    for k in 0..2000 {
+        let r = if k % 3 == 0 { 3.0 } else { 1.3 };
+        let q = DVec3::new(lcg.range(-r, r), lcg.range(-r, r), lcg.range(-r, r));
+        let got = mesh.nearest_point(q);
+        let mut best = (f64::INFINITY, 0);
+        for tri in 0..t.len() {
+            let p = gersho_core::surface::closest_point_on_triangle(q, mesh.corners(tri));
+            let d = (p - q).length_squared();
+            if d < best.0 {
+                best = (d, tri);
+            }
+        }
+        assert_eq!(got.triangle as usize, best.1, "query {q}");
+        assert!(((got.point - q).length_squared() - best.0).abs() <= 1e-15);
+    }
+}
+
+#[test]
+fn bad_meshes_get_typed_errors() {
+    let v = vec![
+        DVec3::new(0.0, 0.0, 0.0),
+        DVec3::new(1.0, 0.0, 0.0),
+        DVec3::new(0.0, 1.0, 0.0),
+        DVec3::new(0.0, 0.0, 1.0),
+        DVec3::new(2.0, 0.0, 0.0),
+    ];
+    let check = |t: &[[u32; 3]], v: &[DVec3], want: MeshError| {
+        let mut buf = mesh_buf(t);
+        assert_eq!(SurfaceMesh::new(v, t, &mut buf).unwrap_err(), want, "{t:?}");
+    };
+    check(&[], &v, MeshError::NoTriangles);
+    check(
+        &[[0, 1, 7]],
+        &v,
+        MeshError::IndexOutOfRange {
+            triangle: 0,
+            index: 7,
+        },
+    );
+    check(
+        &[[0, 1, 1]],
+        &v,
+        MeshError::DegenerateTriangle { triangle: 0 },
+    );
+    check(
+        &[[0, 1, 4]],
+        &v,
+        MeshError::DegenerateTriangle { triangle: 0 },
+    ); // collinear
+    check(
+        &[[0, 1, 2], [0, 1, 3]],
+        &v,
+        MeshError::InconsistentOrientation {
+            triangle: 1,
+            edge: 0,
+        },
+    );
+    check(
+        &[[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        &[v[0], v[1], v[2], v[3], DVec3::new(0.5, -1.0, 0.3)],
+        MeshError::NonManifoldEdge {
+            triangle: 0,
+            edge: 0,
+        },
+    );
+    let mut bad = v.clone();
+    bad[2].y = f64::NAN;
+    check(&[[0, 1, 2]], &bad, MeshError::NonFiniteVertex { vertex: 2 });
+    bad[2].y = f64::INFINITY;
+    check(&[[0, 1, 2]], &bad, MeshError::NonFiniteVertex { vertex: 2 });
+    let t = [[0u32, 1, 2]];
+    let mut short = vec![0; 3];
+    assert!(matches!(
+        SurfaceMesh::new(&v, &t, &mut short),
+        Err(MeshError::BufferTooSmall { .. })
+    ));
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    assert_eq!(
+        VertexDensity::new(&mesh, &[1.0; 3]).unwrap_err(),
+        MeshError::DensityLength {
+            expected: 5,
+            got: 3
+        }
+    );
+    assert_eq!(
+        VertexDensity::new(&mesh, &[1.0, -1.0, 1.0, 1.0, 1.0]).unwrap_err(),
+        MeshError::BadDensity { vertex: 1 }
+    );
+    assert_eq!(
+        VertexDensity::new(&mesh, &[0.0, 0.0, 0.0, 1.0, 1.0]).unwrap_err(),
+        MeshError::ZeroMass
+    );
+}
+
+#[test]
+fn bad_sites_get_typed_errors_and_leave_no_evaluation() {
+    let (v, t) = flat_square(2);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let mut owned = Owned::new(4);
+    let mut ws = owned.ws();
+    let d = VertexDensity::UNIFORM;
+    let good = [0.1, 0.1, 0.0, 0.9, 0.2, 0.0, 0.5, 0.8, 0.0];
+    evaluate_surface(&mesh, &d, &good, &mut ws).unwrap();
+    assert_eq!(ws.len(), 3);
+    let mut e = |s: &[f64]| evaluate_surface(&mesh, &d, s, &mut ws).unwrap_err();
+    assert_eq!(e(&[]), Error::NoSites);
+    assert_eq!(e(&good[..4]), Error::SurfaceCoordinateCount);
+    let mut nan = good;
+    nan[4] = f64::NAN;
+    assert_eq!(e(&nan), Error::NonFiniteSite { index: 1 });
+    let mut dup = good;
+    dup[6..9].copy_from_slice(&good[0..3]);
+    assert_eq!(e(&dup), Error::DuplicateSites { a: 0, b: 2 });
+    assert_eq!(e(&[0.5; 15]), Error::TooManySites { n: 5, capacity: 4 });
+    assert!(ws.is_empty());
+}
+
+/// The surface gradient is the derivative of F along the surface: on a flat patch of the
+/// sphere mesh, moving a site within its triangle's plane by ±δ changes F as −/+δ·g.
+#[test]
+fn the_gradient_is_the_energys_derivative_along_the_surface() {
+    let (v, t) = cube_sphere(16);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let n = 200;
+    let mut sites = vec![0.0; 3 * n];
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+    let mut owned = Owned::new(n);
+    let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
+    let mut g = vec![0.0; 3 * n];
+    obj.evaluate(&sites, &mut g).unwrap();
+    let mut scratch = vec![0.0; 3 * n];
+    let mut checked = 0;
+    for i in (0..n).step_by(13) {
+        let xi = DVec3::new(sites[3 * i], sites[3 * i + 1], sites[3 * i + 2]);
+        let gi = DVec3::new(g[3 * i], g[3 * i + 1], g[3 * i + 2]);
+        let nrm = mesh.normal(mesh.nearest_point(xi).triangle as usize);
+        assert!(
+            gi.dot(nrm).abs() <= 1e-15 * (1.0 + gi.length()),
+            "tangential"
+        );
+        if gi.length() == 0.0 {
+            continue;
+        }
+        let dir = gi.normalize();
+        let h = 1e-6;
+        let mut f_at = |s: f64| {
+            scratch.copy_from_slice(&sites);
+            let p = xi + dir * s;
+            scratch[3 * i..3 * i + 3].copy_from_slice(&[p.x, p.y, p.z]);
+            obj.evaluate(&scratch, &mut vec![0.0; 3 * n]).unwrap()
+        };
+        let fd = (f_at(h) - f_at(-h)) / (2.0 * h);
+        assert!(
+            (fd - gi.length()).abs() <= 1e-5 * gi.length(),
+            "site {i}: {fd} {}",
+            gi.length()
+        );
+        checked += 1;
+    }
+    assert!(checked >= 10);
+}
+
+#[test]
+fn lbfgs_on_a_sphere_reaches_a_ccvt_with_the_same_bits_every_run() {
+    let (v, t) = cube_sphere(16);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let n = 300;
+    let run = || {
+        let mut sites = vec![0.0; 3 * n];
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+        let mut owned = Owned::new(n);
+        let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
+        let mut g = vec![0.0; 3 * n];
+        let start = obj.evaluate(&sites, &mut g).unwrap();
+        let mut mem = vec![0.0; LbfgsMemory::f64_len(3 * n, 7)];
+        let mut memory = LbfgsMemory::new(&mut mem, 3 * n, 7).unwrap();
+        let mut config = LbfgsConfig::default();
+        config.tol_eps = 1e-4;
+        config.max_iterations = 1000;
+        let report = minimize(&mut obj, &mut sites, &config, &mut memory, &mut ()).unwrap();
+        let q = surface_quality(&mesh, &sites, obj.workspace());
+        (start, report, sites, q)
+    };
+    let (start, report, sites, q) = run();
+    assert!(report.termination.converged(), "{report:?}");
+    assert!(
+        report.eps <= 1e-4 && report.energy < 0.8 * start,
+        "{report:?} {start}"
+    );
+    // Every site on the surface.
+    for p in sites.chunks_exact(3) {
+        let q = DVec3::new(p[0], p[1], p[2]);
+        assert!((mesh.nearest_point(q).point - q).length() < 1e-15);
+    }
+    // A CVT of the sphere is mostly hexagonal.
+    assert!(q.regular as f64 > 0.7 * n as f64, "{q:?}");
+    let (_, report2, sites2, _) = run();
+    assert_eq!(report.energy.to_bits(), report2.energy.to_bits());
+    assert!(sites
+        .iter()
+        .zip(&sites2)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
+#[test]
+fn mcm_runs_on_a_surface_and_keeps_the_best() {
+    let (v, t) = cube_sphere(10);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let n = 60;
+    let mut sites = vec![0.0; 3 * n];
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(8);
+    random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+    let mut owned = Owned::new(n);
+    let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
+    let mut mem = vec![0.0; LbfgsMemory::f64_len(3 * n, 7)];
+    let mut memory = LbfgsMemory::new(&mut mem, 3 * n, 7).unwrap();
+    let mut mcm_buf = vec![0.0; McmMemory::f64_len(3 * n)];
+    let mut mcm_memory = McmMemory::new(&mut mcm_buf, 3 * n).unwrap();
+    let mut config = McmConfig::default();
+    config.updates = 10;
+    config.h = 0.8;
+    config.calibration_samples = 4;
+    for stage in [&mut config.intermediate, &mut config.polish] {
+        stage.tol_grad_rel = 0.0;
+        stage.tol_eps = 1e-4;
+    }
+    config.polish.tol_eps = 1e-5;
+    // The observer sees every update.
+    let mut updates = 0;
+    let mut obs = |e: &gersho_core::Event| {
+        if let gersho_core::Event::Update { .. } = e {
+            updates += 1;
+        }
+        std::ops::ControlFlow::Continue(())
+    };
+    let report = mcm(
+        &mut obj,
+        &mut sites,
+        &config,
+        &mut rng,
+        &mut memory,
+        &mut mcm_memory,
+        &mut obs,
+    )
+    .unwrap();
+    assert_eq!(updates, 10);
+    assert!(report.best_energy <= report.start_energy, "{report:?}");
+    assert!(report.polish.energy <= report.best_energy, "{report:?}");
+    let mut g = vec![0.0; 3 * n];
+    let fresh = obj.evaluate(&sites, &mut g).unwrap();
+    assert_eq!(fresh.to_bits(), report.polish.energy.to_bits());
+}
