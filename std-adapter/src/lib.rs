@@ -36,6 +36,7 @@ pub mod progress;
 pub mod repair;
 pub mod sites_io;
 pub mod solve;
+pub mod surface_io;
 pub mod svg;
 pub mod tessellation;
 pub mod threads;
