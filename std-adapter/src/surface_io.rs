@@ -705,10 +705,10 @@ const AREA_NODES: usize = 10;
 /// unless two semi-axes are equal. It integrates |∂r/∂θ × ∂r/∂φ| =
 /// sin θ √(b²c² sin²θ cos²φ + a²c² sin²θ sin²φ + a²b² cos²θ) over one octant (the ellipsoid's
 /// symmetry gives the other seven) with a fixed composite Gauss–Legendre rule, 32 panels of
-/// 10 nodes on each axis. The integrand is smooth, so the result is good to about 1e-14
-/// relative for aspect ratios up to 100 and still 1e-6 at 1000 (tested against the spheroid
-/// closed forms); flatter ellipsoids lose accuracy as the integrand's kink at the rim
-/// sharpens.
+/// 10 nodes on each axis. The integrand is smooth, so the result is good to about 1e-15
+/// relative for aspect ratios up to 30; the integrand's bend at a flat ellipsoid's rim (or a
+/// long one's tips) sharpens with the ratio, leaving 1e-10 at 100 and 1e-7 up to 10⁴ (all
+/// tested against the spheroid closed forms).
 ///
 /// NaN for a semi-axis that is not positive and finite.
 pub fn ellipsoid_area(a: f64, b: f64, c: f64) -> f64 {
@@ -968,8 +968,10 @@ pub fn surface_svg(
             continue;
         };
         let n = cross(sub(b, a), sub(c, a));
-        // `!(> 0)` also culls edge-on, zero-area and overflowing (NaN) faces.
-        if !(dot(n, camera.toward) > 0.0) {
+        // Only faces turned strictly towards the viewer: this also culls edge-on, zero-area
+        // and overflowing (NaN) faces.
+        let facing = dot(n, camera.toward);
+        if facing.is_nan() || facing <= 0.0 {
             continue;
         }
         let depth = dot(add(add(a, b), c), camera.toward) / 3.0;
