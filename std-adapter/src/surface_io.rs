@@ -263,7 +263,9 @@ impl std::error::Error for ObjError {}
 ///   orientation, so that a quad mesh can be remeshed as it is; this is exact for convex
 ///   (and star-shaped from the first vertex) planar polygons, which is what meshes hold.
 /// * Every other statement (`vn vt vp g o s usemtl mtllib l`, curves, …) is ignored, as is
-///   text from `#` to the end of a line; blank lines are skipped; CRLF line ends are fine.
+///   text from `#` to the end of a line; blank lines are skipped; CRLF line ends and a
+///   leading byte-order mark are fine. Lines continued with `\` are not supported (the
+///   `\` is read as a malformed token).
 ///
 /// Only clearly malformed `v` and `f` lines are rejected. The geometry is not checked beyond
 /// finite coordinates: zero-area triangles and non-manifold edges are the core's to reject.
@@ -281,6 +283,9 @@ fn read_obj_limited(text: &str, max_vertices: usize) -> Result<TriangleMesh, Obj
     // Reused between faces: a file is mostly faces.
     let mut polygon: Vec<u32> = Vec::new();
     let mut scratch: Vec<u32> = Vec::new();
+    // A byte-order mark (Windows editors write one) would otherwise glue itself to the first
+    // keyword and hide a first `v` line.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     // `split_whitespace` below also drops the '\r' of a CRLF line end.
     for (k, raw) in text.split('\n').enumerate() {
         let line = k + 1;
@@ -785,7 +790,8 @@ fn composite_gauss_legendre(lo: f64, hi: f64, panels: usize, nodes: usize) -> Ve
 
 /// Where [`surface_svg`] looks from: the viewer is at azimuth `azimuth_deg` (degrees about
 /// +z, from +x towards +y) and elevation `elevation_deg` (degrees above the xy plane), looking
-/// at the origin, with +z up on the picture; the picture is `width_px` pixels wide.
+/// along the opposite direction, with +z pointing up the picture (unless looking straight
+/// down or up); the picture is `width_px` pixels wide. Non-finite angles count as 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
     /// Degrees about +z, from +x towards +y.
@@ -841,9 +847,10 @@ pub fn vertex_valences(vertex_count: usize, triangles: &[[u32; 3]]) -> Vec<usize
     edges.dedup();
     let mut valence = vec![0; vertex_count];
     for (i, j) in edges {
-        if let (Some(_), Some(_)) = (valence.get(i as usize), valence.get(j as usize)) {
-            valence[i as usize] += 1;
-            valence[j as usize] += 1;
+        let (i, j) = (i as usize, j as usize);
+        if i < vertex_count && j < vertex_count {
+            valence[i] += 1;
+            valence[j] += 1;
         }
     }
     valence

@@ -100,6 +100,13 @@ fn obj_ignores_other_statements_comments_blank_lines_and_crlf() {
 }
 
 #[test]
+fn obj_leading_byte_order_mark_is_skipped() {
+    let m = read_obj(&format!("\u{feff}{SQUARE}f 1 2 3\n")).unwrap();
+    assert_eq!(m.vertices.len(), 4);
+    assert_eq!(m.triangles, vec![[0, 1, 2]]);
+}
+
+#[test]
 fn obj_errors_name_their_line() {
     let f = "f 1 2 3\n";
     let cases: Vec<(String, ObjError)> = vec![
@@ -781,4 +788,16 @@ fn surface_svg_survives_bad_input() {
     }
     let svg = surface_svg(&vertices[..3], &triangles[..1], &colours, View::default());
     render(&svg, "one-triangle");
+}
+
+#[test]
+fn obj_line_continuations_are_rejected_not_misread() {
+    let e = read_obj(&format!("{SQUARE}f 1 2 \\\n3\n")).unwrap_err();
+    assert_eq!(
+        e,
+        ObjError::MalformedFaceVertex {
+            line: 5,
+            token: "\\".into()
+        }
+    );
 }
