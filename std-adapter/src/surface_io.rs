@@ -942,13 +942,15 @@ pub fn surface_svg(
         min_y = min_y.min(y);
         max_y = max_y.max(y);
     }
-    if min_x > max_x {
-        // No finite vertex: an empty picture.
+    let extent = (max_x - min_x).max(max_y - min_y);
+    if !extent.is_finite() || extent < 0.0 {
+        // No finite vertex, or a box too large for f64: frame the origin rather than write an
+        // infinitely high picture.
         (min_x, max_x, min_y, max_y) = (0.0, 0.0, 0.0, 0.0);
     }
     let margin = 0.05 * width;
     let extent = (max_x - min_x).max(max_y - min_y);
-    let px_per_unit = if extent > 0.0 && extent.is_finite() {
+    let px_per_unit = if extent > 0.0 {
         (width - 2.0 * margin) / extent
     } else {
         1.0
@@ -1008,7 +1010,8 @@ pub fn surface_svg(
             t.iter()
                 .map(|&i| fit.px(camera.plane(vertices[i as usize]))),
         );
-        // Light grey in full light, a third of it facing away: enough range to read the shape.
+        // Light grey in full light, a third of that where the light misses: enough range to
+        // read the shape, and the edges stay visible on the darkest faces.
         let grey = (225.0 * (0.35 + 0.65 * lambert)).round() as u8;
         path.write(&mut svg, &format!("fill=\"{}\"", hex([grey; 3])));
     }

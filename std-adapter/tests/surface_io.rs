@@ -786,8 +786,17 @@ fn surface_svg_survives_bad_input() {
             }
         }
     }
+    // Renderable, even with a box too large for f64.
     let svg = surface_svg(&vertices[..3], &triangles[..1], &colours, View::default());
     render(&svg, "one-triangle");
+    let far = [
+        [-1e308, -1e308, -1e308],
+        [1e308, 1e308, 1e308],
+        [1e308, -1e308, 0.0],
+    ];
+    let svg = surface_svg(&far, &[[0, 1, 2], [0, 2, 1]], &[], View::default());
+    let p = render(&svg, "overflowing");
+    assert_eq!(p.width(), 800);
 }
 
 #[test]
