@@ -33,6 +33,7 @@ pub mod pictures;
 pub mod presets;
 pub mod problem;
 pub mod progress;
+pub mod remesh;
 pub mod repair;
 pub mod sites_io;
 pub mod solve;

@@ -1,5 +1,7 @@
 //! The `gersho` command line.
 
+mod surface_cli;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
@@ -170,6 +172,50 @@ enum Command {
         #[arg(long, requires = "out")]
         no_pictures: bool,
     },
+    /// Remesh a surface (Lu 2012 §5.4): a constrained CVT of N sites on a triangle mesh
+    /// (L-BFGS, or MCM from its local minimiser), whose dual triangle mesh is the new mesh;
+    /// writes OUT/remesh.obj, OUT/sites.csv (x,y,z), OUT/report.json (energy, regular
+    /// vertices, smallest-angle statistics, before and after MCM), OUT/angles.svg (the
+    /// smallest-angle histogram) and OUT/remesh.svg (a picture, irregular vertices marked).
+    Remesh {
+        /// Input mesh (Wavefront OBJ; polygons are fan-triangulated). Default: the generated
+        /// ellipsoid of --ellipsoid.
+        #[arg(long, value_name = "IN.obj")]
+        mesh: Option<PathBuf>,
+        /// Without --mesh: the ellipsoid A,B,C (semi-axes) as an icosphere subdivided S times
+        /// (20·4^S triangles) and scaled to it.
+        #[arg(long, default_value = "1,0.6,0.4:5", value_name = "A,B,C:S")]
+        ellipsoid: String,
+        /// Number of sites.
+        #[arg(long, default_value_t = 1000)]
+        n: usize,
+        /// Density: uniform, or curvature3 (Lu Fig. 17: ρ = |K|³, K the Gaussian curvature —
+        /// exact on the generated ellipsoid, else discrete — floored at 1e-6 of its maximum).
+        #[arg(long, default_value = "uniform")]
+        density: String,
+        /// Method: lbfgs (the local minimiser of a random start) or mcm (Lu 2012 from it).
+        #[arg(long, default_value = "lbfgs")]
+        method: String,
+        /// MCM updates K (Lu §5.4: 100).
+        #[arg(long, default_value_t = 100)]
+        k: usize,
+        /// MCM perturbation h, times √(cell area) (Lu §5.4: 0.8).
+        #[arg(long, default_value_t = 0.8)]
+        h: f64,
+        /// Seed: the start is drawn from Xoshiro256PlusPlus::seed_from_u64(SEED), triangles by
+        /// area·ρ^½, a uniform point in each; MCM draws after one jump().
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// ε tolerance of the local minimisations (scale-free residual along the surface).
+        #[arg(long, default_value_t = 1e-5)]
+        tol: f64,
+        /// ε tolerance of MCM's final polish.
+        #[arg(long, default_value_t = 1e-6)]
+        polish_tol: f64,
+        /// Output directory.
+        #[arg(long, default_value = "gersho-out/remesh")]
+        out: PathBuf,
+    },
     /// Presets reproducing the papers' tables and figures; each prints our figures beside the
     /// paper's (`gersho experiment list` names them all with their commands).
     Experiment {
@@ -318,6 +364,29 @@ enum ExperimentCommand {
         threads: usize,
         /// JSON file of every run.
         #[arg(long, default_value = "ye-table1.json")]
+        json: PathBuf,
+    },
+    /// Lu 2012 Fig. 17: an ellipsoid (semi-axes 1, 0.6, 0.4; an icosphere subdivided S times)
+    /// with ρ = |K|³, 1000 sites: regular vertices and smallest angles of the dual mesh of the
+    /// local minimiser and after MCM (K = 100, h = 0.8), beside Lu's 878 and 942.
+    LuFig17 {
+        /// Runs (seeds 1..=R).
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// Sites.
+        #[arg(long, default_value_t = 1000)]
+        n: usize,
+        /// MCM updates K.
+        #[arg(long, default_value_t = 100)]
+        k: usize,
+        /// Subdivisions of the icosphere (20·4^S triangles).
+        #[arg(long, default_value_t = 5)]
+        subdivisions: u32,
+        /// Threads for independent runs (results do not depend on it).
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// JSON file of every run.
+        #[arg(long, default_value = "lu-fig17.json")]
         json: PathBuf,
     },
     /// Lu 2012 Figs. 9–10: MCM on hexpat:MxR from random starts against the known optimum
@@ -576,6 +645,34 @@ fn dispatch(
             println!("{line}");
             Ok(())
         }
+        Command::Remesh {
+            mesh,
+            ellipsoid,
+            n,
+            density,
+            method,
+            k,
+            h,
+            seed,
+            tol,
+            polish_tol,
+            out,
+        } => surface_cli::remesh_command(
+            surface_cli::RemeshArgs {
+                mesh,
+                ellipsoid,
+                n,
+                density,
+                method,
+                k,
+                h,
+                seed,
+                tol,
+                polish_tol,
+                out,
+            },
+            progress,
+        ),
         Command::Resume { dir } => {
             let saved = gersho::checkpoint::load(&dir)?;
             // The saved command's relative paths are relative to the directory it ran in.
@@ -763,6 +860,14 @@ fn experiment(
             json,
         } => lu_fig11(&common, &case, random_starts, k, &json, progress, stop),
         ExperimentCommand::LuFig1 { common, k, json } => lu_fig1(&common, k, &json, progress, stop),
+        ExperimentCommand::LuFig17 {
+            runs,
+            n,
+            k,
+            subdivisions,
+            threads,
+            json,
+        } => surface_cli::lu_fig17(runs, n, k, subdivisions, threads, &json, progress, stop),
         ExperimentCommand::YeFig7 {
             domain,
             n,

@@ -580,7 +580,11 @@ pub fn local_energy_plot(energies: &[f64], title: &str) -> LinePlot {
 /// The histogram of the dual triangles' smallest angles in 5° bins (SPEC §5), with the
 /// minimum and the mean marked.
 pub fn angles_svg(t: &Tessellation, caption: &str) -> String {
-    let q = &t.quality;
+    quality_angles_svg(&t.quality, caption)
+}
+
+/// [`angles_svg`] of any dual mesh's figures (a remeshed surface's too).
+pub fn quality_angles_svg(q: &gersho_core::Quality, caption: &str) -> String {
     let mut svg = Svg::new(PLOT_LEFT + PLOT_W + 30.0, PLOT_TOP + PLOT_H + 60.0);
     svg.text(PLOT_LEFT, 22.0, 14.0, "start", caption);
     let stats = format!(

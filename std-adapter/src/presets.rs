@@ -20,7 +20,7 @@ pub struct Preset {
 
 /// Every preset, in the order of the papers' sections; the first line of each subcommand is
 /// its default run, further lines of the same subcommand are the other cases it covers.
-pub const PRESETS: [Preset; 13] = [
+pub const PRESETS: [Preset; 14] = [
     Preset {
         name: "lu-local",
         reproduces: "Lu 2012 Table 3, column F_local: mean local-minimum energy of the 7 rows (L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-12)",
@@ -62,6 +62,12 @@ pub const PRESETS: [Preset; 13] = [
         reproduces: "Lu 2012 Fig. 13: the same comparison for 256 sites in sq1 with rho2, each run from its own random start",
         command: "gersho experiment lu-fig11 --runs 5 --threads 2 --search lbfgs --case sq1rho2 --random-starts --k 200 --json lu-fig11.json",
         default: false,
+    },
+    Preset {
+        name: "lu-fig17",
+        reproduces: "Lu 2012 Fig. 17: remeshing an ellipsoid (semi-axes 1, 0.6, 0.4) with ρ = |K|³, 1000 sites: regular vertices and smallest angles of the dual mesh, local minimiser and after MCM K = 100 (Lu: 878, 942)",
+        command: "gersho experiment lu-fig17 --runs 1 --n 1000 --k 100 --subdivisions 5 --threads 2 --json lu-fig17.json",
+        default: true,
     },
     Preset {
         name: "hexpat",

@@ -374,6 +374,22 @@ fn every_command_has_complete_help() {
                 "--no-pictures",
             ],
         ),
+        (
+            vec!["remesh"],
+            vec![
+                "--mesh=",
+                "--ellipsoid=",
+                "--n=",
+                "--density=",
+                "--method=",
+                "--k=",
+                "--h=",
+                "--seed=",
+                "--tol=",
+                "--polish-tol=",
+                "--out=",
+            ],
+        ),
         (vec!["experiment"], vec![]),
         (vec!["experiment", "list"], vec![]),
         (
@@ -438,6 +454,17 @@ fn every_command_has_complete_help() {
                 "--mcm-k=",
                 "--mcm-up-to=",
                 "--border-updates=",
+                "--threads=",
+                "--json=",
+            ],
+        ),
+        (
+            vec!["experiment", "lu-fig17"],
+            vec![
+                "--runs=",
+                "--n=",
+                "--k=",
+                "--subdivisions=",
                 "--threads=",
                 "--json=",
             ],
@@ -519,7 +546,7 @@ fn experiment_list_names_every_preset_with_a_command_that_parses() {
         .map(|(name, _)| name)
         .filter(|n| n != "help" && n != "list")
         .collect();
-    assert_eq!(presets.len(), 8, "{presets:?}");
+    assert_eq!(presets.len(), 9, "{presets:?}");
     let commands: Vec<&str> = text
         .lines()
         .filter_map(|l| l.trim_start().strip_prefix("gersho "))
@@ -544,6 +571,7 @@ fn experiment_list_names_every_preset_with_a_command_that_parses() {
         "Fig. 13",
         "Figs. 9–10",
         "Fig. 1:",
+        "Fig. 17:",
     ] {
         assert!(
             text.contains(table),
@@ -1093,4 +1121,135 @@ fn chains_are_the_same_on_any_thread_count_and_chain_zero_is_the_single_run() {
         .output()
         .unwrap();
     assert!(!o.status.success());
+}
+
+#[test]
+fn remesh_writes_a_closed_dual_mesh_and_a_report_a_fresh_evaluation_confirms() {
+    let dir = temp("remesh");
+    let out = dir.join("out");
+    let o = gersho()
+        .args([
+            "remesh",
+            "--ellipsoid",
+            "1,0.6,0.4:3",
+            "--n",
+            "120",
+            "--method",
+            "mcm",
+            "--k",
+            "3",
+            "--tol",
+            "1e-4",
+            "--polish-tol",
+            "1e-5",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+    for key in [
+        "energy",
+        "eps",
+        "regular_vertices",
+        "local_energy",
+        "local_regular_vertices",
+        "quality",
+        "mcm",
+    ] {
+        assert!(report.get(key).is_some(), "report.json lacks {key}");
+    }
+    assert!(report["eps"].as_f64().unwrap() <= 1e-5);
+    assert!(report["energy"].as_f64().unwrap() <= report["local_energy"].as_f64().unwrap());
+    // The dual mesh reads back as a closed, consistently oriented triangulation of the
+    // sites: every directed edge once, and its reverse.
+    let text = std::fs::read_to_string(out.join("remesh.obj")).unwrap();
+    let mesh = gersho::surface_io::read_obj(&text).unwrap();
+    assert_eq!(mesh.vertices.len(), 120);
+    assert_eq!(mesh.triangles.len(), 2 * 120 - 4);
+    let mut edges = std::collections::BTreeSet::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            assert!(edges.insert((t[k], t[(k + 1) % 3])));
+        }
+    }
+    assert!(edges.iter().all(|&(a, b)| edges.contains(&(b, a))));
+    assert_eq!(
+        report["quality"]["dual_triangles"].as_u64().unwrap() as usize,
+        mesh.triangles.len()
+    );
+    // The written sites give the reported energy, bit for bit.
+    let sites: Vec<f64> = std::fs::read_to_string(out.join("sites.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .flat_map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let ellipsoid = gersho::surface_io::ellipsoid(1.0, 0.6, 0.4, 3).unwrap();
+    let (energy, quality) = gersho::remesh::evaluate_sites(
+        &ellipsoid,
+        gersho::remesh::SurfaceDensity::Uniform,
+        None,
+        &sites,
+    )
+    .unwrap();
+    assert_eq!(
+        energy.to_bits(),
+        report["energy"].as_f64().unwrap().to_bits()
+    );
+    assert_eq!(
+        quality.regular as u64,
+        report["regular_vertices"].as_u64().unwrap()
+    );
+    for f in ["angles.svg", "remesh.svg"] {
+        assert!(std::fs::read_to_string(out.join(f))
+            .unwrap()
+            .starts_with("<svg"));
+    }
+}
+
+#[test]
+fn remesh_rejects_bad_meshes_and_arguments_with_a_message_and_no_output() {
+    let dir = temp("remesh-bad");
+    let cases: Vec<(&str, Vec<&str>, &str)> = vec![
+        ("malformed", vec![], "v 0 0 0\nv 1 0 zero\nf 1 2 3\n"),
+        (
+            "non-manifold",
+            vec![],
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 0 -1 0\nf 1 2 3\nf 2 1 4\nf 1 2 5\n",
+        ),
+        (
+            "flipped",
+            vec![],
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n",
+        ),
+        ("few-sites", vec!["--n", "3"], ""),
+        ("bad-density", vec!["--density", "rho1"], ""),
+        ("bad-method", vec!["--method", "lloyd"], ""),
+        ("bad-ellipsoid", vec!["--ellipsoid", "1,0.6:5"], ""),
+        ("flat-ellipsoid", vec!["--ellipsoid", "1,0,0.4:2"], ""),
+    ];
+    for (name, args, obj) in cases {
+        let out = dir.join(name);
+        let mut c = gersho();
+        c.arg("remesh").args(&args).arg("--out").arg(&out);
+        if !obj.is_empty() {
+            let path = dir.join(format!("{name}.obj"));
+            std::fs::write(&path, obj).unwrap();
+            c.arg("--mesh").arg(&path);
+        }
+        let o = c.output().unwrap();
+        assert!(!o.status.success(), "{name} succeeded");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !err.trim().is_empty() && !err.contains("panicked"),
+            "{name}: {err}"
+        );
+        assert!(!out.exists(), "{name} left an output directory");
+    }
 }

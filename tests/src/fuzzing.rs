@@ -8,7 +8,7 @@ use std::ops::ControlFlow;
 
 use arbitrary::{Result as ArbResult, Unstructured};
 use gersho_core::{
-    evaluate_with, minimize, CvtObjective, DVec2, Density, Domain, Error, Event, HexPattern,
+    evaluate_with, minimize, CvtObjective, DVec2, DVec3, Density, Domain, Error, Event, HexPattern,
     LbfgsConfig, LbfgsMemory, PeriodicDomain, PolygonDomain, QuadratureRule, Uniform, Workspace,
 };
 
@@ -1357,12 +1357,13 @@ pub fn run(target: &str, data: &[u8]) {
         "parsers" => parsers(data),
         "region" => region(data),
         "repair" => repair(data),
+        "surface" => surface(data),
         other => panic!("no harness named {other}"),
     }
 }
 
 /// The harness names.
-pub const TARGETS: [&str; 9] = [
+pub const TARGETS: [&str; 10] = [
     "cells",
     "polygon",
     "periodic",
@@ -1372,4 +1373,203 @@ pub const TARGETS: [&str; 9] = [
     "parsers",
     "region",
     "repair",
+    "surface",
 ];
+
+/// The pieces of every cell in every triangle by brute force: each triangle clipped by the
+/// bisector half-spaces of *all* other sites (no grid, no security radius, no flood), their
+/// areas and energies summed per site.
+fn surface_reference(v: &[DVec3], t: &[[u32; 3]], sites: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let n = sites.len() / 3;
+    let at = |i: usize| DVec3::new(sites[3 * i], sites[3 * i + 1], sites[3 * i + 2]);
+    let (mut area, mut energy) = (vec![0.0; n], vec![0.0; n]);
+    for tri in t {
+        for i in 0..n {
+            let xi = at(i);
+            let mut poly: Vec<DVec3> = tri.iter().map(|&k| v[k as usize]).collect();
+            for j in 0..n {
+                if j == i || poly.is_empty() {
+                    continue;
+                }
+                let (xj, mid) = (at(j), (xi + at(j)) * 0.5);
+                let side = |p: DVec3| (p - mid).dot(xj - xi);
+                let mut out = Vec::new();
+                for k in 0..poly.len() {
+                    let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+                    let (sa, sb) = (side(a), side(b));
+                    if sa <= 0.0 {
+                        out.push(a);
+                    }
+                    if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
+                        out.push(a + (b - a) * (sa / (sa - sb)));
+                    }
+                }
+                poly = if out.len() >= 3 { out } else { Vec::new() };
+            }
+            for k in 1..poly.len().saturating_sub(1) {
+                let (a, b, c) = (poly[0] - xi, poly[k] - xi, poly[k + 1] - xi);
+                let s = 0.5 * (b - a).cross(c - a).length();
+                area[i] += s;
+                // ∫|u|² over a triangle = A/12 (|a+b+c|² + |a|² + |b|² + |c|²).
+                energy[i] += s / 12.0
+                    * ((a + b + c).length_squared()
+                        + a.length_squared()
+                        + b.length_squared()
+                        + c.length_squared());
+            }
+        }
+    }
+    (area, energy)
+}
+
+/// Surface RVDs: a flat square, a closed cube-sphere or a mesh from the bytes; sites on
+/// corners, edges, faces, off the surface, duplicated, non-finite. A successful evaluation
+/// covers the mesh (Σ cell areas = its area), has finite, non-negative figures, dual
+/// triangles of distinct sites counted into the valences, and equals the brute-force
+/// clipping of every triangle by every bisector; a rejection is the typed error its input
+/// deserves. Nearest points on the mesh agree with a scan of every triangle.
+pub fn surface(data: &[u8]) {
+    use gersho_core::surface::{
+        closest_point_on_triangle, evaluate_surface, SurfaceMesh, SurfaceWorkspace, VertexDensity,
+    };
+    let mut u = Unstructured::new(data);
+    let Ok(kind) = u.int_in_range(0u8..=2) else {
+        return;
+    };
+    let (v, t) = match kind {
+        0 => crate::flat_square(u.int_in_range(1usize..=4).unwrap_or(1)),
+        1 => crate::cube_sphere(u.int_in_range(1usize..=3).unwrap_or(1)),
+        _ => {
+            let nv = u.int_in_range(3usize..=8).unwrap_or(3);
+            let mut v = Vec::new();
+            for _ in 0..nv {
+                let mut c = [0.0; 3];
+                for x in &mut c {
+                    *x = coordinate(&mut u, -1.0, 1.0).unwrap_or(0.0);
+                }
+                v.push(DVec3::from_array(c));
+            }
+            let nt = u.int_in_range(1usize..=6).unwrap_or(1);
+            let t: Vec<[u32; 3]> = (0..nt)
+                .map(|_| [0; 3].map(|_| u.int_in_range(0u32..=nv as u32).unwrap_or(0)))
+                .collect();
+            (v, t)
+        }
+    };
+    let mut buf = vec![0u32; SurfaceMesh::u32_len(t.len())];
+    let mesh = match SurfaceMesh::new(&v, &t, &mut buf) {
+        Ok(m) => m,
+        Err(_) => {
+            assert_eq!(kind, 2, "a generated mesh was rejected");
+            return;
+        }
+    };
+    // Sites: mesh vertices, points on edges and faces, free points, copies.
+    let n = u.int_in_range(1usize..=12).unwrap_or(1);
+    let mut s: Vec<f64> = Vec::new();
+    let (lo, hi) = mesh.bounds();
+    for _ in 0..n {
+        let p = match u.int_in_range(0u8..=4).unwrap_or(0) {
+            0 => v[t[u.choose_index(t.len()).unwrap_or(0)][0] as usize],
+            1 | 2 => {
+                let c = mesh.corners(u.choose_index(t.len()).unwrap_or(0));
+                let a = u.arbitrary::<u16>().unwrap_or(0) as f64 / 65535.0;
+                let b = if u.arbitrary::<bool>().unwrap_or(false) {
+                    0.0
+                } else {
+                    (1.0 - a) * (u.arbitrary::<u16>().unwrap_or(0) as f64 / 65535.0)
+                };
+                c[0] * (1.0 - a - b) + c[1] * a + c[2] * b
+            }
+            3 if s.len() >= 3 => {
+                let k = u.choose_index(s.len() / 3).unwrap_or(0);
+                DVec3::new(s[3 * k], s[3 * k + 1], s[3 * k + 2])
+            }
+            _ => DVec3::new(
+                coordinate(&mut u, lo.x - 0.5, hi.x + 0.5).unwrap_or(0.0),
+                coordinate(&mut u, lo.y - 0.5, hi.y + 0.5).unwrap_or(0.0),
+                coordinate(&mut u, lo.z - 0.5, hi.z + 0.5).unwrap_or(0.0),
+            ),
+        };
+        s.extend([p.x, p.y, p.z]);
+    }
+    let mut f = vec![0.0; SurfaceWorkspace::f64_len(n)];
+    let mut w = vec![0u32; SurfaceWorkspace::u32_len(n)];
+    let mut ws = SurfaceWorkspace::new(&mut f, &mut w);
+    let bad = s
+        .iter()
+        .any(|c| !c.is_finite() || c.abs() > gersho_core::surface::MAX_COORDINATE);
+    // Coincident to the core: their squared distance is zero (it may underflow).
+    let apart2 = |i: usize, j: usize| {
+        (DVec3::from_slice(&s[3 * i..]) - DVec3::from_slice(&s[3 * j..])).length_squared()
+    };
+    let duplicate = (0..n).any(|i| (0..i).any(|j| apart2(i, j) == 0.0));
+    match evaluate_surface(&mesh, &VertexDensity::UNIFORM, &s, &mut ws) {
+        Ok(sum) => {
+            assert!(!bad && !duplicate, "accepted bad sites {s:?}");
+            let scale = mesh.area();
+            assert!(
+                (sum.area - scale).abs() <= 1e-9 * scale,
+                "cells cover {} of {scale}: {s:?}",
+                sum.area
+            );
+            assert!(sum.energy.is_finite() && sum.energy >= 0.0);
+            let mut valence = vec![0usize; n];
+            for k in 0..ws.dual_triangle_count() {
+                let ([a, b, c], tri) = ws.dual_triangle(k);
+                assert!(a < b && b < c && (c as usize) < n && (tri as usize) < t.len());
+                for x in [a, b, c] {
+                    valence[x as usize] += 1;
+                }
+            }
+            assert!((0..n).all(|i| ws.valence(i) == valence[i]));
+            // The brute force, where the sites' spacing is well above rounding.
+            let spacing = (0..n)
+                .flat_map(|i| (0..i).map(move |j| (i, j)))
+                .map(|(i, j)| {
+                    (DVec3::from_slice(&s[3 * i..]) - DVec3::from_slice(&s[3 * j..])).length()
+                })
+                .fold(f64::INFINITY, f64::min);
+            let extent = (hi - lo).max_element();
+            if spacing > 1e-6 * extent && s.iter().all(|c| c.abs() < 1e3) {
+                let (area, energy) = surface_reference(&v, &t, &s);
+                for i in 0..n {
+                    let tol = 1e-9 * scale.max(energy[i]) + 1e-12;
+                    assert!(
+                        (ws.areas()[i] - area[i]).abs() <= 1e-9 * scale,
+                        "area {i}: {} vs {}; {s:?}",
+                        ws.areas()[i],
+                        area[i]
+                    );
+                    assert!(
+                        (ws.cell_energies()[i] - energy[i]).abs() <= tol * (1.0 + extent * extent),
+                        "energy {i}: {} vs {}; {s:?}",
+                        ws.cell_energies()[i],
+                        energy[i]
+                    );
+                }
+            }
+        }
+        Err(Error::NonFiniteSite { .. }) => assert!(bad),
+        Err(Error::DuplicateSites { a, b }) => {
+            assert!(duplicate && apart2(a, b) == 0.0)
+        }
+        Err(e) => panic!("unexpected {e:?} for {s:?}"),
+    }
+    // Nearest points: the grid's answer is the scan's.
+    for k in 0..n {
+        let q = DVec3::from_slice(&s[3 * k..]);
+        if !q.is_finite() || q.abs().max_element() > 1e6 {
+            continue;
+        }
+        let got = mesh.nearest_point(q);
+        let best = (0..t.len())
+            .map(|tri| (closest_point_on_triangle(q, mesh.corners(tri)) - q).length_squared())
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(
+            (got.point - q).length_squared(),
+            best,
+            "nearest point of {q}"
+        );
+    }
+}

@@ -12,7 +12,7 @@ pub mod fuzzing;
 use std::collections::BTreeMap;
 
 use gersho_core::sampling::uniform_sites;
-use gersho_core::{evaluate, Density, Domain, Error, Evaluation, QuadratureRule, Workspace};
+use gersho_core::{evaluate, DVec3, Density, Domain, Error, Evaluation, QuadratureRule, Workspace};
 pub use gersho_core::{DVec2, HexPattern, PeriodicDomain};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -625,4 +625,78 @@ pub enum NeighbourCheck {
     Sandwich,
     /// Not checked.
     None,
+}
+
+/// The unit square at z = 0 as an m × m grid of squares, each split into two triangles
+/// (alternating diagonals), counter-clockwise seen from +z.
+pub fn flat_square(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut v = Vec::new();
+    for j in 0..=m {
+        for i in 0..=m {
+            v.push(DVec3::new(i as f64 / m as f64, j as f64 / m as f64, 0.0));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (m + 1) + i) as u32;
+    let mut t = Vec::new();
+    for j in 0..m {
+        for i in 0..m {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                t.push([a, b, c]);
+                t.push([a, c, d]);
+            } else {
+                t.push([a, b, d]);
+                t.push([b, c, d]);
+            }
+        }
+    }
+    (v, t)
+}
+
+/// A closed convex surface: the unit cube's faces split m × m, pushed onto the sphere of
+/// radius 1 (outward orientation).
+pub fn cube_sphere(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut v: Vec<DVec3> = Vec::new();
+    let mut t = Vec::new();
+    let mut index = BTreeMap::new();
+    let mut vertex = |p: DVec3, v: &mut Vec<DVec3>| -> u32 {
+        // Cube-surface points are exact multiples of 1/m: key them by integers.
+        let key = [0, 1, 2].map(|a| (p[a] * m as f64).round() as i64);
+        *index.entry(key).or_insert_with(|| {
+            v.push(p.normalize());
+            (v.len() - 1) as u32
+        })
+    };
+    for axis in 0..3 {
+        for sign in [-1.0, 1.0] {
+            // Face axis = sign; (u, w) spans it so that u × w points outward.
+            let (ua, wa) = ((axis + 1) % 3, (axis + 2) % 3);
+            let point = |a: usize, b: usize| {
+                let mut p = DVec3::ZERO;
+                p[axis] = sign * 0.5;
+                p[ua] = -0.5 + a as f64 / m as f64;
+                p[wa] = -0.5 + b as f64 / m as f64;
+                p
+            };
+            for a in 0..m {
+                for b in 0..m {
+                    let q = [
+                        point(a, b),
+                        point(a + 1, b),
+                        point(a + 1, b + 1),
+                        point(a, b + 1),
+                    ]
+                    .map(|p| vertex(p, &mut v));
+                    if sign > 0.0 {
+                        t.push([q[0], q[1], q[2]]);
+                        t.push([q[0], q[2], q[3]]);
+                    } else {
+                        t.push([q[0], q[2], q[1]]);
+                        t.push([q[0], q[3], q[2]]);
+                    }
+                }
+            }
+        }
+    }
+    (v, t)
 }

@@ -63,6 +63,7 @@ macro_rules! replay_tests {
 
 replay_tests! {
     replay_cells => "cells",
+    replay_surface => "surface",
     replay_polygon => "polygon",
     replay_periodic => "periodic",
     replay_quadrature => "quadrature",

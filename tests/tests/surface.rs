@@ -14,83 +14,9 @@ use gersho_core::{
     evaluate, mcm, minimize, DVec2, DVec3, Density, Domain, Error, LbfgsConfig, LbfgsMemory,
     McmConfig, McmMemory, MeshError, Objective, QuadratureRule, Uniform, Workspace,
 };
-use gersho_tests::{random_sites, Lcg};
+use gersho_tests::{cube_sphere, flat_square, random_sites, Lcg};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
-
-/// The unit square at z = 0 as an m × m grid of squares, each split into two triangles
-/// (alternating diagonals), counter-clockwise seen from +z.
-fn flat_square(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    let mut v = Vec::new();
-    for j in 0..=m {
-        for i in 0..=m {
-            v.push(DVec3::new(i as f64 / m as f64, j as f64 / m as f64, 0.0));
-        }
-    }
-    let id = |i: usize, j: usize| (j * (m + 1) + i) as u32;
-    let mut t = Vec::new();
-    for j in 0..m {
-        for i in 0..m {
-            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-            if (i + j) % 2 == 0 {
-                t.push([a, b, c]);
-                t.push([a, c, d]);
-            } else {
-                t.push([a, b, d]);
-                t.push([b, c, d]);
-            }
-        }
-    }
-    (v, t)
-}
-
-/// A closed convex surface: the unit cube's faces split m × m, pushed onto the sphere of
-/// radius 1 (outward orientation).
-fn cube_sphere(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    let mut v: Vec<DVec3> = Vec::new();
-    let mut t = Vec::new();
-    let mut index = std::collections::BTreeMap::new();
-    let mut vertex = |p: DVec3, v: &mut Vec<DVec3>| -> u32 {
-        // Cube-surface points are exact multiples of 1/m: key them by integers.
-        let key = [0, 1, 2].map(|a| (p[a] * m as f64).round() as i64);
-        *index.entry(key).or_insert_with(|| {
-            v.push(p.normalize());
-            (v.len() - 1) as u32
-        })
-    };
-    for axis in 0..3 {
-        for sign in [-1.0, 1.0] {
-            // Face axis = sign; (u, w) spans it so that u × w points outward.
-            let (ua, wa) = ((axis + 1) % 3, (axis + 2) % 3);
-            let point = |a: usize, b: usize| {
-                let mut p = DVec3::ZERO;
-                p[axis] = sign * 0.5;
-                p[ua] = -0.5 + a as f64 / m as f64;
-                p[wa] = -0.5 + b as f64 / m as f64;
-                p
-            };
-            for a in 0..m {
-                for b in 0..m {
-                    let q = [
-                        point(a, b),
-                        point(a + 1, b),
-                        point(a + 1, b + 1),
-                        point(a, b + 1),
-                    ]
-                    .map(|p| vertex(p, &mut v));
-                    if sign > 0.0 {
-                        t.push([q[0], q[1], q[2]]);
-                        t.push([q[0], q[2], q[3]]);
-                    } else {
-                        t.push([q[0], q[2], q[1]]);
-                        t.push([q[0], q[3], q[2]]);
-                    }
-                }
-            }
-        }
-    }
-    (v, t)
-}
 
 /// Lifts plane sites to z = 0.
 fn lift(sites: &[f64]) -> Vec<f64> {
@@ -548,4 +474,51 @@ fn mcm_runs_on_a_surface_and_keeps_the_best() {
     let mut g = vec![0.0; 3 * n];
     let fresh = obj.evaluate(&sites, &mut g).unwrap();
     assert_eq!(fresh.to_bits(), report.polish.energy.to_bits());
+}
+
+/// The discrete Gaussian curvature of the generated ellipsoid: Gauss–Bonnet to rounding, and
+/// the smooth surface's curvature at every vertex within the discretisation error.
+#[test]
+fn the_discrete_curvature_of_an_ellipsoid_is_its_curvature() {
+    let (a, b, c) = (1.0, 0.6, 0.4);
+    let mut worst_by_level = Vec::new();
+    for s in [3, 5] {
+        let m = gersho::surface_io::ellipsoid(a, b, c, s).unwrap();
+        let v = gersho::remesh::core_vertices(&m);
+        let mut buf = mesh_buf(&m.triangles);
+        let mesh = SurfaceMesh::new(&v, &m.triangles, &mut buf).unwrap();
+        let (mut k, mut area) = (vec![0.0; v.len()], vec![0.0; v.len()]);
+        gersho_core::surface::gaussian_curvature(&mesh, &mut k, &mut area).unwrap();
+        let total: f64 = k.iter().zip(&area).map(|(k, a)| k * a).sum();
+        assert!((total - 4.0 * std::f64::consts::PI).abs() < 1e-9, "{total}");
+        let errors: Vec<f64> = v
+            .iter()
+            .zip(&k)
+            .map(|(p, k)| {
+                let exact =
+                    gersho::surface_io::ellipsoid_gaussian_curvature(a, b, c, [p.x, p.y, p.z]);
+                ((k - exact) / exact).abs()
+            })
+            .collect();
+        // Off the icosahedron's 12 vertices of valence 5 (where the angle deficit is off by a
+        // fixed fraction, however fine the mesh).
+        let valence = gersho::surface_io::vertex_valences(v.len(), &m.triangles);
+        let worst6 = errors
+            .iter()
+            .zip(&valence)
+            .filter(|(_, &d)| d == 6)
+            .map(|(e, _)| *e)
+            .fold(0.0f64, f64::max);
+        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        worst_by_level.push((worst6, mean));
+    }
+    eprintln!("worst relative curvature error by level: {worst_by_level:?}");
+    let [(worst3, mean3), (worst5, mean5)] = worst_by_level[..] else {
+        unreachable!()
+    };
+    assert!(worst5 < 0.01 && mean5 < 0.002, "{worst_by_level:?}");
+    assert!(
+        worst5 < worst3 / 2.0 && mean5 < mean3 / 4.0,
+        "{worst_by_level:?}"
+    );
 }

@@ -199,6 +199,58 @@ impl<'a> Buckets<'a> {
         Buckets { start, items }
     }
 
+    /// Sorts the `count` boxes `bounds(i)` into every bucket whose cube they overlap. `start`
+    /// needs `grid.buckets() + 1` entries; returns `None` if the entries outnumber `items`.
+    pub(crate) fn build_boxes(
+        grid: &Grid3,
+        count: usize,
+        bounds: impl Fn(usize) -> (DVec3, DVec3),
+        start: &'a mut [u32],
+        items: &'a mut [u32],
+    ) -> Option<Self> {
+        let b = grid.buckets();
+        let start = &mut start[..b + 1];
+        start.fill(0);
+        let each = |i: usize, f: &mut dyn FnMut(usize)| {
+            let (lo, hi) = bounds(i);
+            let (c0, c1) = (grid.cube_of(lo), grid.cube_of(hi));
+            for z in c0[2]..=c1[2] {
+                for y in c0[1]..=c1[1] {
+                    for x in c0[0]..=c1[0] {
+                        f(grid.bucket([x, y, z]));
+                    }
+                }
+            }
+        };
+        let mut total = 0usize;
+        for i in 0..count {
+            each(i, &mut |k| {
+                start[k + 1] += 1;
+                total += 1;
+            });
+        }
+        if total > items.len() {
+            return None;
+        }
+        for k in 0..b {
+            start[k + 1] += start[k];
+        }
+        for i in 0..count {
+            each(i, &mut |k| {
+                items[start[k] as usize] = i as u32;
+                start[k] += 1;
+            });
+        }
+        for k in (1..=b).rev() {
+            start[k] = start[k - 1];
+        }
+        start[0] = 0;
+        Some(Buckets {
+            start,
+            items: &items[..total],
+        })
+    }
+
     /// The items of bucket `k`.
     pub(crate) fn bucket(&self, k: usize) -> &'a [u32] {
         &self.items[self.start[k] as usize..self.start[k + 1] as usize]

@@ -28,8 +28,6 @@ pub struct SurfaceMesh<'a> {
     across: &'a [u32],
     grid: Grid3,
     buckets: Buckets<'a>,
-    /// Largest distance from a triangle's centroid to its corners.
-    reach: f64,
     area: f64,
     lo: DVec3,
     hi: DVec3,
@@ -47,9 +45,10 @@ pub struct SurfacePoint {
 impl<'a> SurfaceMesh<'a> {
     /// `u32` elements [`SurfaceMesh::new`] needs for a mesh of `triangles` triangles.
     pub const fn u32_len(triangles: usize) -> usize {
-        // Adjacency, the half-edge sort (construction only, then reused by nothing), the
-        // grid's bucket offsets and its items.
-        3 * triangles + 3 * triangles + bucket_capacity(triangles) + 1 + triangles
+        // Adjacency, the half-edge sort (construction only), the grid's bucket offsets and
+        // its items (a triangle is in every cube its bounding box meets: at most 8, the cubes
+        // being at least as wide as any triangle's box).
+        3 * triangles + 3 * triangles + bucket_capacity(triangles) + 1 + 8 * triangles
     }
 
     /// Validates the mesh and builds its adjacency and triangle grid in `buf`.
@@ -71,6 +70,7 @@ impl<'a> SurfaceMesh<'a> {
             return Err(MeshError::TooLarge);
         }
         let needed = Self::u32_len(t);
+        let buf_len = buf.len();
         if buf.len() < needed {
             return Err(MeshError::BufferTooSmall {
                 needed,
@@ -118,29 +118,31 @@ impl<'a> SurfaceMesh<'a> {
         let (half_edges, rest) = rest.split_at_mut(3 * t);
         link_edges(triangles, across, half_edges)?;
 
-        let mut reach = 0.0f64;
-        for tri in triangles {
-            let [a, b, c] = tri.map(|v| vertices[v as usize]);
-            let g = (a + b + c) / 3.0;
-            reach = reach.max((a - g).length().max((b - g).length()).max((c - g).length()));
-        }
-        // Buckets about two triangles wide: a query visits a few rings.
-        let target = 2.0 * libm::sqrt(2.0 * area / t as f64);
-        let grid = Grid3::fit(lo, hi, target, bucket_capacity(t));
-        let (start, rest) = rest.split_at_mut(bucket_capacity(t) + 1);
-        let items = &mut rest[..t];
-        let centroid = |i: usize| {
+        let bounds = |i: usize| {
             let [a, b, c] = triangles[i].map(|v| vertices[v as usize]);
-            (a + b + c) / 3.0
+            (a.min(b).min(c), a.max(b).max(c))
         };
-        let buckets = Buckets::build(&grid, t, centroid, start, items);
+        let widest = (0..t).fold(0.0f64, |w, i| {
+            let (lo, hi) = bounds(i);
+            w.max((hi - lo).max_element())
+        });
+        // Cubes a little wider than the widest triangle: each triangle meets at most 8, and a
+        // query on the surface finds its point in its own cube.
+        let grid = Grid3::fit(lo, hi, 1.01 * widest, bucket_capacity(t));
+        let (start, rest) = rest.split_at_mut(bucket_capacity(t) + 1);
+        let items = &mut rest[..8 * t];
+        let buckets = Buckets::build_boxes(&grid, t, bounds, start, items).ok_or(
+            MeshError::BufferTooSmall {
+                needed: needed + 1,
+                got: buf_len,
+            },
+        )?;
         Ok(SurfaceMesh {
             vertices,
             triangles,
             across,
             grid,
             buckets,
-            reach,
             area,
             lo,
             hi,
@@ -199,8 +201,8 @@ impl<'a> SurfaceMesh<'a> {
         };
         let mut best_d2 = f64::INFINITY;
         for k in 0..=self.grid.last_ring(home) {
-            let bound = self.grid.ring_bound(q, home, k) - self.reach;
-            if bound > 0.0 && bound * bound > best_d2 {
+            let bound = self.grid.ring_bound(q, home, k);
+            if bound * bound > best_d2 {
                 break;
             }
             self.grid.for_each_bucket_in_ring(home, k, |b| {

@@ -491,6 +491,7 @@ pub fn evaluate_surface(
     let mut piece = Piece::new();
     let mut clipped = Piece::new();
     let mut records = 0usize;
+    let mut last_seed = None;
     for t in 0..mesh.triangles().len() {
         let corners = mesh.corners(t);
         let rho = density.corners(mesh, t);
@@ -500,7 +501,22 @@ pub fn evaluate_surface(
             density_gradient(corners, rho)
         };
         let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
-        let seed = index.nearest(centroid);
+        // Any site whose cell meets the triangle seeds its flood. Consecutive triangles are
+        // mostly near each other, so a walk from the last seed through the nearest-site lists
+        // usually finds one. If its piece is empty, the next candidates are the site nearest
+        // the centroid (whose cell holds the centroid, up to rounding: two sites 1e-10 apart
+        // off a flat mesh tie in distance and not in their bisector), its nearest sites, and
+        // at last every site.
+        let seed = match last_seed {
+            Some(s) => index.walk_towards(s, centroid, nearest, nearest_len),
+            None => index.nearest(centroid),
+        };
+        let mut candidates = SeedCandidates {
+            centroid,
+            nearest: None,
+            next: 0,
+        };
+        let mut found = false;
         stamp[seed as usize] = t as u32;
         queue[0] = seed;
         let (mut head, mut tail) = (0usize, 1usize);
@@ -514,7 +530,21 @@ pub fn evaluate_surface(
                 .clip_certified(i, list, &mut piece, &mut clipped)
                 .map_err(|()| Error::CellTooComplex { site: i })?;
             if piece.len < 3 {
+                if !found {
+                    while let Some(c) = candidates.next(&index, nearest, nearest_len, n) {
+                        if stamp[c as usize] != t as u32 {
+                            stamp[c as usize] = t as u32;
+                            queue[tail] = c;
+                            tail += 1;
+                            break;
+                        }
+                    }
+                }
                 continue;
+            }
+            if !found {
+                found = true;
+                last_seed = Some(i as u32);
             }
             let base = rho[0] + g.dot(xi - corners[0]);
             let m = piece_moments(&piece, base, g);
@@ -602,6 +632,41 @@ pub fn evaluate_surface(
     Ok(summary)
 }
 
+/// The sites tried in turn to seed a triangle's flood when the first has an empty piece.
+struct SeedCandidates {
+    centroid: DVec3,
+    /// The site nearest the centroid, once found.
+    nearest: Option<u32>,
+    next: usize,
+}
+
+impl SeedCandidates {
+    /// The next candidate: the site nearest the centroid, its nearest sites, then every site.
+    fn next(
+        &mut self,
+        index: &SiteIndex<'_, '_>,
+        nearest: &[u32],
+        nearest_len: &[u32],
+        n: usize,
+    ) -> Option<u32> {
+        let k = self.next;
+        self.next += 1;
+        let first = *self
+            .nearest
+            .get_or_insert_with(|| index.nearest(self.centroid));
+        if k == 0 {
+            return Some(first);
+        }
+        let f = first as usize;
+        let len = nearest_len[f] as usize;
+        if k <= len {
+            return Some(nearest[NEAREST_SITES * f + k - 1]);
+        }
+        let all = k - 1 - len;
+        (all < n).then_some(all as u32)
+    }
+}
+
 /// The sites on their grid.
 struct SiteIndex<'a, 's> {
     grid: Grid3,
@@ -630,6 +695,28 @@ impl SiteIndex<'_, '_> {
             });
         }
         best
+    }
+
+    /// From site `start`, steps to the site of its nearest-site list nearest `q` while that
+    /// is nearer `q`, and returns where it stops (a local minimum of the distance to `q`).
+    fn walk_towards(&self, start: u32, q: DVec3, nearest: &[u32], nearest_len: &[u32]) -> u32 {
+        let mut at = start as usize;
+        let mut d2 = (self.sites.at(at) - q).length_squared();
+        loop {
+            let list = &nearest[NEAREST_SITES * at..NEAREST_SITES * at + nearest_len[at] as usize];
+            let mut next = at;
+            for &j in list {
+                let dj = (self.sites.at(j as usize) - q).length_squared();
+                if dj < d2 {
+                    d2 = dj;
+                    next = j as usize;
+                }
+            }
+            if next == at {
+                return at as u32;
+            }
+            at = next;
+        }
     }
 
     /// Writes the (up to) [`NEAREST_SITES`] sites nearest site `i`, by increasing
