@@ -76,17 +76,9 @@ impl<'a> Hessian<'a> {
 
     /// A Hessian over the caller's buffers; its capacity is the largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        let fits = |n: usize| Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len();
-        let (mut lo, mut hi) = (0usize, f.len() / 6 + 1);
-        while lo + 1 < hi {
-            let mid = lo + (hi - lo) / 2;
-            if fits(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let capacity = if fits(lo) { lo } else { 0 };
+        let capacity = crate::workspace::largest_fitting(f.len() / 6 + 1, |n| {
+            Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len()
+        });
         Hessian {
             f,
             u,

@@ -113,30 +113,64 @@ pub fn quality(domain: &Domain<'_>, sites: &[f64], ws: &Workspace<'_>) -> Qualit
             q.regular += (ws.neighbours(i).len() == 6) as usize;
         }
     }
-    let (mut sum, mut min) = (0.0, f64::INFINITY);
+    let mut angles = AngleTally::default();
     for_each_dual_triangle(domain, sites, ws, |t| {
-        let a = smallest_angle(domain, sites, t);
-        q.triangles += 1;
-        sum += a;
-        min = min.min(a);
-        let bin = ((a / ANGLE_BIN_DEGREES) as usize).min(ANGLE_BINS - 1);
-        q.angle_histogram[bin] += 1;
+        angles.add(&mut q, smallest_angle(domain, sites, t))
     });
-    if q.triangles > 0 {
-        q.min_angle = min;
-        q.mean_min_angle = sum / q.triangles as f64;
-    }
-    let energies = &ws.cell_energies()[..n];
-    if n > 0 {
-        let mean = energies.iter().sum::<f64>() / n as f64;
-        let var = energies
-            .iter()
-            .map(|e| (e - mean) * (e - mean))
-            .sum::<f64>()
-            / n as f64;
-        if mean > 0.0 {
-            q.energy_spread = libm::sqrt(var) / mean;
+    angles.finish(&mut q);
+    q.energy_spread = energy_spread(&ws.cell_energies()[..n]);
+    q
+}
+
+/// The smallest-angle figures of a [`Quality`], a triangle at a time.
+pub(crate) struct AngleTally {
+    sum: f64,
+    min: f64,
+}
+
+impl Default for AngleTally {
+    fn default() -> Self {
+        AngleTally {
+            sum: 0.0,
+            min: f64::INFINITY,
         }
     }
-    q
+}
+
+impl AngleTally {
+    /// Counts a triangle of smallest angle `a` (degrees) into `q`.
+    pub(crate) fn add(&mut self, q: &mut Quality, a: f64) {
+        q.triangles += 1;
+        self.sum += a;
+        self.min = self.min.min(a);
+        let bin = ((a / ANGLE_BIN_DEGREES) as usize).min(ANGLE_BINS - 1);
+        q.angle_histogram[bin] += 1;
+    }
+
+    /// Writes the minimum and the mean into `q`.
+    pub(crate) fn finish(&self, q: &mut Quality) {
+        if q.triangles > 0 {
+            q.min_angle = self.min;
+            q.mean_min_angle = self.sum / q.triangles as f64;
+        }
+    }
+}
+
+/// Standard deviation of the cell energies over their mean (0 for none, or a zero mean).
+pub(crate) fn energy_spread(energies: &[f64]) -> f64 {
+    let n = energies.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = energies.iter().sum::<f64>() / n as f64;
+    let var = energies
+        .iter()
+        .map(|e| (e - mean) * (e - mean))
+        .sum::<f64>()
+        / n as f64;
+    if mean > 0.0 {
+        libm::sqrt(var) / mean
+    } else {
+        0.0
+    }
 }

@@ -100,18 +100,9 @@ impl<'a> Workspace<'a> {
 
     /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        // Both lengths grow with n: the largest n that fits both, by bisection.
-        let fits = |n: usize| Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len();
-        let (mut lo, mut hi) = (0usize, f.len() / 7 + 1);
-        while lo + 1 < hi {
-            let mid = lo + (hi - lo) / 2;
-            if fits(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let cap = if fits(lo) { lo } else { 0 };
+        let cap = largest_fitting(f.len() / 7 + 1, |n| {
+            Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len()
+        });
         Workspace {
             f,
             u,
@@ -179,5 +170,24 @@ impl<'a> Workspace<'a> {
     /// True if the cell of site `i` has an edge on the domain boundary.
     pub fn touches_boundary(&self, i: usize) -> bool {
         self.u_range(self.layout().flags())[i] & 1 != 0
+    }
+}
+
+/// The largest `n < upper` with `fits(n)`, for buffer lengths that grow with `n` (by
+/// bisection); 0 if none.
+pub(crate) fn largest_fitting(upper: usize, fits: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0usize, upper);
+    while lo + 1 < hi {
+        let mid = lo + (hi - lo) / 2;
+        if fits(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    if fits(lo) {
+        lo
+    } else {
+        0
     }
 }

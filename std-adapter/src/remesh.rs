@@ -402,6 +402,7 @@ pub fn report_json(r: &Remeshed, settings: &RemeshSettings, source: &str) -> ser
         "local_regular_vertices": r.local_regular,
         "local_termination": r.local.termination.name(),
         "local_iterations": r.local.iterations,
+        "local_evaluations": r.local.evaluations,
         "local_quality": crate::output::quality_json(&r.local_quality),
         "energy": r.energy,
         "eps": r.eps,

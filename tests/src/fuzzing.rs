@@ -1393,6 +1393,22 @@ fn surface_reference(v: &[DVec3], t: &[[u32; 3]], sites: &[f64]) -> (Vec<f64>, V
                 }
                 let (xj, mid) = (at(j), (xi + at(j)) * 0.5);
                 let side = |p: DVec3| (p - mid).dot(xj - xi);
+                // A triangle in the bisector (sites mirrored in its plane) goes to the
+                // lower-numbered site, as the core rules (with its threshold, in the frame of
+                // the triangle's first corner).
+                let (o, d) = (v[tri[0] as usize], xj - xi);
+                let reach = poly
+                    .iter()
+                    .fold(0.0f64, |r, p| r.max((*p - o).length_squared()));
+                let scale = (reach * d.length_squared()).sqrt()
+                    + (xi - o).dot(d).abs()
+                    + d.length_squared();
+                if poly.iter().all(|&p| side(p).abs() <= 1e-12 * scale) {
+                    if j < i {
+                        poly.clear();
+                    }
+                    continue;
+                }
                 let mut out = Vec::new();
                 for k in 0..poly.len() {
                     let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
@@ -1499,19 +1515,27 @@ pub fn surface(data: &[u8]) {
     let bad = s
         .iter()
         .any(|c| !c.is_finite() || c.abs() > gersho_core::surface::MAX_COORDINATE);
-    // Coincident to the core: their squared distance is zero (it may underflow).
+    let reach = gersho_core::surface::SITE_REACH * (hi - lo).max_element();
+    let far = (0..n).any(|i| {
+        let p = DVec3::from_slice(&s[3 * i..]);
+        p.cmplt(lo - reach).any() || p.cmpgt(hi + reach).any()
+    });
+    // Coincident to the core: closer than MIN_SEPARATION of the mesh's extent.
     let apart2 = |i: usize, j: usize| {
         (DVec3::from_slice(&s[3 * i..]) - DVec3::from_slice(&s[3 * j..])).length_squared()
     };
-    let duplicate = (0..n).any(|i| (0..i).any(|j| apart2(i, j) == 0.0));
+    let coincident2 = (gersho_core::surface::MIN_SEPARATION * (hi - lo).max_element()).powi(2);
+    let duplicate = (0..n).any(|i| (0..i).any(|j| apart2(i, j) <= coincident2));
     match evaluate_surface(&mesh, &VertexDensity::UNIFORM, &s, &mut ws) {
         Ok(sum) => {
-            assert!(!bad && !duplicate, "accepted bad sites {s:?}");
+            assert!(!bad && !duplicate && !far, "accepted bad sites {s:?}");
             let scale = mesh.area();
             assert!(
                 (sum.area - scale).abs() <= 1e-9 * scale,
-                "cells cover {} of {scale}: {s:?}",
-                sum.area
+                "cells cover {} of {scale}: {s:?}, areas {:?}, mesh {kind} of {} triangles",
+                sum.area,
+                ws.areas(),
+                t.len()
             );
             assert!(sum.energy.is_finite() && sum.energy >= 0.0);
             let mut valence = vec![0usize; n];
@@ -1551,8 +1575,13 @@ pub fn surface(data: &[u8]) {
             }
         }
         Err(Error::NonFiniteSite { .. }) => assert!(bad),
+        Err(Error::SiteOutsideDomain { index }) => {
+            assert!(far && !bad, "{s:?}");
+            let p = DVec3::from_slice(&s[3 * index..]);
+            assert!(p.cmplt(lo - reach).any() || p.cmpgt(hi + reach).any());
+        }
         Err(Error::DuplicateSites { a, b }) => {
-            assert!(duplicate && apart2(a, b) == 0.0)
+            assert!(duplicate && apart2(a, b) <= coincident2)
         }
         Err(e) => panic!("unexpected {e:?} for {s:?}"),
     }

@@ -26,6 +26,14 @@ fn lift(sites: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// `n` random sites on `mesh` (ρ ≡ 1) from `seed`.
+fn uniform_sites(mesh: &SurfaceMesh<'_>, n: usize, seed: u64) -> Vec<f64> {
+    let mut sites = vec![0.0; 3 * n];
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    random_surface_sites(mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+    sites
+}
+
 struct Owned {
     f: Vec<f64>,
     u: Vec<u32>,
@@ -179,9 +187,7 @@ fn a_closed_surface_has_a_closed_dual() {
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     assert!(!mesh.has_boundary());
     for (n, seed) in [(40, 1), (500, 2), (3000, 3)] {
-        let mut sites = vec![0.0; 3 * n];
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+        let sites = uniform_sites(&mesh, n, seed);
         let mut owned = Owned::new(n);
         let mut ws = owned.ws();
         let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
@@ -343,9 +349,7 @@ fn the_gradient_is_the_energys_derivative_along_the_surface() {
     let mut buf = mesh_buf(&t);
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     let n = 200;
-    let mut sites = vec![0.0; 3 * n];
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
-    random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+    let sites = uniform_sites(&mesh, n, 11);
     let mut owned = Owned::new(n);
     let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
     let mut g = vec![0.0; 3 * n];
@@ -389,9 +393,7 @@ fn lbfgs_on_a_sphere_reaches_a_ccvt_with_the_same_bits_every_run() {
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     let n = 300;
     let run = || {
-        let mut sites = vec![0.0; 3 * n];
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-        random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
+        let mut sites = uniform_sites(&mesh, n, 3);
         let mut owned = Owned::new(n);
         let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
         let mut g = vec![0.0; 3 * n];
@@ -432,9 +434,8 @@ fn mcm_runs_on_a_surface_and_keeps_the_best() {
     let mut buf = mesh_buf(&t);
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     let n = 60;
-    let mut sites = vec![0.0; 3 * n];
+    let mut sites = uniform_sites(&mesh, n, 8);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(8);
-    random_surface_sites(&mesh, &VertexDensity::UNIFORM, &mut rng, &mut sites).unwrap();
     let mut owned = Owned::new(n);
     let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
     let mut mem = vec![0.0; LbfgsMemory::f64_len(3 * n, 7)];

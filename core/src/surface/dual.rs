@@ -11,7 +11,7 @@ use glam::DVec3;
 
 use super::rvd::SurfaceWorkspace;
 use super::SurfaceMesh;
-use crate::topology::{Quality, ANGLE_BINS, ANGLE_BIN_DEGREES};
+use crate::topology::{energy_spread, AngleTally, Quality};
 
 fn site(sites: &[f64], i: u32) -> DVec3 {
     let i = i as usize;
@@ -63,30 +63,11 @@ pub fn surface_quality(
             q.regular += (ws.valence(i) == 6) as usize;
         }
     }
-    let (mut sum, mut min) = (0.0, f64::INFINITY);
+    let mut angles = AngleTally::default();
     for_each_surface_triangle(mesh, sites, ws, |t| {
-        let a = surface_triangle_angle(sites, t);
-        q.triangles += 1;
-        sum += a;
-        min = min.min(a);
-        let bin = ((a / ANGLE_BIN_DEGREES) as usize).min(ANGLE_BINS - 1);
-        q.angle_histogram[bin] += 1;
+        angles.add(&mut q, surface_triangle_angle(sites, t))
     });
-    if q.triangles > 0 {
-        q.min_angle = min;
-        q.mean_min_angle = sum / q.triangles as f64;
-    }
-    let energies = ws.cell_energies();
-    if n > 0 {
-        let mean = energies.iter().sum::<f64>() / n as f64;
-        let var = energies
-            .iter()
-            .map(|e| (e - mean) * (e - mean))
-            .sum::<f64>()
-            / n as f64;
-        if mean > 0.0 {
-            q.energy_spread = libm::sqrt(var) / mean;
-        }
-    }
+    angles.finish(&mut q);
+    q.energy_spread = energy_spread(&ws.cell_energies()[..n]);
     q
 }

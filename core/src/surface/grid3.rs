@@ -1,6 +1,7 @@
-//! A uniform grid of buckets in space, in caller buffers: points (sites, triangle centroids)
-//! counting-sorted into cubes, and the ring-by-ring search that finds what is nearest a query
-//! with a certified lower bound on everything not yet visited.
+//! A uniform grid of buckets in space, in caller buffers: boxes (a site is a box of one
+//! point, a triangle its bounding box) counting-sorted into every cube they meet, and the
+//! ring-by-ring search that finds what is nearest a query with a certified lower bound on
+//! everything not yet visited.
 
 use glam::DVec3;
 
@@ -166,39 +167,6 @@ pub(crate) struct Buckets<'a> {
 }
 
 impl<'a> Buckets<'a> {
-    /// Sorts the `count` points `point(i)` into `grid`'s buckets. `start` needs
-    /// `grid.buckets() + 1` entries and `items` `count` (the caller checks).
-    pub(crate) fn build(
-        grid: &Grid3,
-        count: usize,
-        point: impl Fn(usize) -> DVec3,
-        start: &'a mut [u32],
-        items: &'a mut [u32],
-    ) -> Self {
-        let b = grid.buckets();
-        let start = &mut start[..b + 1];
-        let items = &mut items[..count];
-        start.fill(0);
-        for i in 0..count {
-            start[grid.bucket(grid.cube_of(point(i))) + 1] += 1;
-        }
-        for k in 0..b {
-            start[k + 1] += start[k];
-        }
-        // Place each item at its bucket's next free slot; `start[k]` runs ahead and is
-        // shifted back after.
-        for i in 0..count {
-            let k = grid.bucket(grid.cube_of(point(i)));
-            items[start[k] as usize] = i as u32;
-            start[k] += 1;
-        }
-        for k in (1..=b).rev() {
-            start[k] = start[k - 1];
-        }
-        start[0] = 0;
-        Buckets { start, items }
-    }
-
     /// Sorts the `count` boxes `bounds(i)` into every bucket whose cube they overlap. `start`
     /// needs `grid.buckets() + 1` entries; returns `None` if the entries outnumber `items`.
     pub(crate) fn build_boxes(

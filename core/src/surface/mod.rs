@@ -8,7 +8,7 @@
 //! - [`evaluate_surface`]: the restricted Voronoi diagram by half-space clipping of each
 //!   triangle, certified by the security radius, with exact moments.
 //! - [`SurfaceObjective`]: the energy of sites kept on the surface, for [`crate::lbfgs`]
-//!   and [`crate::mcm`] unchanged (three coordinates per site).
+//!   and [`mod@crate::mcm`] unchanged (three coordinates per site).
 //! - [`surface_quality`], [`for_each_surface_triangle`]: the dual mesh and its figures.
 //! - [`random_surface_sites`]: a seeded random start on the mesh.
 
@@ -31,6 +31,6 @@ pub use mesh::{
 pub use objective::SurfaceObjective;
 pub use rvd::{
     dual_capacity, evaluate_surface, validate_surface_sites, SurfaceSummary, SurfaceWorkspace,
-    NEAREST_SITES, PIECE_VERTICES,
+    MIN_SEPARATION, NEAREST_SITES, PIECE_VERTICES, SITE_REACH,
 };
-pub use sampling::random_surface_sites;
+pub use sampling::{random_surface_sites, MAX_DRAWS_PER_SITE};

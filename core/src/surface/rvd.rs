@@ -37,6 +37,20 @@ pub const PIECE_VERTICES: usize = 64;
 /// the site whose bisector made the edge.
 const EDGE_LABEL: u32 = u32::MAX - 3;
 
+/// How far from the mesh's bounding box a site may lie, in multiples of the mesh's extent: a
+/// bisector of sites at distance `D` is placed to `ε·D`, so farther sites would tile the
+/// surface only to rounding noise ([`Error::SiteOutsideDomain`]).
+pub const SITE_REACH: f64 = 1e6;
+
+/// Sites closer than this fraction of the mesh's extent are [`Error::DuplicateSites`]: their
+/// bisector is placed by rounding, and ties between three such sites (two of them mirrored in
+/// a triangle's plane) have no consistent owner.
+pub const MIN_SEPARATION: f64 = 1e-9;
+
+/// A piece is in a bisector when every vertex is within this fraction of the side test's
+/// magnitude of it: rounding, not geometry.
+const ON_BISECTOR: f64 = 1e-12;
+
 /// Flag bit: the cell touches the mesh boundary.
 const BOUNDARY: u32 = 1;
 
@@ -115,17 +129,9 @@ impl<'a> SurfaceWorkspace<'a> {
 
     /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        let fits = |n: usize| Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len();
-        let (mut lo, mut hi) = (0usize, f.len() / 6 + 1);
-        while lo + 1 < hi {
-            let mid = lo + (hi - lo) / 2;
-            if fits(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let capacity = if fits(lo) { lo } else { 0 };
+        let capacity = crate::workspace::largest_fitting(f.len() / 6 + 1, |n| {
+            Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len()
+        });
         SurfaceWorkspace {
             f,
             u,
@@ -250,13 +256,17 @@ impl UOffsets {
     }
 }
 
-/// A convex polygon in a triangle's plane, relative to its site, with the label of the edge
-/// that starts at each vertex.
+/// A convex polygon in a triangle's plane, with the label of the edge that starts at each
+/// vertex. Coordinates are relative to the triangle's first corner, not to the site: a site
+/// far from the surface would otherwise make the vertices' differences (and the piece's
+/// area) rounding noise.
 #[derive(Clone)]
 struct Piece {
     u: [DVec3; PIECE_VERTICES],
     label: [u32; PIECE_VERTICES],
     len: usize,
+    /// The site, relative to the triangle's first corner.
+    site: DVec3,
 }
 
 impl Piece {
@@ -265,34 +275,52 @@ impl Piece {
             u: [DVec3::ZERO; PIECE_VERTICES],
             label: [0; PIECE_VERTICES],
             len: 0,
+            site: DVec3::ZERO,
         }
     }
 
-    /// The triangle `corners`, relative to `site`.
+    /// The triangle `corners`, for the site at `site`.
     fn triangle(&mut self, corners: [DVec3; 3], site: DVec3) {
         for k in 0..3 {
-            self.u[k] = corners[k] - site;
+            self.u[k] = corners[k] - corners[0];
             self.label[k] = EDGE_LABEL + k as u32;
         }
         self.len = 3;
+        self.site = site - corners[0];
     }
 
     /// Largest squared distance from the site to a vertex.
     fn radius2(&self) -> f64 {
         self.u[..self.len]
             .iter()
-            .fold(0.0, |r, u| r.max(u.length_squared()))
+            .fold(0.0, |r, u| r.max((*u - self.site).length_squared()))
     }
 
-    /// Keeps the part nearer the site than the site at offset `d` (`d2 = |d|²`), labelled
-    /// `j`, writing it to `out`; false (and `out` untouched) if the bisector cuts nothing.
-    fn clip(&self, d: DVec3, d2: f64, j: u32, out: &mut Piece) -> Result<bool, ()> {
-        let half = 0.5 * d2;
+    /// Keeps the part nearer the site (number `i`) than the site `j` at offset `d`
+    /// (`d2 = |d|²`), writing it to `out`; false (and `out` untouched) if the bisector cuts
+    /// nothing. A piece lying in the bisector to rounding (two sites mirrored in its plane,
+    /// equally near all of it) goes to the lower-numbered site, so that the two do not both
+    /// keep it, nor split it by rounding noise.
+    fn clip(&self, i: usize, d: DVec3, d2: f64, j: u32, out: &mut Piece) -> Result<bool, ()> {
+        // (u − site)·d − |d|²/2, the signed distance past the bisector times |d|.
+        let offset = self.site.dot(d) + 0.5 * d2;
         let mut s = [0.0f64; PIECE_VERTICES];
         let mut cuts = false;
+        let (mut largest, mut reach) = (0.0f64, 0.0f64);
         for k in 0..self.len {
-            s[k] = self.u[k].dot(d) - half;
+            s[k] = self.u[k].dot(d) - offset;
             cuts |= s[k] > 0.0;
+            largest = largest.max(libm::fabs(s[k]));
+            reach = reach.max(self.u[k].length_squared());
+        }
+        let scale = libm::sqrt(reach * d2) + libm::fabs(self.site.dot(d)) + d2;
+        if largest <= ON_BISECTOR * scale {
+            if (j as usize) < i {
+                out.len = 0;
+                out.site = self.site;
+                return Ok(true);
+            }
+            return Ok(false);
         }
         if !cuts {
             return Ok(false);
@@ -334,6 +362,7 @@ impl Piece {
             }
         }
         out.len = if len >= 3 { len } else { 0 };
+        out.site = self.site;
         Ok(true)
     }
 }
@@ -347,29 +376,38 @@ struct PieceMoments {
     energy: f64,
 }
 
-/// The exact moments of `piece` under the linear density `base + g·u` (`u` relative to the
-/// site), over the fan of triangles from its first vertex. With `R = Σr`, `U = Σu`,
-/// `W = Σ r u`, `S = Σ|u|²`, `Q = Σ r|u|²` over a triangle's corners:
-/// `∫ρ = A·R/3`, `∫ρu = A(R·U + W)/12`, `∫ρ|u|² = A(R|U|² + 2W·U + R·S + 2Q)/60`.
-fn piece_moments(piece: &Piece, base: f64, g: DVec3) -> PieceMoments {
-    let mut m = PieceMoments::default();
-    let u0 = piece.u[0];
-    let r0 = base + g.dot(u0);
+/// The exact moments of `piece` about its site under the linear density `rho0 + g·u` (`u`
+/// relative to the triangle's first corner), over the fan of triangles from the piece's
+/// first vertex `p`, in coordinates `w = u − p` (small for a piece however far its site or
+/// its triangle's corner), then moved to the site. With `R = Σr`, `U = Σw`, `W = Σ r w`,
+/// `S = Σ|w|²`, `Q = Σ r|w|²` over a fan triangle's corners: `∫ρ = A·R/3`,
+/// `∫ρw = A(R·U + W)/12`, `∫ρ|w|² = A(R|U|² + 2W·U + R·S + 2Q)/60`; about the site `x`
+/// at `s = x − p`: `∫ρ(w − s) = ∫ρw − s·m`, `∫ρ|w − s|² = ∫ρ|w|² − 2s·∫ρw + |s|²m`.
+fn piece_moments(piece: &Piece, rho0: f64, g: DVec3) -> PieceMoments {
+    let p = piece.u[0];
+    let r0 = rho0 + g.dot(p);
+    let (mut area, mut mass, mut first, mut second) = (0.0, 0.0, DVec3::ZERO, 0.0);
     for k in 1..piece.len - 1 {
-        let (u1, u2) = (piece.u[k], piece.u[k + 1]);
-        let area = 0.5 * (u1 - u0).cross(u2 - u0).length();
-        let (r1, r2) = (base + g.dot(u1), base + g.dot(u2));
+        let (w1, w2) = (piece.u[k] - p, piece.u[k + 1] - p);
+        let a = 0.5 * w1.cross(w2).length();
+        let (r1, r2) = (r0 + g.dot(w1), r0 + g.dot(w2));
         let r = r0 + r1 + r2;
-        let u = u0 + u1 + u2;
-        let w = u0 * r0 + u1 * r1 + u2 * r2;
-        let s = u0.length_squared() + u1.length_squared() + u2.length_squared();
-        let q = r0 * u0.length_squared() + r1 * u1.length_squared() + r2 * u2.length_squared();
-        m.area += area;
-        m.mass += area * r / 3.0;
-        m.first += (u * r + w) * (area / 12.0);
-        m.energy += area * (r * u.length_squared() + 2.0 * w.dot(u) + r * s + 2.0 * q) / 60.0;
+        let u = w1 + w2;
+        let w = w1 * r1 + w2 * r2;
+        let s = w1.length_squared() + w2.length_squared();
+        let q = r1 * w1.length_squared() + r2 * w2.length_squared();
+        area += a;
+        mass += a * r / 3.0;
+        first += (u * r + w) * (a / 12.0);
+        second += a * (r * u.length_squared() + 2.0 * w.dot(u) + r * s + 2.0 * q) / 60.0;
     }
-    m
+    let s = piece.site - p;
+    PieceMoments {
+        area,
+        mass,
+        first: first - s * mass,
+        energy: second - 2.0 * s.dot(first) + s.length_squared() * mass,
+    }
 }
 
 /// The gradient of the linear interpolation of `rho` over the triangle `c`, in its plane.
@@ -422,7 +460,10 @@ pub fn validate_surface_sites(sites: &[f64]) -> Result<usize, Error> {
 /// for a constrained CVT) on `mesh` under `density`, into `ws`.
 ///
 /// # Errors
-/// Those of [`validate_surface_sites`]; [`Error::TooManySites`] if `ws` is too small;
+/// Those of [`validate_surface_sites`]; [`Error::DuplicateSites`] for two sites closer than
+/// [`MIN_SEPARATION`] times the mesh's extent; [`Error::SiteOutsideDomain`] for a site farther than
+/// [`SITE_REACH`] times the mesh's extent from its bounding box; [`Error::TooManySites`] if
+/// `ws` is too small;
 /// [`Error::DuplicateSites`]; [`Error::CellTooComplex`] if a piece needs more than
 /// [`PIECE_VERTICES`] vertices; [`Error::NeighbourPoolFull`] if there are more dual triangles
 /// than [`dual_capacity`]. After an error `ws` holds no evaluation.
@@ -442,6 +483,18 @@ pub fn evaluate_surface(
         });
     }
     let sites = Sites(sites);
+    let (mesh_lo, mesh_hi) = mesh.bounds();
+    let reach = SITE_REACH * (mesh_hi - mesh_lo).max_element();
+    for i in 0..n {
+        let p = sites.at(i);
+        if p.cmplt(mesh_lo - reach).any() || p.cmpgt(mesh_hi + reach).any() {
+            return Err(Error::SiteOutsideDomain { index: i });
+        }
+    }
+    let coincident2 = {
+        let c = MIN_SEPARATION * (mesh_hi - mesh_lo).max_element();
+        c * c
+    };
     let cap = ws.capacity;
     let o = UOffsets::new(cap);
 
@@ -466,7 +519,12 @@ pub fn evaluate_surface(
     let (flags, rest) = rest.split_at_mut(o.valence - o.flags);
     let (valence, rest) = rest.split_at_mut(o.duals - o.valence);
     let (duals, order) = rest.split_at_mut(o.order - o.duals);
-    let buckets = Buckets::build(&grid, n, |i| sites.at(i), start, items);
+    let items_len = items.len();
+    let buckets = Buckets::build_boxes(&grid, n, |i| (sites.at(i), sites.at(i)), start, items)
+        .ok_or(Error::BufferTooSmall {
+            needed: n,
+            got: items_len,
+        })?;
     let index = SiteIndex {
         grid,
         buckets: &buckets,
@@ -474,7 +532,7 @@ pub fn evaluate_surface(
     };
     for i in 0..n {
         let list = &mut nearest[NEAREST_SITES * i..NEAREST_SITES * (i + 1)];
-        nearest_len[i] = index.nearest_k(i, list)? as u32;
+        nearest_len[i] = index.nearest_k(i, list, coincident2)? as u32;
     }
 
     let (mass, rest) = ws.f.split_at_mut(cap);
@@ -526,10 +584,21 @@ pub fn evaluate_surface(
             let xi = sites.at(i);
             piece.triangle(corners, xi);
             let list = &nearest[NEAREST_SITES * i..NEAREST_SITES * i + nearest_len[i] as usize];
-            index
+            let cutters = index
                 .clip_certified(i, list, &mut piece, &mut clipped)
                 .map_err(|()| Error::CellTooComplex { site: i })?;
             if piece.len < 3 {
+                // The region across the edge that brought this site here belongs to the
+                // sites that cut its piece away: they carry the flood on. (Two sites closer
+                // than rounding share one bisector with a third, so that third's piece
+                // names only one of them, maybe the one with nothing.)
+                for c in cutters.iter() {
+                    if stamp[c as usize] != t as u32 {
+                        stamp[c as usize] = t as u32;
+                        queue[tail] = c;
+                        tail += 1;
+                    }
+                }
                 if !found {
                     while let Some(c) = candidates.next(&index, nearest, nearest_len, n) {
                         if stamp[c as usize] != t as u32 {
@@ -546,8 +615,7 @@ pub fn evaluate_surface(
                 found = true;
                 last_seed = Some(i as u32);
             }
-            let base = rho[0] + g.dot(xi - corners[0]);
-            let m = piece_moments(&piece, base, g);
+            let m = piece_moments(&piece, rho[0], g);
             area[i] += m.area;
             mass[i] += m.mass;
             first[3 * i] += m.first.x;
@@ -721,7 +789,7 @@ impl SiteIndex<'_, '_> {
 
     /// Writes the (up to) [`NEAREST_SITES`] sites nearest site `i`, by increasing
     /// (distance, index), into `out`; returns how many.
-    fn nearest_k(&self, i: usize, out: &mut [u32]) -> Result<usize, Error> {
+    fn nearest_k(&self, i: usize, out: &mut [u32], coincident2: f64) -> Result<usize, Error> {
         let p = self.sites.at(i);
         let home = self.grid.cube_of(p);
         let mut d2s = [0.0f64; NEAREST_SITES];
@@ -740,7 +808,7 @@ impl SiteIndex<'_, '_> {
                         continue;
                     }
                     let d2 = (self.sites.at(j as usize) - p).length_squared();
-                    if d2 == 0.0 {
+                    if d2 <= coincident2 {
                         duplicate = Some(j as usize);
                     }
                     let key = (d2, j);
@@ -776,18 +844,24 @@ impl SiteIndex<'_, '_> {
         list: &[u32],
         piece: &mut Piece,
         scratch: &mut Piece,
-    ) -> Result<(), ()> {
+    ) -> Result<Cutters, ()> {
         let xi = self.sites.at(i);
         let mut r2 = piece.radius2();
+        let mut cutters = Cutters {
+            sites: [0; CUTTERS],
+            count: 0,
+        };
         let mut clip = |j: u32, piece: &mut Piece, r2: &mut f64| -> Result<bool, ()> {
             let d = self.sites.at(j as usize) - xi;
             let d2 = d.length_squared();
             if d2 >= 4.0 * *r2 {
                 return Ok(false);
             }
-            if piece.clip(d, d2, j, scratch)? {
+            if piece.clip(i, d, d2, j, scratch)? {
                 core::mem::swap(piece, scratch);
                 *r2 = piece.radius2();
+                cutters.sites[cutters.count % CUTTERS] = j;
+                cutters.count += 1;
             }
             Ok(true)
         };
@@ -795,12 +869,12 @@ impl SiteIndex<'_, '_> {
             let d2 = (self.sites.at(j as usize) - xi).length_squared();
             // Sorted by distance: the first site past the security radius certifies.
             if d2 >= 4.0 * r2 || piece.len == 0 {
-                return Ok(());
+                return Ok(cutters);
             }
             clip(j, piece, &mut r2)?;
         }
         if list.len() < NEAREST_SITES || piece.len == 0 {
-            return Ok(()); // every other site is in the list
+            return Ok(cutters); // every other site is in the list
         }
         // Beyond the list: sites after its last by (distance, index), ring by ring.
         let last = list[NEAREST_SITES - 1];
@@ -828,7 +902,22 @@ impl SiteIndex<'_, '_> {
         if failed {
             Err(())
         } else {
-            Ok(())
+            Ok(cutters)
         }
     }
 }
+
+/// Sites whose bisectors cut a piece (the last [`CUTTERS`] of them).
+struct Cutters {
+    sites: [u32; CUTTERS],
+    count: usize,
+}
+
+impl Cutters {
+    fn iter(&self) -> impl Iterator<Item = u32> + '_ {
+        self.sites[..self.count.min(CUTTERS)].iter().copied()
+    }
+}
+
+/// Cutters remembered per piece.
+const CUTTERS: usize = 16;
