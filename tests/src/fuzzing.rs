@@ -1424,7 +1424,9 @@ fn surface_reference(v: &[DVec3], t: &[[u32; 3]], sites: &[f64]) -> (Vec<f64>, V
             }
             for k in 1..poly.len().saturating_sub(1) {
                 let (a, b, c) = (poly[0] - xi, poly[k] - xi, poly[k + 1] - xi);
-                let s = 0.5 * (b - a).cross(c - a).length();
+                // The area from the vertices' own differences (not through the site, whose
+                // distance would cost digits on a small mesh).
+                let s = 0.5 * (poly[k] - poly[0]).cross(poly[k + 1] - poly[0]).length();
                 area[i] += s;
                 // ∫|u|² over a triangle = A/12 (|a+b+c|² + |a|² + |b|² + |c|²).
                 energy[i] += s / 12.0
