@@ -155,19 +155,8 @@ fn a_linear_density_is_integrated_exactly() {
     let mut owned = Owned::new(n);
     let mut ws = owned.ws();
     let s = evaluate_surface(&mesh, &density, &sites, &mut ws).unwrap();
-    let mut f = vec![0.0; Workspace::f64_len(n)];
-    let mut u = vec![0; Workspace::u32_len(n)];
-    let mut g = vec![0.0; 2 * n];
-    let mut ws2 = Workspace::new(&mut f, &mut u);
-    let e = evaluate(
-        &domain,
-        &Linear,
-        &QuadratureRule::default(),
-        &plane,
-        &mut ws2,
-        &mut g,
-    )
-    .unwrap();
+    let plane_eval = gersho_tests::eval(&domain, &Linear, &plane);
+    let e = plane_eval.e;
     assert!((s.mass - 2.5).abs() < 1e-13, "{}", s.mass);
     assert!(
         (s.energy - e.energy).abs() <= 1e-10 * e.energy,
@@ -176,7 +165,7 @@ fn a_linear_density_is_integrated_exactly() {
         e.energy
     );
     for i in 0..n {
-        assert!((ws.masses()[i] - ws2.masses()[i]).abs() <= 1e-12);
+        assert!((ws.masses()[i] - plane_eval.masses[i]).abs() <= 1e-12);
     }
 }
 
