@@ -1532,8 +1532,23 @@ pub fn surface(data: &[u8]) {
         Ok(sum) => {
             assert!(!bad && !duplicate && !far, "accepted bad sites {s:?}");
             let scale = mesh.area();
+            // An area from cross products is good to about ε·(longest edge)² per triangle,
+            // whatever its size: a sliver's area (validation lets through 1e-12 of its edge²)
+            // has fewer good digits than 1e-9.
+            let conditioning: f64 = (0..t.len())
+                .map(|k| {
+                    let [a, b, c] = mesh.corners(k);
+                    (b - a)
+                        .length_squared()
+                        .max((c - b).length_squared())
+                        .max((a - c).length_squared())
+                })
+                .sum::<f64>()
+                * 64.0
+                * f64::EPSILON;
+            let area_tol = 1e-9 * scale + conditioning;
             assert!(
-                (sum.area - scale).abs() <= 1e-9 * scale,
+                (sum.area - scale).abs() <= area_tol,
                 "cells cover {} of {scale}: {s:?}, areas {:?}, mesh {kind} of {} triangles",
                 sum.area,
                 ws.areas(),
@@ -1562,7 +1577,7 @@ pub fn surface(data: &[u8]) {
                 for i in 0..n {
                     let tol = 1e-9 * scale.max(energy[i]) + 1e-12;
                     assert!(
-                        (ws.areas()[i] - area[i]).abs() <= 1e-9 * scale,
+                        (ws.areas()[i] - area[i]).abs() <= area_tol,
                         "area {i}: {} vs {}; {s:?}",
                         ws.areas()[i],
                         area[i]
