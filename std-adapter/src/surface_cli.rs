@@ -236,9 +236,13 @@ pub fn lu_fig17(
         &format!("lu-fig17: {n} sites, {runs} runs"),
         (runs * k) as u64,
     );
-    let results = gersho::experiment::parallel_runs(&seeds, threads, stop, |&seed| {
+    let settings_for = |seed: u64| {
         let mut settings = RemeshSettings::lu(n, SurfaceDensity::Curvature3, k, seed);
         settings.exact_curvature = Some(curvature.clone());
+        settings
+    };
+    let results = gersho::experiment::parallel_runs(&seeds, threads, stop, |&seed| {
+        let settings = settings_for(seed);
         let mut watch = Watch::new(progress, stop, Measure::Shared);
         let r = remesh(&mesh, &settings, &mut watch).map_err(|e| format!("seed {seed}: {e}"))?;
         Ok((!watch.stopped()).then_some((seed, r)))
@@ -271,8 +275,7 @@ pub fn lu_fig17(
             r.quality.mean_min_angle,
             r.wall_s
         );
-        let settings = RemeshSettings::lu(n, SurfaceDensity::Curvature3, k, *seed);
-        rows.push(report_json(r, &settings, "lu-fig17 ellipsoid"));
+        rows.push(report_json(r, &settings_for(*seed), "lu-fig17 ellipsoid"));
     }
     if !results.is_empty() {
         let m = results.len() as f64;

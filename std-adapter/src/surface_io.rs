@@ -23,6 +23,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::fmt::{self, Write};
 use std::path::{Path, PathBuf};
 
+use gersho_core::DVec3;
+
 use crate::svg::{num, PathData, Svg};
 
 /// A triangle mesh: vertex positions and triangles of 0-based vertex indices, each
@@ -42,50 +44,18 @@ impl TriangleMesh {
         self.triangles
             .iter()
             .filter_map(|t| corners(&self.vertices, t))
-            .map(|[a, b, c]| 0.5 * norm(cross(sub(b, a), sub(c, a))))
+            .map(|[a, b, c]| 0.5 * (b - a).cross(c - a).length())
             .sum()
     }
 }
 
 /// The three corner positions of `t`, or `None` if an index is out of range.
-fn corners(vertices: &[[f64; 3]], t: &[u32; 3]) -> Option<[[f64; 3]; 3]> {
+fn corners(vertices: &[[f64; 3]], t: &[u32; 3]) -> Option<[DVec3; 3]> {
     Some([
-        *vertices.get(t[0] as usize)?,
-        *vertices.get(t[1] as usize)?,
-        *vertices.get(t[2] as usize)?,
+        DVec3::from(*vertices.get(t[0] as usize)?),
+        DVec3::from(*vertices.get(t[1] as usize)?),
+        DVec3::from(*vertices.get(t[2] as usize)?),
     ])
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-
-fn normalise(a: [f64; 3]) -> [f64; 3] {
-    scale(a, 1.0 / norm(a))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -633,24 +603,27 @@ fn icosahedron() -> TriangleMesh {
     }
     // Neighbours are 2 apart; the next distance is 2φ, so the tolerance is generous.
     let adjacent = |i: usize, j: usize| {
-        let d = sub(vertices[i], vertices[j]);
-        (dot(d, d) - 4.0).abs() < 1e-6
+        let d = DVec3::from(vertices[i]) - DVec3::from(vertices[j]);
+        (d.length_squared() - 4.0).abs() < 1e-6
     };
     let mut triangles = Vec::with_capacity(20);
     for i in 0..12 {
         for j in i + 1..12 {
             for k in j + 1..12 {
                 if adjacent(i, j) && adjacent(j, k) && adjacent(i, k) {
-                    let (p, q, r) = (vertices[i], vertices[j], vertices[k]);
+                    let [p, q, r] = [i, j, k].map(|v| DVec3::from(vertices[v]));
                     // The origin is inside: outward means the normal points along p.
-                    let outward = dot(cross(sub(q, p), sub(r, p)), p) > 0.0;
+                    let outward = (q - p).cross(r - p).dot(p) > 0.0;
                     let t = [i as u32, j as u32, k as u32];
                     triangles.push(if outward { t } else { [t[0], t[2], t[1]] });
                 }
             }
         }
     }
-    let vertices = vertices.into_iter().map(normalise).collect();
+    let vertices = vertices
+        .into_iter()
+        .map(|v| DVec3::from(v).normalize().to_array())
+        .collect();
     TriangleMesh {
         vertices,
         triangles,
@@ -664,8 +637,8 @@ fn subdivide(mesh: &TriangleMesh) -> TriangleMesh {
     let mut midpoints: BTreeMap<(u32, u32), u32> = BTreeMap::new();
     let mut midpoint = |i: u32, j: u32| -> u32 {
         *midpoints.entry((i.min(j), i.max(j))).or_insert_with(|| {
-            let m = add(vertices[i as usize], vertices[j as usize]);
-            vertices.push(normalise(m));
+            let m = DVec3::from(vertices[i as usize]) + DVec3::from(vertices[j as usize]);
+            vertices.push(m.normalize().to_array());
             // At most 10·4^8 + 2 vertices: far below u32::MAX.
             (vertices.len() - 1) as u32
         })
@@ -696,7 +669,7 @@ pub fn ellipsoid_gaussian_curvature(a: f64, b: f64, c: f64, p: [f64; 3]) -> f64 
     }
     let s = a.max(b).max(c);
     let (a, b, c) = (a / s, b / s, c / s);
-    let [x, y, z] = scale(p, 1.0 / s);
+    let [x, y, z] = (DVec3::from(p) * (1.0 / s)).to_array();
     let q = x * x / a.powi(4) + y * y / b.powi(4) + z * z / c.powi(4);
     1.0 / ((a * b * c).powi(2) * q * q) / (s * s)
 }
@@ -860,9 +833,9 @@ pub fn vertex_valences(vertex_count: usize, triangles: &[[u32; 3]]) -> Vec<usize
 /// span the picture plane (right × up = toward, so counter-clockwise seen from outside is
 /// counter-clockwise on the picture for a face turned towards the viewer).
 struct Camera {
-    toward: [f64; 3],
-    right: [f64; 3],
-    up: [f64; 3],
+    toward: DVec3,
+    right: DVec3,
+    up: DVec3,
 }
 
 impl Camera {
@@ -878,15 +851,16 @@ impl Camera {
         let (sa, ca) = finite_or_zero(view.azimuth_deg).sin_cos();
         let (se, ce) = finite_or_zero(view.elevation_deg).sin_cos();
         Camera {
-            toward: [ce * ca, ce * sa, se],
-            right: [-sa, ca, 0.0],
-            up: [-se * ca, -se * sa, ce],
+            toward: DVec3::new(ce * ca, ce * sa, se),
+            right: DVec3::new(-sa, ca, 0.0),
+            up: DVec3::new(-se * ca, -se * sa, ce),
         }
     }
 
     /// Picture-plane coordinates (x right, y up) of `p`.
     fn plane(&self, p: [f64; 3]) -> (f64, f64) {
-        (dot(p, self.right), dot(p, self.up))
+        let p = DVec3::from(p);
+        (p.dot(self.right), p.dot(self.up))
     }
 }
 
@@ -964,31 +938,29 @@ pub fn surface_svg(
         top: margin,
     };
 
-    let light = normalise(add(
-        add(scale(camera.toward, 0.8), scale(camera.up, 0.5)),
-        scale(camera.right, -0.35),
-    ));
+    let light = (camera.toward * 0.8 + camera.up * 0.5 + camera.right * -0.35).normalize();
     // (depth, index, Lambert factor) of the faces turned towards the viewer.
     let mut faces: Vec<(f64, usize, f64)> = Vec::new();
     let mut visible = vec![false; vertices.len()];
     let mut edge_px = 0.0;
     for (k, t) in triangles.iter().enumerate() {
-        let Some([a, b, c]) = corners(vertices, t).filter(|ps| ps.iter().all(finite)) else {
+        let Some([a, b, c]) = corners(vertices, t).filter(|ps| ps.iter().all(|p| p.is_finite()))
+        else {
             continue;
         };
-        let n = cross(sub(b, a), sub(c, a));
+        let n = (b - a).cross(c - a);
         // Only faces turned strictly towards the viewer: this also culls edge-on, zero-area
         // and overflowing (NaN) faces.
-        let facing = dot(n, camera.toward);
+        let facing = n.dot(camera.toward);
         if facing.is_nan() || facing <= 0.0 {
             continue;
         }
-        let depth = dot(add(add(a, b), c), camera.toward) / 3.0;
-        faces.push((depth, k, (dot(n, light) / norm(n)).max(0.0)));
+        let depth = (a + b + c).dot(camera.toward) / 3.0;
+        faces.push((depth, k, (n.dot(light) / n.length()).max(0.0)));
         for &i in t {
             visible[i as usize] = true;
         }
-        edge_px += (norm(sub(b, a)) + norm(sub(c, b)) + norm(sub(a, c))) / 3.0 * px_per_unit;
+        edge_px += ((b - a).length() + (c - b).length() + (a - c).length()) / 3.0 * px_per_unit;
     }
     faces.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
     let mean_edge_px = if faces.is_empty() {
@@ -1076,11 +1048,11 @@ mod tests {
         assert_eq!(m.vertices.len(), 12);
         assert_eq!(m.triangles.len(), 20);
         for v in &m.vertices {
-            assert!((norm(*v) - 1.0).abs() < 1e-15);
+            assert!((DVec3::from(*v).length() - 1.0).abs() < 1e-15);
         }
         for t in &m.triangles {
             let [a, b, c] = corners(&m.vertices, t).unwrap();
-            assert!(dot(cross(sub(b, a), sub(c, a)), a) > 0.0);
+            assert!((b - a).cross(c - a).dot(a) > 0.0);
         }
     }
 

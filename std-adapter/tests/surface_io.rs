@@ -2,6 +2,7 @@
 //! its line, no panic on garbage) and written bit-exactly, the test ellipsoids (counts,
 //! orientation, closedness, curvature, area) and their pictures rendered with resvg.
 
+use gersho::core::DVec3;
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
@@ -14,24 +15,8 @@ use rand_core::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use resvg::tiny_skia::Pixmap;
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn corners(m: &TriangleMesh, t: [u32; 3]) -> [[f64; 3]; 3] {
-    t.map(|i| m.vertices[i as usize])
+fn corners(m: &TriangleMesh, t: [u32; 3]) -> [DVec3; 3] {
+    t.map(|i| DVec3::from(m.vertices[i as usize]))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -76,7 +61,7 @@ fn obj_polygons_are_fan_triangulated_from_their_first_vertex() {
     // The quad keeps its orientation: both triangles counter-clockwise seen from +z.
     for &t in &m.triangles[..2] {
         let [a, b, c] = corners(&m, t);
-        assert!(cross(sub(b, a), sub(c, a))[2] > 0.0);
+        assert!((b - a).cross(c - a).z > 0.0);
     }
 }
 
@@ -447,12 +432,8 @@ fn check_closed_outward(m: &TriangleMesh) {
     let mut directed: BTreeMap<(u32, u32), usize> = BTreeMap::new();
     for &t in &m.triangles {
         let [a, b, c] = corners(m, t);
-        let centroid = [
-            (a[0] + b[0] + c[0]) / 3.0,
-            (a[1] + b[1] + c[1]) / 3.0,
-            (a[2] + b[2] + c[2]) / 3.0,
-        ];
-        assert!(dot(cross(sub(b, a), sub(c, a)), centroid) > 0.0, "{t:?}");
+        let centroid = (a + b + c) / 3.0;
+        assert!((b - a).cross(c - a).dot(centroid) > 0.0, "{t:?}");
         for (i, j) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
             *directed.entry((i, j)).or_default() += 1;
         }
@@ -554,15 +535,11 @@ fn ellipsoid_curvature_integrates_to_four_pi() {
         .iter()
         .map(|&t| {
             let [p, q, r] = corners(&m, t);
-            let area = 0.5 * dot(cross(sub(q, p), sub(r, p)), cross(sub(q, p), sub(r, p))).sqrt();
+            let area = 0.5 * (q - p).cross(r - p).length();
             // The centroid pushed back onto the ellipsoid along its ray.
-            let g = [
-                (p[0] + q[0] + r[0]) / 3.0,
-                (p[1] + q[1] + r[1]) / 3.0,
-                (p[2] + q[2] + r[2]) / 3.0,
-            ];
-            let f = ((g[0] / a).powi(2) + (g[1] / b).powi(2) + (g[2] / c).powi(2)).sqrt();
-            area * ellipsoid_gaussian_curvature(a, b, c, g.map(|v| v / f))
+            let g = (p + q + r) / 3.0;
+            let f = ((g.x / a).powi(2) + (g.y / b).powi(2) + (g.z / c).powi(2)).sqrt();
+            area * ellipsoid_gaussian_curvature(a, b, c, (g / f).to_array())
         })
         .sum();
     assert!((total / (4.0 * PI) - 1.0).abs() < 2e-3, "{total}");
@@ -742,7 +719,7 @@ fn surface_svg_culls_back_faces_and_frames_the_mesh() {
         .iter()
         .filter(|&&t| {
             let [a, b, c] = corners(&m, t);
-            cross(sub(b, a), sub(c, a))[0] > 0.0
+            (b - a).cross(c - a).x > 0.0
         })
         .count();
     assert_eq!(drawn, facing);
