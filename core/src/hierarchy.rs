@@ -164,15 +164,29 @@ pub fn hierarchical_on<D: Density + Copy, E: Executor, R: Rng + ?Sized, B: Obser
         sites,
         observer,
         &mut |_: &mut [f64], _: bool, _: &mut R, _: &mut B| Ok(false),
+        None,
     )
+    .map(|levels| levels.report)
+}
+
+/// What [`hierarchical_levels`] did: the finest level's report, and the levels whose change
+/// by `after_level` was undone.
+pub(crate) struct LevelsOutcome {
+    pub report: Report,
+    pub undone: usize,
+    pub finest_undone: bool,
 }
 
 /// [`hierarchical_on`] with `after_level` called on every level's sites once they are
 /// minimised (`true` with the finest level): if it changes them (and says so by returning
-/// `true`), the level is minimised again before it is refined or returned.
+/// `true`), the level is minimised again before it is refined or returned. With `backup`
+/// (`2n` values), a change whose minimiser has a higher energy than the level had before it
+/// is undone: the sites before it are restored (and evaluated again, so the refinement sees
+/// their neighbours).
 ///
 /// # Errors
-/// As [`hierarchical`], and those of `after_level`.
+/// As [`hierarchical`], and those of `after_level`; [`Error::BufferTooSmall`] if `backup` is
+/// shorter than `sites`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn hierarchical_levels<D, E, R, B, F>(
     executor: &E,
@@ -185,7 +199,8 @@ pub(crate) fn hierarchical_levels<D, E, R, B, F>(
     sites: &mut [f64],
     observer: &mut B,
     after_level: &mut F,
-) -> Result<Report, Error>
+    mut backup: Option<&mut [f64]>,
+) -> Result<LevelsOutcome, Error>
 where
     D: Density + Copy,
     E: Executor,
@@ -197,6 +212,15 @@ where
     if n == 0 {
         return Err(Error::NoSites);
     }
+    if let Some(b) = &backup {
+        if b.len() < sites.len() {
+            return Err(Error::BufferTooSmall {
+                needed: sites.len(),
+                got: b.len(),
+            });
+        }
+    }
+    let (mut undone, mut finest_undone) = (0, false);
     let mut sizes = [0usize; MAX_LEVELS];
     let levels = level_sizes(n, config.coarsest, &mut sizes);
     let HierarchyBuffers {
@@ -223,10 +247,25 @@ where
         let x = &mut sites[..2 * m];
         let mut r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
         objective.canonical(x);
+        if let Some(b) = backup.as_deref_mut() {
+            b[..x.len()].copy_from_slice(x);
+        }
+        let before = r.energy;
         if after_level(x, finest, rng, observer)? {
             let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
             r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
             objective.canonical(x);
+            if let Some(b) = backup.as_deref_mut() {
+                if r.energy > before {
+                    x.copy_from_slice(&b[..x.len()]);
+                    // Already a minimiser: this only evaluates it again (and reports it).
+                    let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
+                    r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
+                    objective.canonical(x);
+                    undone += 1;
+                    finest_undone = finest;
+                }
+            }
         }
         if finest {
             report = Some(r);
@@ -243,7 +282,13 @@ where
             rng,
         );
     }
-    report.ok_or(Error::NoSites)
+    report
+        .map(|report| LevelsOutcome {
+            report,
+            undone,
+            finest_undone,
+        })
+        .ok_or(Error::NoSites)
 }
 
 /// Writes sites `m..target` into `sites`: midpoints of the Delaunay edges of the first `m`,
@@ -325,6 +370,79 @@ fn evenly(k: usize, take: usize, total: usize) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::density::Uniform;
+    use crate::domain::PeriodicDomain;
+    use rand_core::SeedableRng;
+    use std::vec;
+    use std::vec::Vec;
+
+    /// Runs one level of 64 sites on the unit torus with `hook` after its minimisation, and
+    /// a backup: returns the outcome, the sites and the energy the level had before the hook.
+    fn torus_level(
+        hook: &mut dyn FnMut(&mut [f64]) -> bool,
+    ) -> (LevelsOutcome, Vec<f64>, Vec<f64>) {
+        let n = 64;
+        let torus = PeriodicDomain::new(1.0, 1.0).expect("a unit torus");
+        let domain = Domain::Periodic(torus);
+        let mut f = vec![0.0; Workspace::f64_len(n)];
+        let mut u = vec![0; Workspace::u32_len(n)];
+        let mut scratch = vec![0.0; CvtObjective::<Uniform>::scratch_len(n)];
+        let config = HierarchyConfig::new();
+        let mut lbfgs = vec![0.0; LbfgsMemory::f64_len(2 * n, config.finest.memory)];
+        let (mut sites, mut backup) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        let mut before = Vec::new();
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let outcome = hierarchical_levels(
+            &Sequential,
+            &domain,
+            Uniform,
+            &QuadratureRule::default(),
+            &config,
+            &mut rng,
+            HierarchyBuffers {
+                workspace_f64: &mut f,
+                workspace_u32: &mut u,
+                scratch: &mut scratch,
+                lbfgs: &mut lbfgs,
+            },
+            &mut sites,
+            &mut (),
+            &mut |x: &mut [f64], finest: bool, _: &mut _, _: &mut ()| {
+                assert!(finest, "64 sites make one level");
+                before = x.to_vec();
+                Ok(hook(x))
+            },
+            Some(&mut backup),
+        )
+        .expect("the level builds");
+        (outcome, sites, before)
+    }
+
+    #[test]
+    fn a_change_that_ends_higher_is_undone() {
+        // The square lattice is a critical point of F (every centroid is its site), so the
+        // minimisation after the change stays there, 3.9 % above the hexagonal optimum: above
+        // any local minimum of 64 random sites.
+        let (outcome, sites, before) = torus_level(&mut |x| {
+            for (k, p) in x.chunks_exact_mut(2).enumerate() {
+                p[0] = ((k % 8) as f64 + 0.5) / 8.0;
+                p[1] = ((k / 8) as f64 + 0.5) / 8.0;
+            }
+            true
+        });
+        assert_eq!((outcome.undone, outcome.finest_undone), (1, true));
+        assert_eq!(sites, before, "the minimised level is restored bit for bit");
+        let ratio = crate::energy::hexagonal_ratio(outcome.report.energy, 1.0, 64);
+        assert!(ratio < 1.03, "the restored level's minimiser, R = {ratio}");
+    }
+
+    #[test]
+    fn a_change_that_ends_no_higher_is_kept() {
+        let (outcome, _, _) = torus_level(&mut |_| true);
+        assert_eq!((outcome.undone, outcome.finest_undone), (0, false));
+        let (outcome, _, _) = torus_level(&mut |_| false);
+        assert_eq!((outcome.undone, outcome.finest_undone), (0, false));
+    }
 
     #[test]
     fn level_sizes_quarter_down_to_the_coarsest() {

@@ -7,7 +7,8 @@
 //! 2. **Local optimisation** ([`crate::repair`]) on every level of at least
 //!    [`HybridCvtConfig::repair_from`] sites: Ye's driver pushes the defects outward from the
 //!    priority centre, in [`HybridCvtConfig::passes`] passes, and the level is minimised
-//!    again before it is refined. The repair leaves the sites within
+//!    again before it is refined; a level that then has a higher energy than before its
+//!    repair gets its sites back ([`hybrid_levels_on`]). The repair leaves the sites within
 //!    [`RepairConfig::border_band`] of ∂Ω alone.
 //! 3. **MCM on the border band** ([`mod@crate::mcm`] on a [`crate::region`] whose free sites are
 //!    those within [`HybridCvtConfig::border_band`] of ∂Ω, the rest fixed): Lu's moves where
@@ -141,6 +142,9 @@ pub struct HybridCvtBuffers<'a> {
     pub repair: RepairBuffers<'a>,
     /// [`McmMemory::f64_len`]`(2 · capacity)` values, `capacity` that of the region buffers.
     pub mcm: &'a mut [f64],
+    /// `2n` values: a level's sites before its repair, restored if the repair left more
+    /// defects and a higher energy ([`hybrid_levels_on`]).
+    pub backup: &'a mut [f64],
 }
 
 /// Builds a CVT of `sites.len() / 2` sites by Ye's hybrid method; `sites` receives it.
@@ -173,6 +177,7 @@ where
         mut hierarchy,
         mut repair,
         mcm: mcm_buffer,
+        backup,
     } = buffers;
     let levels = hybrid_levels_on(
         executor,
@@ -184,6 +189,7 @@ where
         rng,
         hierarchy.reborrow(),
         repair.reborrow(),
+        backup,
         sites,
         observer,
     )?;
@@ -246,8 +252,15 @@ pub struct LevelsReport {
 
 /// Stages 1 and 2 of [`hybrid_cvt_on`]: the levels, each repaired and minimised again.
 ///
+/// Ye's acceptance rules judge a try by the defect front alone, so a level can end its repair
+/// and the minimisation after it at a higher energy than it had before (on the torus, where
+/// defects pushed outward from the centre meet again on the far side, the finest level did in
+/// one of three seeds at 2000 sites, with 14 defects instead of 10). Such a repair is undone:
+/// the level's minimised sites are kept in `backup` (`2n` values) and restored
+/// ([`RepairReport::undone`]).
+///
 /// # Errors
-/// As [`hybrid_cvt_on`].
+/// As [`hybrid_cvt_on`]; [`Error::BufferTooSmall`] if `backup` is shorter than `2n`.
 #[allow(clippy::too_many_arguments)]
 pub fn hybrid_levels_on<D, E, R, B>(
     executor: &E,
@@ -259,6 +272,7 @@ pub fn hybrid_levels_on<D, E, R, B>(
     rng: &mut R,
     hierarchy: HierarchyBuffers<'_>,
     mut repair: RepairBuffers<'_>,
+    backup: &mut [f64],
     sites: &mut [f64],
     observer: &mut B,
 ) -> Result<LevelsReport, Error>
@@ -303,7 +317,7 @@ where
         }
         Ok(level.accepted > 0)
     };
-    let polish = hierarchical_levels(
+    let outcome = hierarchical_levels(
         executor,
         domain,
         density,
@@ -314,12 +328,16 @@ where
         sites,
         observer,
         &mut repair_level,
+        Some(backup),
     )?;
+    let mut repair = total.unwrap_or_default();
+    repair.undone = outcome.undone;
+    finest_repair.undone = outcome.finest_undone as usize;
     Ok(LevelsReport {
         levels,
-        repair: total.unwrap_or_default(),
+        repair,
         finest_repair,
-        polish,
+        polish: outcome.report,
     })
 }
 

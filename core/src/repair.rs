@@ -151,6 +151,10 @@ pub struct RepairReport {
     pub energy_after: f64,
     /// True if the observer stopped the run.
     pub interrupted: bool,
+    /// Levels whose repair the caller undid ([`crate::hybrid_cvt::hybrid_levels_on`]: the
+    /// level minimised again after it had a higher energy than before it); the figures above
+    /// are still the repairs' own.
+    pub undone: usize,
 }
 
 impl RepairReport {
@@ -164,6 +168,7 @@ impl RepairReport {
         self.defects_after = later.defects_after;
         self.energy_after = later.energy_after;
         self.interrupted |= later.interrupted;
+        self.undone += later.undone;
     }
 }
 

@@ -143,6 +143,7 @@ fn hybrid<D: Density + Copy, B: Observer + Send>(
     let centre = priority_centre(domain, &mut other);
     let rule = QuadratureRule::default();
     let mut sites = vec![0.0; 2 * n];
+    let mut backup = vec![0.0; 2 * n];
     let start = Instant::now();
     let levels = hybrid_levels_on(
         &**threads,
@@ -159,6 +160,7 @@ fn hybrid<D: Density + Copy, B: Observer + Send>(
             lbfgs: &mut lbfgs,
         },
         repair.buffers(),
+        &mut backup,
         &mut sites,
         observer,
     )?;
@@ -213,6 +215,7 @@ pub fn report_fields(outcome: &HybridOutcome) -> serde_json::Map<String, serde_j
             "steps": r.steps, "tries": r.tries, "accepted": r.accepted, "hard": r.hard,
             "defects_before": r.defects_before, "defects_after": r.defects_after,
             "energy_before": r.energy_before, "energy_after": r.energy_after,
+            "undone": r.undone,
         })
     };
     let levels = &outcome.levels;

@@ -311,8 +311,9 @@ enum ExperimentCommand {
         #[arg(long, default_value = "lu-fig1.json")]
         json: PathBuf,
     },
-    /// Ye 2019 Fig. 7: defects of a local minimiser repaired by local random perturbation
-    /// (periodic unit square, 2000 sites; also any domain, e.g. oct for Lu's Fig. 1 count).
+    /// Ye 2019 Fig. 7: defects of a local minimiser repaired by local random perturbation, and
+    /// of Ye's whole hybrid method from the same seed (periodic unit square, 2000 sites; also
+    /// any domain, e.g. oct for Lu's Fig. 1 count).
     YeFig7 {
         /// Domain.
         #[arg(long, default_value = "periodic:1x1")]
@@ -2006,9 +2007,9 @@ fn ye_fig7(
         eps: 1e-6,
         ..Default::default()
     };
-    println!("Ye 2019 Fig. 7: {domain}, {n} sites: L-BFGS to ε ≤ 1e-6 from a random start, then defect repair (local generation, then up to m_rd = {tries} local random perturbations per defect; {passes} passes), then L-BFGS again");
+    println!("Ye 2019 Fig. 7: {domain}, {n} sites: L-BFGS to ε ≤ 1e-6 from a random start, then defect repair (local generation, then up to m_rd = {tries} local random perturbations per defect; {passes} passes), then L-BFGS again; and Ye's whole hybrid method (hierarchical levels, each repaired, MCM on the border band, L-BFGS) from the same seed");
     println!(
-        "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11} {:>11} | {:>6} {:>6} {:>6} | {:>7}",
+        "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11} {:>11} | {:>6} {:>6} {:>6} | {:>7} | {:>9} {:>9} {:>11} {:>7}",
         "seed",
         "defects",
         "regular",
@@ -2019,6 +2020,10 @@ fn ye_fig7(
         "steps",
         "kept",
         "hard",
+        "t s",
+        "hybrid",
+        "regular",
+        "R hybrid",
         "t s"
     );
     let mut rows = Vec::new();
@@ -2052,11 +2057,25 @@ fn ye_fig7(
         if watch.stopped() {
             break;
         }
+        let (_, hybrid) = gersho::hybrid::hybrid_sites_on(
+            &std::sync::Arc::new(gersho::Threads::single()),
+            &spec.domain(),
+            DensityKind::Uniform,
+            n,
+            seed,
+            tol,
+            &gersho::core::HybridCvtConfig::for_sites(n),
+            &mut watch,
+        )?;
+        if watch.stopped() {
+            break;
+        }
         let area = spec.domain().area();
         let ratio = |f: f64| gersho::core::hexagonal_ratio(f, area, n);
-        let (qb, qa) = (out.quality_before, out.quality_after);
+        let (qb, qa, qh) = (out.quality_before, out.quality_after, &hybrid.local.quality);
+        let hybrid_energy = hybrid.local.evaluation.energy;
         println!(
-            "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11.7} {:>11.7} | {:>6} {:>6} {:>6} | {:>7.2}",
+            "{:>5} | {:>9} {:>9} | {:>9} {:>9} | {:>11.7} {:>11.7} | {:>6} {:>6} {:>6} | {:>7.2} | {:>9} {:>9} {:>11.7} {:>7.2}",
             seed,
             qb.irregular(),
             qb.regular,
@@ -2067,7 +2086,11 @@ fn ye_fig7(
             out.report.steps,
             out.report.accepted,
             out.report.hard,
-            out.wall_s
+            out.wall_s,
+            qh.irregular(),
+            qh.regular,
+            ratio(hybrid_energy),
+            hybrid.wall_s
         );
         rows.push(serde_json::json!({
             "seed": seed,
@@ -2077,6 +2100,11 @@ fn ye_fig7(
             "steps": out.report.steps, "tries": out.report.tries, "accepted": out.report.accepted,
             "hard": out.report.hard, "wall_s": out.wall_s,
             "sites": sites,
+            "hybrid": {
+                "defects": qh.irregular(), "regular": qh.regular, "interior": qh.interior,
+                "energy": hybrid_energy, "wall_s": hybrid.wall_s,
+                "report": gersho::hybrid::report_fields(&hybrid),
+            },
         }));
     }
     println!("(Ye: almost no non-hexagonal cells left on the periodic square; defects = interior sites of valence ≠ 6)");

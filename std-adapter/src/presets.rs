@@ -83,7 +83,7 @@ pub const PRESETS: [Preset; 14] = [
     },
     Preset {
         name: "ye-fig7",
-        reproduces: "Ye 2019 Fig. 7: defects (interior valence ≠ 6) of 2000 sites on the periodic unit square before and after defect repair (local generation, then local random perturbation); Ye: almost none left",
+        reproduces: "Ye 2019 Fig. 7: defects (interior valence ≠ 6) of 2000 sites on the periodic unit square before and after defect repair (local generation, then local random perturbation), and after Ye's whole hybrid method; Ye: almost none left",
         command: "gersho experiment ye-fig7 --domain periodic:1x1 --n 2000 --runs 3 --tries 4 --max-energy-rise inf --passes 6 --json ye-fig7.json",
         default: true,
     },

@@ -1253,3 +1253,59 @@ fn remesh_rejects_bad_meshes_and_arguments_with_a_message_and_no_output() {
         assert!(!out.exists(), "{name} left an output directory");
     }
 }
+
+#[test]
+fn ye_fig7_counts_defects_after_the_repair_and_after_the_whole_hybrid() {
+    let dir = temp("ye-fig7");
+    let json = dir.join("ye-fig7.json");
+    let o = gersho()
+        .args([
+            "experiment",
+            "ye-fig7",
+            "--n",
+            "400",
+            "--runs",
+            "1",
+            "--passes",
+            "1",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = json_of(&std::fs::read_to_string(&json).unwrap());
+    let run = &report["runs"][0];
+    let count = |v: &serde_json::Value| v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"));
+    // Every site of the torus is interior: defects and regular sites make up all of them,
+    // before and after the repair and after the hybrid.
+    for (defects, regular, interior) in [
+        (
+            &run["defects_before"],
+            &run["regular_before"],
+            &run["interior_before"],
+        ),
+        (
+            &run["defects_after"],
+            &run["regular_after"],
+            &run["interior_after"],
+        ),
+        (
+            &run["hybrid"]["defects"],
+            &run["hybrid"]["regular"],
+            &run["hybrid"]["interior"],
+        ),
+    ] {
+        assert_eq!(count(defects) + count(regular), 400);
+        assert_eq!(count(interior), 400);
+    }
+    // The hybrid's figures are its own run's: its report's last repair ends where its
+    // finest level was before the border stage (none on the torus) and the polish.
+    let hybrid = &run["hybrid"];
+    let energy = hybrid["energy"].as_f64().unwrap();
+    let ratio = energy * 400.0 / (5.0 * 3f64.sqrt() / 8.0 * (2.0 / (3.0 * 3f64.sqrt())).powi(2));
+    assert!((1.0..1.05).contains(&ratio), "R = {ratio}");
+    let finest = &hybrid["report"]["finest_repair"];
+    assert!(count(&finest["undone"]) <= 1);
+    assert!(finest["energy_before"].as_f64().unwrap() >= energy * (1.0 - 1e-12));
+}

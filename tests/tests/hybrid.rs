@@ -224,6 +224,7 @@ fn the_core_entry_point_runs_on_caller_buffers() {
     let (mut rf, mut ru) = ws(cap);
     let mut region_scratch = vec![0.0; RegionBuffers::f64_len(cap, m)];
     let mut mcm = vec![0.0; McmMemory::f64_len(2 * cap)];
+    let mut backup = vec![0.0; 2 * n];
     let mut sites = vec![0.0; 2 * n];
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
     let report = hybrid_cvt_on(
@@ -255,6 +256,7 @@ fn the_core_entry_point_runs_on_caller_buffers() {
                 },
             },
             mcm: &mut mcm,
+            backup: &mut backup,
         },
         &mut sites,
         &mut (),
