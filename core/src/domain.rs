@@ -225,6 +225,10 @@ pub(crate) fn nearest_on_ring(ring: &[DVec2], p: DVec2) -> DVec2 {
 #[derive(Clone, Copy, Debug)]
 pub struct ConvexDomain {
     vertices: [DVec2; CONVEX_CAPACITY],
+    /// How far outside edge `k` (`v_k → v_{k+1}`) a point may lie and count as inside, as a
+    /// cross product: `1e-13` of the extent times the edge's length (kept, not recomputed,
+    /// because every site's validation and projection asks, at every evaluation).
+    edge_tolerance: [f64; CONVEX_CAPACITY],
     len: usize,
     area: f64,
     bbox: Aabb,
@@ -267,8 +271,15 @@ impl ConvexDomain {
             bbox.include(*v);
         }
         let area = crate::geometry::signed_area(&vertices[..len]);
+        let scale = bbox.size().max_element();
+        let mut edge_tolerance = [0.0; CONVEX_CAPACITY];
+        for (k, t) in edge_tolerance[..len].iter_mut().enumerate() {
+            let e = vertices[(k + 1) % len] - vertices[k];
+            *t = -1e-13 * scale * e.length();
+        }
         ConvexDomain {
             vertices,
+            edge_tolerance,
             len,
             area,
             bbox,
@@ -346,12 +357,12 @@ impl ConvexDomain {
     }
 
     fn contains(&self, p: DVec2) -> bool {
-        let scale = self.bbox.size().max_element();
         let v = self.vertices();
+        let last = v.len() - 1;
         (0..v.len()).all(|k| {
             let a = v[k];
-            let e = v[(k + 1) % v.len()] - a;
-            cross(e, p - a) >= -1e-13 * scale * e.length()
+            let b = if k == last { v[0] } else { v[k + 1] };
+            cross(b - a, p - a) >= self.edge_tolerance[k]
         })
     }
 
