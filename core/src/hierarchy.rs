@@ -258,7 +258,9 @@ where
             if let Some(b) = backup.as_deref_mut() {
                 if r.energy > before {
                     x.copy_from_slice(&b[..x.len()]);
-                    // Already a minimiser: this only evaluates it again (and reports it).
+                    // From the level's minimiser again (usually one evaluation), so that the
+                    // workspace, whose neighbour lists the refinement splits, and the report
+                    // are the restored sites'.
                     let mut memory = LbfgsMemory::new(&mut *lbfgs, 2 * m, lbfgs_config.memory)?;
                     r = minimize(&mut objective, x, &lbfgs_config, &mut memory, observer)?;
                     objective.canonical(x);
@@ -377,7 +379,7 @@ mod tests {
     use std::vec::Vec;
 
     /// Runs one level of 64 sites on the unit torus with `hook` after its minimisation, and
-    /// a backup: returns the outcome, the sites and the energy the level had before the hook.
+    /// a backup: returns the outcome, the final sites and the sites the hook was given.
     fn torus_level(
         hook: &mut dyn FnMut(&mut [f64]) -> bool,
     ) -> (LevelsOutcome, Vec<f64>, Vec<f64>) {

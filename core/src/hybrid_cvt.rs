@@ -142,8 +142,8 @@ pub struct HybridCvtBuffers<'a> {
     pub repair: RepairBuffers<'a>,
     /// [`McmMemory::f64_len`]`(2 · capacity)` values, `capacity` that of the region buffers.
     pub mcm: &'a mut [f64],
-    /// `2n` values: a level's sites before its repair, restored if the repair left more
-    /// defects and a higher energy ([`hybrid_levels_on`]).
+    /// `2n` values: a level's sites before its repair, restored if the level minimised
+    /// again after the repair has a higher energy ([`hybrid_levels_on`]).
     pub backup: &'a mut [f64],
 }
 
@@ -255,8 +255,8 @@ pub struct LevelsReport {
 /// Ye's acceptance rules judge a try by the defect front alone, so a level can end its repair
 /// and the minimisation after it at a higher energy than it had before (on the torus, where
 /// defects pushed outward from the centre meet again on the far side, the finest level did in
-/// one of three seeds at 2000 sites, with 14 defects instead of 10). Such a repair is undone:
-/// the level's minimised sites are kept in `backup` (`2n` values) and restored
+/// two of three seeds at 2000 sites; seed 3 kept 14 defects instead of 10). Such a repair is
+/// undone: the level's minimised sites are kept in `backup` (`2n` values) and restored
 /// ([`RepairReport::undone`]).
 ///
 /// # Errors
