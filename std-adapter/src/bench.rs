@@ -808,3 +808,131 @@ pub fn bench_chains(
         energy,
     })
 }
+
+/// One `bench surface` measurement.
+#[derive(Debug, Clone)]
+pub struct SurfaceBench {
+    /// Sites.
+    pub n: usize,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+    /// Threads used.
+    pub threads: usize,
+    /// Median wall time of one surface energy + gradient evaluation (the RVD, the gradient
+    /// along the surface), seconds.
+    pub median_s: f64,
+    /// Repetitions timed.
+    pub reps: usize,
+    /// The energy.
+    pub energy: f64,
+    /// The energy and the gradient have the bits of the first thread count's.
+    pub same_bits: bool,
+}
+
+impl SurfaceBench {
+    /// The JSON line; with `baseline` (the first thread count, measured in the same run) also
+    /// the speed-up over it.
+    pub fn json(&self, baseline: Option<&SurfaceBench>) -> String {
+        let mut line = serde_json::json!({
+            "bench": "surface",
+            "n": self.n,
+            "triangles": self.triangles,
+            "threads": self.threads,
+            "median_s": self.median_s,
+            "reps": self.reps,
+            "energy": self.energy,
+            "same_bits": self.same_bits,
+        });
+        if let Some(b) = baseline {
+            line["speedup"] = (b.median_s / self.median_s).into();
+            line["speedup_over_threads"] = b.threads.into();
+        }
+        line.to_string()
+    }
+}
+
+/// Times surface CCVT evaluations (energy and gradient, [`gersho_core::surface::SurfaceObjective`])
+/// of `n` sites drawn on the ellipsoid 1, 0.6, 0.4 subdivided `subdivisions` times (ρ ≡ 1,
+/// seed 1, as `gersho remesh` starts) on each pool of `pools`, as [`bench_eval`] does: one
+/// warm-up each, then rounds of one evaluation per pool in turn, at least `min_reps` rounds
+/// and about one second per pool. Each result says whether its energy and gradient have the
+/// first pool's bits.
+///
+/// # Errors
+/// A mesh or evaluation error.
+pub fn bench_surface(
+    n: usize,
+    subdivisions: u32,
+    min_reps: usize,
+    pools: &[Arc<Threads>],
+) -> Result<Vec<SurfaceBench>, Box<dyn std::error::Error>> {
+    use gersho_core::surface::{
+        random_surface_sites, SurfaceMesh, SurfaceObjective, SurfaceWorkspace, VertexDensity,
+    };
+    use gersho_core::Objective;
+    use rand_core::SeedableRng;
+
+    let mesh = crate::surface_io::ellipsoid(1.0, 0.6, 0.4, subdivisions)?;
+    let vertices = crate::remesh::core_vertices(&mesh);
+    let mut buf = vec![0u32; SurfaceMesh::u32_len(mesh.triangles.len())];
+    let surface = SurfaceMesh::new(&vertices, &mesh.triangles, &mut buf)?;
+    let density = VertexDensity::UNIFORM;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    let mut sites = vec![0.0; 3 * n];
+    random_surface_sites(&surface, &density, &mut rng, &mut sites)?;
+    let mut buffers: Vec<(Vec<f64>, Vec<u32>)> = pools
+        .iter()
+        .map(|p| {
+            let jobs = crate::remesh::surface_jobs(p);
+            (
+                vec![0.0; SurfaceWorkspace::f64_len_with_jobs(n, jobs)],
+                vec![0u32; SurfaceWorkspace::u32_len_with_jobs(n, jobs)],
+            )
+        })
+        .collect();
+    let mut objectives = Vec::new();
+    for ((f, u), p) in buffers.iter_mut().zip(pools) {
+        let ws = SurfaceWorkspace::with_jobs(f, u, crate::remesh::surface_jobs(p));
+        objectives.push(SurfaceObjective::new(&surface, density, ws, n)?.with_executor(&**p));
+    }
+    let mut grads = vec![vec![0.0; 3 * n]; pools.len()];
+    let mut energies = Vec::new();
+    for ((objective, grad), p) in objectives.iter_mut().zip(&mut grads).zip(pools) {
+        energies.push(p.install(|| objective.evaluate(&sites, grad))?);
+    }
+    let same: Vec<bool> = (0..pools.len())
+        .map(|k| {
+            energies[k].to_bits() == energies[0].to_bits()
+                && grads[k]
+                    .iter()
+                    .zip(&grads[0])
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+        })
+        .collect();
+    let mut times = vec![Vec::new(); pools.len()];
+    let start = Instant::now();
+    while times[0].len() < min_reps
+        || (start.elapsed().as_secs_f64() < pools.len() as f64 && times[0].len() < 1000)
+    {
+        for (k, (objective, p)) in objectives.iter_mut().zip(pools).enumerate() {
+            let grad = &mut grads[k];
+            let t = Instant::now();
+            p.install(|| objective.evaluate(&sites, grad))?;
+            times[k].push(t.elapsed().as_secs_f64());
+        }
+    }
+    Ok(pools
+        .iter()
+        .zip(times)
+        .zip(same)
+        .map(|((p, t), same_bits)| SurfaceBench {
+            n,
+            triangles: mesh.triangles.len(),
+            threads: p.count(),
+            median_s: median(t.clone()),
+            reps: t.len(),
+            energy: energies[0],
+            same_bits,
+        })
+        .collect())
+}

@@ -212,6 +212,10 @@ enum Command {
         /// ε tolerance of MCM's final polish.
         #[arg(long, default_value_t = 1e-6)]
         polish_tol: f64,
+        /// Threads of each evaluation (0 = every core). The results are the same bits for
+        /// every thread count.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
         /// Output directory.
         #[arg(long, default_value = "gersho-out/remesh")]
         out: PathBuf,
@@ -385,6 +389,10 @@ enum ExperimentCommand {
         /// Threads for independent runs (results do not depend on it).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Threads of each evaluation inside a run, on top of --threads (results do not
+        /// depend on it; 0 = every core).
+        #[arg(long, default_value_t = 1)]
+        eval_threads: usize,
         /// JSON file of every run.
         #[arg(long, default_value = "lu-fig17.json")]
         json: PathBuf,
@@ -489,6 +497,25 @@ enum BenchCommand {
         #[arg(long, value_delimiter = ',', default_values_t = [1usize])]
         threads: Vec<usize>,
         /// Minimum repetitions per size.
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+    },
+    /// Surface CCVT evaluations (the RVD and the gradient along the surface) of N random
+    /// sites on the ellipsoid 1,0.6,0.4 (as `gersho remesh` starts) on one thread and on
+    /// several: median wall times, speed-up, and whether every thread count gives the first
+    /// one's bits (the command fails if not).
+    Surface {
+        /// Site counts (default 1000, 10000).
+        #[arg(long, value_delimiter = ',')]
+        n: Vec<usize>,
+        /// Subdivisions of the icosphere (20·4^S triangles; 5: 20,480).
+        #[arg(long, default_value_t = 5)]
+        subdivisions: u32,
+        /// Thread counts to time, comma-separated (0 = all cores); each line after the first
+        /// count's carries the speed-up.
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
+        threads: Vec<usize>,
+        /// Minimum repetitions per size (at least 5).
         #[arg(long, default_value_t = 5)]
         reps: usize,
     },
@@ -656,6 +683,7 @@ fn dispatch(
             seed,
             tol,
             polish_tol,
+            threads,
             out,
         } => surface_cli::remesh_command(
             surface_cli::RemeshArgs {
@@ -669,6 +697,7 @@ fn dispatch(
                 seed,
                 tol,
                 polish_tol,
+                threads,
                 out,
             },
             progress,
@@ -818,6 +847,40 @@ fn dispatch(
                 }
                 Ok(())
             }
+            BenchCommand::Surface {
+                n,
+                subdivisions,
+                threads,
+                reps,
+            } => {
+                if threads.is_empty() {
+                    return Err("bench surface: --threads needs at least one count".into());
+                }
+                let pools = threads
+                    .iter()
+                    .map(|&t| gersho::Threads::new(t).map(std::sync::Arc::new))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let sizes = if n.is_empty() { vec![1_000, 10_000] } else { n };
+                let mut differ = Vec::new();
+                for n in sizes {
+                    if n < 4 {
+                        return Err("bench surface: n must be at least 4".into());
+                    }
+                    let results = bench::bench_surface(n, subdivisions, reps.max(5), &pools)?;
+                    for b in &results {
+                        let baseline = (!std::ptr::eq(b, &results[0])).then(|| &results[0]);
+                        println!("{}", b.json(baseline));
+                        if !b.same_bits {
+                            differ.push(format!("n = {n}, {} threads", b.threads));
+                        }
+                    }
+                }
+                if differ.is_empty() {
+                    Ok(())
+                } else {
+                    Err(format!("bench surface: different bits for {}", differ.join("; ")).into())
+                }
+            }
         },
     }
 }
@@ -866,8 +929,18 @@ fn experiment(
             k,
             subdivisions,
             threads,
+            eval_threads,
             json,
-        } => surface_cli::lu_fig17(runs, n, k, subdivisions, threads, &json, progress, stop),
+        } => surface_cli::lu_fig17(
+            runs,
+            n,
+            k,
+            subdivisions,
+            (threads, eval_threads),
+            &json,
+            progress,
+            stop,
+        ),
         ExperimentCommand::YeFig7 {
             domain,
             n,

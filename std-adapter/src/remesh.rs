@@ -4,12 +4,16 @@
 //! The random start is drawn from `Xoshiro256PlusPlus::seed_from_u64(seed)` by
 //! [`gersho_core::surface::random_surface_sites`] (triangles by `area·ρ^½`); MCM draws from
 //! the same generator after one `jump()`, as `gersho run` does in the plane.
+//!
+//! Every evaluation runs on [`RemeshSettings::threads`] ([`evaluate_surface_on`]): the same
+//! sites, meshes and reports, to the bit, for every thread count.
 
 use std::ops::ControlFlow;
+use std::sync::Arc;
 use std::time::Instant;
 
 use gersho_core::surface::{
-    curvature_density, evaluate_surface, for_each_surface_triangle, gaussian_curvature,
+    curvature_density, evaluate_surface_on, for_each_surface_triangle, gaussian_curvature,
     random_surface_sites, surface_quality, SurfaceMesh, SurfaceObjective, SurfaceWorkspace,
     VertexDensity,
 };
@@ -21,6 +25,7 @@ use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::surface_io::TriangleMesh;
+use crate::threads::Threads;
 
 /// Lu 2012 Fig. 17's density exponent: `ρ = K³`.
 pub const CURVATURE_EXPONENT: f64 = 3.0;
@@ -118,7 +123,9 @@ pub struct RemeshSettings {
     pub max_iterations: usize,
     /// The Gaussian curvature at every vertex, if known exactly (the generated ellipsoid),
     /// for [`SurfaceDensity::Curvature3`] instead of the discrete one.
-    pub exact_curvature: Option<std::sync::Arc<Vec<f64>>>,
+    pub exact_curvature: Option<Arc<Vec<f64>>>,
+    /// Threads of every evaluation (the results do not depend on them).
+    pub threads: Arc<Threads>,
 }
 
 impl RemeshSettings {
@@ -134,6 +141,7 @@ impl RemeshSettings {
             polish_eps: 1e-6,
             max_iterations: 5000,
             exact_curvature: None,
+            threads: Arc::new(Threads::single()),
         }
     }
 }
@@ -222,12 +230,32 @@ fn lbfgs_stage(eps: f64, max_iterations: usize) -> LbfgsConfig {
     c
 }
 
+/// Job slots of a workspace evaluated on `threads`: two per thread, so that a slot whose
+/// chunks run long does not hold the others up (none on one thread).
+pub fn surface_jobs(threads: &Threads) -> usize {
+    match threads.count() {
+        0 | 1 => 0,
+        t => 2 * t,
+    }
+}
+
 /// Remeshes `mesh` by a CCVT of `settings.n` sites; `observer` sees every L-BFGS iteration
-/// and MCM update (breaking stops the run; the best so far is still returned).
+/// and MCM update (breaking stops the run; the best so far is still returned). The run is
+/// on one of `settings.threads` ([`Threads::install`]), so the observer must be `Send`.
 ///
 /// # Errors
 /// A mesh the core rejects, bad settings, or an evaluation error.
-pub fn remesh<B: Observer>(
+pub fn remesh<B: Observer + Send>(
+    mesh: &TriangleMesh,
+    settings: &RemeshSettings,
+    observer: &mut B,
+) -> Result<Remeshed, RemeshError> {
+    settings
+        .threads
+        .install(|| remesh_here(mesh, settings, observer))
+}
+
+fn remesh_here<B: Observer>(
     mesh: &TriangleMesh,
     settings: &RemeshSettings,
     observer: &mut B,
@@ -270,10 +298,13 @@ pub fn remesh<B: Observer>(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(settings.seed);
     let mut sites = vec![0.0; 3 * n];
     random_surface_sites(&surface, &density, &mut rng, &mut sites)?;
-    let mut f = vec![0.0; SurfaceWorkspace::f64_len(n)];
-    let mut u = vec![0u32; SurfaceWorkspace::u32_len(n)];
+    let threads = &*settings.threads;
+    let jobs = surface_jobs(threads);
+    let mut f = vec![0.0; SurfaceWorkspace::f64_len_with_jobs(n, jobs)];
+    let mut u = vec![0u32; SurfaceWorkspace::u32_len_with_jobs(n, jobs)];
+    let workspace = SurfaceWorkspace::with_jobs(&mut f, &mut u, jobs);
     let mut objective =
-        SurfaceObjective::new(&surface, density, SurfaceWorkspace::new(&mut f, &mut u), n)?;
+        SurfaceObjective::new(&surface, density, workspace, n)?.with_executor(threads);
     let mut grad = vec![0.0; 3 * n];
     let mut start = sites.clone();
     use gersho_core::Objective;
@@ -335,7 +366,8 @@ pub fn remesh<B: Observer>(
     })
 }
 
-/// Evaluates given sites on `mesh` (for a check of written results): energy and quality.
+/// Evaluates given sites on `mesh` (for a check of written results): energy and quality,
+/// on `threads` (the same bits for every count).
 ///
 /// # Errors
 /// A mesh or sites the core rejects.
@@ -344,6 +376,7 @@ pub fn evaluate_sites(
     density: SurfaceDensity,
     exact_curvature: Option<&[f64]>,
     sites: &[f64],
+    threads: &Threads,
 ) -> Result<(f64, Quality), RemeshError> {
     let vertices = core_vertices(mesh);
     let mut buf = vec![0u32; SurfaceMesh::u32_len(mesh.triangles.len())];
@@ -354,10 +387,11 @@ pub fn evaluate_sites(
         None => VertexDensity::UNIFORM,
     };
     let n = sites.len() / 3;
-    let mut f = vec![0.0; SurfaceWorkspace::f64_len(n)];
-    let mut u = vec![0u32; SurfaceWorkspace::u32_len(n)];
-    let mut ws = SurfaceWorkspace::new(&mut f, &mut u);
-    let s = evaluate_surface(&surface, &density, sites, &mut ws)?;
+    let jobs = surface_jobs(threads);
+    let mut f = vec![0.0; SurfaceWorkspace::f64_len_with_jobs(n, jobs)];
+    let mut u = vec![0u32; SurfaceWorkspace::u32_len_with_jobs(n, jobs)];
+    let mut ws = SurfaceWorkspace::with_jobs(&mut f, &mut u, jobs);
+    let s = threads.install(|| evaluate_surface_on(threads, &surface, &density, sites, &mut ws))?;
     Ok((s.energy, surface_quality(&surface, sites, &ws)))
 }
 

@@ -29,6 +29,7 @@ pub struct RemeshArgs {
     pub seed: u64,
     pub tol: f64,
     pub polish_tol: f64,
+    pub threads: usize,
     pub out: PathBuf,
 }
 
@@ -174,6 +175,7 @@ pub fn remesh_command(
     settings.h = args.h;
     settings.tol_eps = args.tol;
     settings.polish_eps = args.polish_tol;
+    settings.threads = Arc::new(gersho::Threads::new(args.threads)?);
     let measure = if updates > 0 {
         Measure::Updates
     } else {
@@ -214,14 +216,15 @@ pub fn remesh_command(
     Ok(())
 }
 
-/// `gersho experiment lu-fig17`.
+/// `gersho experiment lu-fig17`: `threads` runs side by side (workers, each evaluation on
+/// `eval_threads` of its own).
 #[allow(clippy::too_many_arguments)]
 pub fn lu_fig17(
     runs: usize,
     n: usize,
     k: usize,
     subdivisions: u32,
-    threads: usize,
+    (threads, eval_threads): (usize, usize),
     json: &Path,
     progress: &Progress,
     stop: Option<&AtomicBool>,
@@ -241,8 +244,13 @@ pub fn lu_fig17(
         settings.exact_curvature = Some(curvature.clone());
         settings
     };
+    // Checked once here, so that a refused thread count is one message, not one per run.
+    gersho::Threads::new(eval_threads)?;
     let results = gersho::experiment::parallel_runs(&seeds, threads, stop, |&seed| {
-        let settings = settings_for(seed);
+        let mut settings = settings_for(seed);
+        // A pool of each run's own: runs side by side do not wait on each other's jobs.
+        settings.threads =
+            Arc::new(gersho::Threads::new(eval_threads).map_err(|e| format!("seed {seed}: {e}"))?);
         let mut watch = Watch::new(progress, stop, Measure::Shared);
         let r = remesh(&mesh, &settings, &mut watch).map_err(|e| format!("seed {seed}: {e}"))?;
         Ok((!watch.stopped()).then_some((seed, r)))

@@ -387,6 +387,7 @@ fn every_command_has_complete_help() {
                 "--seed=",
                 "--tol=",
                 "--polish-tol=",
+                "--threads=",
                 "--out=",
             ],
         ),
@@ -466,6 +467,7 @@ fn every_command_has_complete_help() {
                 "--k=",
                 "--subdivisions=",
                 "--threads=",
+                "--eval-threads=",
                 "--json=",
             ],
         ),
@@ -502,6 +504,10 @@ fn every_command_has_complete_help() {
         (
             vec!["bench", "region"],
             vec!["--n=", "--centres=", "--inner="],
+        ),
+        (
+            vec!["bench", "surface"],
+            vec!["--n=", "--subdivisions=", "--threads=", "--reps="],
         ),
     ];
     let mut found = Vec::new();
@@ -1191,26 +1197,83 @@ fn remesh_writes_a_closed_dual_mesh_and_a_report_a_fresh_evaluation_confirms() {
         })
         .collect();
     let ellipsoid = gersho::surface_io::ellipsoid(1.0, 0.6, 0.4, 3).unwrap();
-    let (energy, quality) = gersho::remesh::evaluate_sites(
-        &ellipsoid,
-        gersho::remesh::SurfaceDensity::Uniform,
-        None,
-        &sites,
-    )
-    .unwrap();
-    assert_eq!(
-        energy.to_bits(),
-        report["energy"].as_f64().unwrap().to_bits()
-    );
-    assert_eq!(
-        quality.regular as u64,
-        report["regular_vertices"].as_u64().unwrap()
-    );
+    // On one thread and on two (the run itself used every core).
+    for threads in [1, 2] {
+        let (energy, quality) = gersho::remesh::evaluate_sites(
+            &ellipsoid,
+            gersho::remesh::SurfaceDensity::Uniform,
+            None,
+            &sites,
+            &gersho::Threads::new(threads).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            energy.to_bits(),
+            report["energy"].as_f64().unwrap().to_bits()
+        );
+        assert_eq!(
+            quality.regular as u64,
+            report["regular_vertices"].as_u64().unwrap()
+        );
+    }
     for f in ["angles.svg", "remesh.svg"] {
         assert!(std::fs::read_to_string(out.join(f))
             .unwrap()
             .starts_with("<svg"));
     }
+}
+
+/// `gersho remesh --threads 1`, `2` and `4` write the same bytes: every file, and the report
+/// but for its wall time (L-BFGS and MCM, a mesh of 20 chunks of triangles).
+#[test]
+fn remesh_thread_count_does_not_change_a_single_bit() {
+    let dir = temp("remesh-threads");
+    let mut first: Option<Vec<Vec<u8>>> = None;
+    for threads in ["1", "2", "4"] {
+        let out = dir.join(format!("t{threads}"));
+        let o = gersho()
+            .args([
+                "remesh",
+                "--ellipsoid",
+                "1,0.6,0.4:3",
+                "--n",
+                "300",
+                "--density",
+                "curvature3",
+                "--method",
+                "mcm",
+                "--k",
+                "2",
+                "--tol",
+                "1e-4",
+                "--polish-tol",
+                "1e-4",
+                "--threads",
+                threads,
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut files: Vec<Vec<u8>> = ["sites.csv", "remesh.obj", "angles.svg", "remesh.svg"]
+            .iter()
+            .map(|f| std::fs::read(out.join(f)).unwrap())
+            .collect();
+        let mut report = json_of(&std::fs::read_to_string(out.join("report.json")).unwrap());
+        assert!(report["mcm"]["evaluations"].as_u64() > Some(0), "{report}");
+        report["wall_s"] = serde_json::Value::Null;
+        files.push(report.to_string().into_bytes());
+        match &first {
+            None => first = Some(files),
+            Some(f) => {
+                for (k, (a, b)) in f.iter().zip(&files).enumerate() {
+                    assert!(a == b, "file {k} differs on {threads} threads");
+                }
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -1440,15 +1440,68 @@ fn surface_reference(v: &[DVec3], t: &[[u32; 3]], sites: &[f64]) -> (Vec<f64>, V
     (area, energy)
 }
 
+/// How far rounding may move the cells' areas (and, times the second value, a bound on the
+/// squared distance from a site to the mesh, their energies) where a bisector meets a
+/// triangle at a grazing angle. The side test of a point `p` against the bisector of `x_i`
+/// and `x_j` (`d = x_j − x_i`) is good to about `ε(|x − a| + |d|)|d|` (in the frame of the
+/// triangle's corner `a`), and moves the bisector's trace in the triangle by that over
+/// `|d_t|`, the part of `d` in the triangle's plane: for two sites nearly mirrored in the
+/// plane (`d_t` ≈ 1e-10 `|d|`), one ulp of a coordinate moves the trace by 1e-7, far beyond
+/// the 1e-9 of the comparison, in the core and in the reference alike, and the two round
+/// differently. Each triangle whose bisector passes within that slack adds the area swept,
+/// at most its own.
+fn bisector_conditioning(mesh: &gersho_core::surface::SurfaceMesh<'_>, s: &[f64]) -> (f64, f64) {
+    let n = s.len() / 3;
+    let at = |i: usize| DVec3::from_slice(&s[3 * i..]);
+    let (mut tol, mut reach2) = (0.0f64, 0.0f64);
+    for k in 0..mesh.triangles().len() {
+        let [a, b, c] = mesh.corners(k);
+        let normal = (b - a).cross(c - a).normalize_or_zero();
+        let tri_area = 0.5 * (b - a).cross(c - a).length();
+        let perimeter = (b - a).length() + (c - b).length() + (a - c).length();
+        for i in 0..n {
+            for p in [a, b, c] {
+                reach2 = reach2.max((p - at(i)).length_squared());
+            }
+            for j in 0..i {
+                let (xi, xj) = (at(i), at(j));
+                let d = xj - xi;
+                let slack = 64.0
+                    * f64::EPSILON
+                    * ((xi - a).length() + (xj - a).length() + a.length() + d.length())
+                    * d.length();
+                let mid = (xi + xj) * 0.5;
+                let sides = [a, b, c].map(|p| (p - mid).dot(d));
+                let lowest = sides.iter().copied().fold(f64::INFINITY, f64::min);
+                let highest = sides.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                if lowest > slack || highest < -slack {
+                    continue; // the bisector passes clear of the triangle
+                }
+                let tangential = (d - normal * normal.dot(d)).length();
+                let swept = if tangential > 0.0 {
+                    perimeter * slack / tangential
+                } else {
+                    f64::INFINITY
+                };
+                tol += swept.min(tri_area);
+            }
+        }
+    }
+    (tol, reach2)
+}
+
 /// Surface RVDs: a flat square, a closed cube-sphere or a mesh from the bytes; sites on
 /// corners, edges, faces, off the surface, duplicated, non-finite. A successful evaluation
 /// covers the mesh (Σ cell areas = its area), has finite, non-negative figures, dual
 /// triangles of distinct sites counted into the valences, and equals the brute-force
 /// clipping of every triangle by every bisector; a rejection is the typed error its input
-/// deserves. Nearest points on the mesh agree with a scan of every triangle.
+/// deserves. The evaluation as jobs of an executor (two job slots, run last first) gives the
+/// same bits, or the same error. Nearest points on the mesh agree with a scan of every
+/// triangle.
 pub fn surface(data: &[u8]) {
     use gersho_core::surface::{
-        closest_point_on_triangle, evaluate_surface, SurfaceMesh, SurfaceWorkspace, VertexDensity,
+        closest_point_on_triangle, evaluate_surface, evaluate_surface_on, SurfaceMesh,
+        SurfaceWorkspace, VertexDensity,
     };
     let mut u = Unstructured::new(data);
     let Ok(kind) = u.int_in_range(0u8..=2) else {
@@ -1528,7 +1581,28 @@ pub fn surface(data: &[u8]) {
     };
     let coincident2 = (gersho_core::surface::MIN_SEPARATION * (hi - lo).max_element()).powi(2);
     let duplicate = (0..n).any(|i| (0..i).any(|j| apart2(i, j) <= coincident2));
-    match evaluate_surface(&mesh, &VertexDensity::UNIFORM, &s, &mut ws) {
+    let result = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &s, &mut ws);
+    {
+        let mut pf = vec![0.0; SurfaceWorkspace::f64_len_with_jobs(n, 2)];
+        let mut pu = vec![0u32; SurfaceWorkspace::u32_len_with_jobs(n, 2)];
+        let mut pws = SurfaceWorkspace::with_jobs(&mut pf, &mut pu, 2);
+        let parallel = evaluate_surface_on(
+            &crate::Backwards,
+            &mesh,
+            &VertexDensity::UNIFORM,
+            &s,
+            &mut pws,
+        );
+        match (&result, &parallel) {
+            (Ok(a), Ok(b)) => assert_eq!(
+                crate::surface_fingerprint(a, &ws),
+                crate::surface_fingerprint(b, &pws),
+                "jobs changed the bits: {s:?}"
+            ),
+            (a, b) => assert_eq!(a.err(), b.err(), "jobs changed the outcome: {s:?}"),
+        }
+    }
+    match result {
         Ok(sum) => {
             assert!(!bad && !duplicate && !far, "accepted bad sites {s:?}");
             let scale = mesh.area();
@@ -1574,16 +1648,18 @@ pub fn surface(data: &[u8]) {
             let extent = (hi - lo).max_element();
             if spacing > 1e-6 * extent && s.iter().all(|c| c.abs() < 1e3) {
                 let (area, energy) = surface_reference(&v, &t, &s);
+                let (cut_tol, reach2) = bisector_conditioning(&mesh, &s);
                 for i in 0..n {
                     let tol = 1e-9 * scale.max(energy[i]) + 1e-12;
                     assert!(
-                        (ws.areas()[i] - area[i]).abs() <= area_tol,
+                        (ws.areas()[i] - area[i]).abs() <= area_tol + cut_tol,
                         "area {i}: {} vs {}; {s:?}",
                         ws.areas()[i],
                         area[i]
                     );
                     assert!(
-                        (ws.cell_energies()[i] - energy[i]).abs() <= tol * (1.0 + extent * extent),
+                        (ws.cell_energies()[i] - energy[i]).abs()
+                            <= tol * (1.0 + extent * extent) + cut_tol * reach2,
                         "energy {i}: {} vs {}; {s:?}",
                         ws.cell_energies()[i],
                         energy[i]

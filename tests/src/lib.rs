@@ -700,3 +700,53 @@ pub fn cube_sphere(m: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     }
     (v, t)
 }
+
+/// Jobs on the calling thread, the last first, claiming two threads: the order of the jobs
+/// of a parallel evaluation reversed, without threads (for the fuzz harnesses, where a
+/// thread per job would cost more than the evaluation).
+pub struct Backwards;
+
+impl gersho_core::Executor for Backwards {
+    fn parallelism(&self) -> usize {
+        2
+    }
+
+    fn for_each<T: Send, F: Fn(&mut T) + Sync>(&self, items: &mut [T], f: F) {
+        items.iter_mut().rev().for_each(f);
+    }
+}
+
+/// Everything a surface RVD evaluation leaves, as bits: the summary, every cell's mass,
+/// first moment, energy, area, boundary flag and valence, and the dual triangles.
+pub fn surface_fingerprint(
+    summary: &gersho_core::surface::SurfaceSummary,
+    ws: &gersho_core::surface::SurfaceWorkspace<'_>,
+) -> Vec<u64> {
+    let mut bits = vec![
+        summary.n as u64,
+        summary.energy.to_bits(),
+        summary.mass.to_bits(),
+        summary.area.to_bits(),
+        summary.boundary_sites as u64,
+        summary.interior_irregular as u64,
+        summary.dual_triangles as u64,
+    ];
+    for i in 0..ws.len() {
+        let first = ws.first_moment(i);
+        bits.extend([
+            ws.masses()[i].to_bits(),
+            first.x.to_bits(),
+            first.y.to_bits(),
+            first.z.to_bits(),
+            ws.cell_energies()[i].to_bits(),
+            ws.areas()[i].to_bits(),
+            ws.touches_boundary(i) as u64,
+            ws.valence(i) as u64,
+        ]);
+    }
+    for k in 0..ws.dual_triangle_count() {
+        let ([a, b, c], t) = ws.dual_triangle(k);
+        bits.extend([a, b, c, t].map(u64::from));
+    }
+    bits
+}

@@ -6,15 +6,17 @@
 use std::collections::BTreeSet;
 
 use gersho_core::surface::{
-    evaluate_surface, for_each_surface_triangle, random_surface_sites, surface_quality,
-    SurfaceMesh, SurfaceObjective, SurfaceWorkspace, VertexDensity,
+    evaluate_surface, evaluate_surface_on, for_each_surface_triangle, random_surface_sites,
+    surface_quality, SurfaceMesh, SurfaceObjective, SurfaceWorkspace, VertexDensity,
+    CHUNK_TRIANGLES, SLOT_PIECES,
 };
 use gersho_core::topology::for_each_dual_triangle;
+use gersho_core::Executor;
 use gersho_core::{
     evaluate, mcm, minimize, DVec2, DVec3, Density, Domain, Error, LbfgsConfig, LbfgsMemory,
     McmConfig, McmMemory, MeshError, Objective, QuadratureRule, Uniform, Workspace,
 };
-use gersho_tests::{cube_sphere, flat_square, random_sites, Lcg};
+use gersho_tests::{cube_sphere, flat_square, random_sites, surface_fingerprint, Backwards, Lcg};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -49,6 +51,42 @@ impl Owned {
     fn ws(&mut self) -> SurfaceWorkspace<'_> {
         SurfaceWorkspace::new(&mut self.f, &mut self.u)
     }
+}
+
+impl Owned {
+    /// Buffers for `n` sites and `jobs` job slots.
+    fn with_jobs(n: usize, jobs: usize) -> Self {
+        Owned {
+            f: vec![0.0; SurfaceWorkspace::f64_len_with_jobs(n, jobs)],
+            u: vec![0; SurfaceWorkspace::u32_len_with_jobs(n, jobs)],
+        }
+    }
+    fn ws_jobs(&mut self, jobs: usize) -> SurfaceWorkspace<'_> {
+        SurfaceWorkspace::with_jobs(&mut self.f, &mut self.u, jobs)
+    }
+}
+
+/// The fingerprint of the sequential evaluation and of the evaluation on `executor` with
+/// `jobs` job slots (or their errors).
+fn sequential_and_on<E: Executor>(
+    executor: &E,
+    jobs: usize,
+    mesh: &SurfaceMesh<'_>,
+    density: &VertexDensity<'_>,
+    sites: &[f64],
+) -> (Result<Vec<u64>, Error>, Result<Vec<u64>, Error>) {
+    let n = sites.len() / 3;
+    let mut owned = Owned::new(n);
+    let mut ws = owned.ws();
+    let sequential =
+        evaluate_surface(mesh, density, sites, &mut ws).map(|s| surface_fingerprint(&s, &ws));
+    let mut owned = Owned::with_jobs(n, jobs);
+    let mut ws = owned.ws_jobs(jobs);
+    assert_eq!(ws.jobs(), jobs.min(64));
+    assert!(ws.capacity() >= n);
+    let parallel = evaluate_surface_on(executor, mesh, density, sites, &mut ws)
+        .map(|s| surface_fingerprint(&s, &ws));
+    (sequential, parallel)
 }
 
 fn mesh_buf(t: &[[u32; 3]]) -> Vec<u32> {
@@ -511,4 +549,165 @@ fn the_discrete_curvature_of_an_ellipsoid_is_its_curvature() {
         worst5 < worst3 / 2.0 && mean5 < mean3 / 4.0,
         "{worst_by_level:?}"
     );
+}
+
+#[test]
+fn evaluation_on_threads_has_the_sequential_bits() {
+    let ellipsoid = gersho::surface_io::ellipsoid(1.0, 0.6, 0.4, 4).unwrap();
+    let ev: Vec<DVec3> = gersho::remesh::core_vertices(&ellipsoid);
+    let (cv, ct) = cube_sphere(20);
+    let (fv, ft) = flat_square(24);
+    let threads = [
+        gersho::Threads::new(2).unwrap(),
+        gersho::Threads::new(3).unwrap(),
+    ];
+    for (name, v, t) in [
+        ("ellipsoid", &ev, &ellipsoid.triangles),
+        ("cube sphere", &cv, &ct),
+        ("flat square", &fv, &ft),
+    ] {
+        // Enough triangles for many chunks, so that rounds of several chunks a slot run.
+        assert!(t.len() > 16 * CHUNK_TRIANGLES, "{name}");
+        let mut buf = mesh_buf(t);
+        let mesh = SurfaceMesh::new(v, t, &mut buf).unwrap();
+        // A density that is not linear across triangles: every piece's own moments.
+        let values: Vec<f64> = v
+            .iter()
+            .map(|p| 1.0 + p.x * p.x + 0.5 * (3.0 * p.y).sin())
+            .collect();
+        let density = VertexDensity::new(&mesh, &values).unwrap();
+        for (n, seed) in [(50, 1), (1000, 2), (4000, 3)] {
+            let sites = uniform_sites(&mesh, n, seed);
+            for d in [VertexDensity::UNIFORM, density] {
+                for jobs in [2, 4, 7] {
+                    let (a, b) = sequential_and_on(&Backwards, jobs, &mesh, &d, &sites);
+                    assert!(a.is_ok(), "{name} n {n}: {a:?}");
+                    assert!(a == b, "{name}, n {n}, {jobs} slots backwards");
+                    for pool in &threads {
+                        let (a, b) =
+                            pool.install(|| sequential_and_on(pool, jobs, &mesh, &d, &sites));
+                        assert!(
+                            a == b,
+                            "{name}, n {n}, {jobs} slots on {} threads",
+                            pool.count()
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_chunk_too_big_for_its_job_slot_is_computed_on_the_calling_thread() {
+    // 16 × 16 squares: two rows of squares (64 triangles) are one chunk. 1000 sites all over
+    // and 6000 more in the first chunk's band y < 1/8: each of those has a piece there (its
+    // own triangle), more than a slot holds.
+    let (v, t) = flat_square(16);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    assert_eq!(t.len(), 8 * CHUNK_TRIANGLES);
+    let mut rng = Lcg::new(17);
+    let crowd = 6000;
+    assert!(crowd > SLOT_PIECES);
+    let mut sites = Vec::new();
+    for k in 0..1000 + crowd {
+        let band = if k < 1000 { 1.0 } else { 0.124 };
+        sites.extend([rng.next_f64(), band * rng.next_f64(), 0.0]);
+    }
+    for jobs in [2, 4] {
+        let (a, b) = sequential_and_on(&Backwards, jobs, &mesh, &VertexDensity::UNIFORM, &sites);
+        assert!(a.is_ok(), "{a:?}");
+        assert!(a == b, "{jobs} slots");
+        let pool = gersho::Threads::new(2).unwrap();
+        let (a, b) =
+            pool.install(|| sequential_and_on(&pool, jobs, &mesh, &VertexDensity::UNIFORM, &sites));
+        assert!(a == b, "{jobs} slots on 2 threads");
+    }
+}
+
+#[test]
+fn errors_on_threads_are_the_sequential_loops() {
+    let (v, t) = cube_sphere(20);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let n = 2000;
+    let good = uniform_sites(&mesh, n, 5);
+    // Two coincident pairs, in different runs of the nearest-site lists: the error names the
+    // pair the sequential loop meets first (site 300), though a later run has one too.
+    let mut sites = good.clone();
+    for (from, to) in [(1201, 1200), (1900, 300)] {
+        let p = [good[3 * from], good[3 * from + 1], good[3 * from + 2]];
+        sites[3 * to..3 * to + 3].copy_from_slice(&p);
+    }
+    let pool = gersho::Threads::new(2).unwrap();
+    let (a, b) = sequential_and_on(&Backwards, 4, &mesh, &VertexDensity::UNIFORM, &sites);
+    assert_eq!(a, Err(Error::DuplicateSites { a: 300, b: 1900 }));
+    assert_eq!(a, b);
+    let (_, b) =
+        pool.install(|| sequential_and_on(&pool, 4, &mesh, &VertexDensity::UNIFORM, &sites));
+    assert_eq!(a, b);
+    // A workspace whose buffers do not hold its job slots holds no site: a typed error.
+    let mut owned = Owned::new(n);
+    let mut ws = SurfaceWorkspace::with_jobs(&mut owned.f, &mut owned.u, 4);
+    assert!(ws.capacity() < n);
+    assert_eq!(
+        evaluate_surface_on(&pool, &mesh, &VertexDensity::UNIFORM, &good, &mut ws),
+        Err(Error::TooManySites {
+            n,
+            capacity: ws.capacity()
+        })
+    );
+    let mut none = (vec![0.0; 10], vec![0u32; 10]);
+    let mut ws = SurfaceWorkspace::with_jobs(&mut none.0, &mut none.1, 2);
+    assert_eq!((ws.capacity(), ws.jobs()), (0, 0));
+    assert_eq!(
+        evaluate_surface_on(&pool, &mesh, &VertexDensity::UNIFORM, &good, &mut ws),
+        Err(Error::TooManySites { n, capacity: 0 })
+    );
+}
+
+#[test]
+fn the_objective_on_threads_has_the_sequential_bits() {
+    // Energy, gradient and retraction of an L-BFGS run: the same sites to the bit.
+    let ellipsoid = gersho::surface_io::ellipsoid(1.0, 0.6, 0.4, 4).unwrap();
+    let v = gersho::remesh::core_vertices(&ellipsoid);
+    let mut buf = mesh_buf(&ellipsoid.triangles);
+    let mesh = SurfaceMesh::new(&v, &ellipsoid.triangles, &mut buf).unwrap();
+    let n = 600;
+    let run = |threads: usize| {
+        let pool = gersho::Threads::new(threads).unwrap();
+        let jobs = gersho::remesh::surface_jobs(&pool);
+        let mut owned = Owned::with_jobs(n, jobs);
+        let ws = owned.ws_jobs(jobs);
+        let mut obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, ws, n)
+            .unwrap()
+            .with_executor(&pool);
+        // Off the surface: the retraction moves every site.
+        let mut sites: Vec<f64> = uniform_sites(&mesh, n, 8)
+            .iter()
+            .map(|c| 1.01 * c)
+            .collect();
+        assert!(obj.retract(&mut sites));
+        let mut g = vec![0.0; 3 * n];
+        let start = obj.evaluate(&sites, &mut g).unwrap();
+        let mut mem = vec![0.0; LbfgsMemory::f64_len(3 * n, 7)];
+        let mut memory = LbfgsMemory::new(&mut mem, 3 * n, 7).unwrap();
+        let mut config = LbfgsConfig::default();
+        config.tol_eps = 1e-4;
+        config.max_iterations = 60;
+        let report = pool
+            .install(|| minimize(&mut obj, &mut sites, &config, &mut memory, &mut ()))
+            .unwrap();
+        let mut bits: Vec<u64> = sites.iter().chain(&g).map(|x| x.to_bits()).collect();
+        bits.extend([
+            start.to_bits(),
+            report.energy.to_bits(),
+            report.evaluations as u64,
+        ]);
+        bits
+    };
+    let one = run(1);
+    assert!(one == run(2), "2 threads");
+    assert!(one == run(3), "3 threads");
 }

@@ -6,7 +6,9 @@
 //! - [`VertexDensity`]: a density given per vertex, linear over each triangle;
 //!   [`gaussian_curvature`] gives Lu's `ρ = K³` of Fig. 17.
 //! - [`evaluate_surface`]: the restricted Voronoi diagram by half-space clipping of each
-//!   triangle, certified by the security radius, with exact moments.
+//!   triangle, certified by the security radius, with exact moments;
+//!   [`evaluate_surface_on`] the same bits with the work split into jobs of an
+//!   [`Executor`](crate::Executor).
 //! - [`SurfaceObjective`]: the energy of sites kept on the surface, for [`crate::lbfgs`]
 //!   and [`mod@crate::mcm`] unchanged (three coordinates per site).
 //! - [`surface_quality`], [`for_each_surface_triangle`]: the dual mesh and its figures.
@@ -30,7 +32,8 @@ pub use mesh::{
 };
 pub use objective::SurfaceObjective;
 pub use rvd::{
-    dual_capacity, evaluate_surface, validate_surface_sites, SurfaceSummary, SurfaceWorkspace,
-    MIN_SEPARATION, NEAREST_SITES, PIECE_VERTICES, SITE_REACH,
+    dual_capacity, evaluate_surface, evaluate_surface_on, validate_surface_sites, SurfaceSummary,
+    SurfaceWorkspace, CHUNK_TRIANGLES, MIN_SEPARATION, NEAREST_SITES, PIECE_VERTICES, SITE_REACH,
+    SLOT_DUALS, SLOT_PIECES,
 };
 pub use sampling::{random_surface_sites, MAX_DRAWS_PER_SITE};

@@ -10,20 +10,30 @@
 
 use glam::DVec3;
 
-use super::rvd::{evaluate_surface, SurfaceWorkspace};
+use super::rvd::{evaluate_surface_on, SurfaceWorkspace};
 use super::{SurfaceMesh, VertexDensity};
 use crate::energy::Evaluation;
 use crate::error::Error;
+use crate::executor::{job_count, runs, Executor, Sequential, MAX_JOBS};
 use crate::mcm::Perturbable;
 use crate::objective::Objective;
 
+/// Fewest sites per job of the per-site passes (nearest points of the mesh, a microsecond
+/// or two each).
+const MIN_SITES_PER_JOB: usize = 64;
+
 /// The CCVT energy of `n` sites on a mesh under a vertex density.
-pub struct SurfaceObjective<'w, 'm> {
+///
+/// The RVD, the gradient's projection and the retraction run as jobs of the executor `E`
+/// ([`SurfaceObjective::with_executor`]; by default on the calling thread), with the same
+/// bits whatever it is ([`evaluate_surface_on`]; the other two are per site, without sums).
+pub struct SurfaceObjective<'w, 'm, E = Sequential> {
     mesh: &'m SurfaceMesh<'m>,
     density: VertexDensity<'m>,
     workspace: SurfaceWorkspace<'w>,
     last: Evaluation,
     n: usize,
+    executor: E,
 }
 
 impl<'w, 'm> SurfaceObjective<'w, 'm> {
@@ -52,7 +62,24 @@ impl<'w, 'm> SurfaceObjective<'w, 'm> {
             workspace,
             last: Evaluation::default(),
             n,
+            executor: Sequential,
         })
+    }
+}
+
+impl<'w, 'm, E: Executor> SurfaceObjective<'w, 'm, E> {
+    /// The same objective with its work run as jobs of `executor` (threads of the std
+    /// adapter; the workspace needs job slots, [`SurfaceWorkspace::with_jobs`], for the RVD's
+    /// triangles): same results, same bits.
+    pub fn with_executor<F: Executor>(self, executor: F) -> SurfaceObjective<'w, 'm, F> {
+        SurfaceObjective {
+            mesh: self.mesh,
+            density: self.density,
+            workspace: self.workspace,
+            last: self.last,
+            n: self.n,
+            executor,
+        }
     }
 
     /// The mesh.
@@ -76,7 +103,52 @@ impl<'w, 'm> SurfaceObjective<'w, 'm> {
     }
 }
 
-impl Objective for SurfaceObjective<'_, '_> {
+impl<E: Executor> SurfaceObjective<'_, '_, E> {
+    /// `f` on every site (three values of `x`), as runs of sites on the executor; the
+    /// results of the runs, in site order.
+    fn per_site<R: Send + Default>(
+        &self,
+        x: &mut [f64],
+        f: impl Fn(usize, &mut [f64]) -> R + Sync,
+        results: &mut heapless::Vec<R, MAX_JOBS>,
+        combine: impl Fn(&mut R, R) + Sync,
+    ) {
+        let jobs = job_count(&self.executor, x.len() / 3, MIN_SITES_PER_JOB, 4);
+        struct Run<'a, R> {
+            start: usize,
+            values: &'a mut [f64],
+            result: R,
+        }
+        let mut items: heapless::Vec<Run<'_, R>, MAX_JOBS> = heapless::Vec::new();
+        for (start, values) in runs(x, 3, jobs) {
+            let run = Run {
+                start,
+                values,
+                result: R::default(),
+            };
+            if items.push(run).is_err() {
+                unreachable!("jobs ≤ MAX_JOBS");
+            }
+        }
+        let work = |run: &mut Run<'_, R>| {
+            for (k, p) in run.values.chunks_exact_mut(3).enumerate() {
+                let r = f(run.start + k, p);
+                combine(&mut run.result, r);
+            }
+        };
+        if jobs <= 1 {
+            items.iter_mut().for_each(work);
+        } else {
+            self.executor.for_each(&mut items, work);
+        }
+        results.clear();
+        for run in items {
+            let _ = results.push(run.result);
+        }
+    }
+}
+
+impl<E: Executor> Objective for SurfaceObjective<'_, '_, E> {
     fn dim(&self) -> usize {
         3 * self.n
     }
@@ -89,16 +161,22 @@ impl Objective for SurfaceObjective<'_, '_> {
     /// Moves every finite site to its nearest point of the mesh (non-finite ones are left
     /// for the evaluation to reject).
     fn retract(&self, x: &mut [f64]) -> bool {
-        let mut moved = false;
-        for p in x.chunks_exact_mut(3) {
-            let q = DVec3::new(p[0], p[1], p[2]);
-            if q.is_finite() {
+        let mut moved = heapless::Vec::new();
+        self.per_site(
+            x,
+            |_, p| {
+                let q = DVec3::new(p[0], p[1], p[2]);
+                if !q.is_finite() {
+                    return false;
+                }
                 let s = self.mesh.nearest_point(q).point;
-                moved |= s != q;
                 p.copy_from_slice(&[s.x, s.y, s.z]);
-            }
-        }
-        moved
+                s != q
+            },
+            &mut moved,
+            |a, b| *a |= b,
+        );
+        moved.iter().any(|&m| m)
     }
 
     fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
@@ -108,17 +186,34 @@ impl Objective for SurfaceObjective<'_, '_> {
                 got: x.len().min(grad.len()),
             });
         }
-        let summary = evaluate_surface(self.mesh, &self.density, x, &mut self.workspace)?;
+        let summary = evaluate_surface_on(
+            &self.executor,
+            self.mesh,
+            &self.density,
+            x,
+            &mut self.workspace,
+        )?;
+        // The gradient along each site's nearest triangle (a query of the mesh per site, on
+        // the executor); the sums below run in site order.
+        self.per_site(
+            grad,
+            |i, g| {
+                let xi = DVec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]);
+                let normal = self
+                    .mesh
+                    .normal(self.mesh.nearest_point(xi).triangle as usize);
+                let full = self.workspace.first_moment(i) * -2.0;
+                let p = full - normal * full.dot(normal);
+                g.copy_from_slice(&[p.x, p.y, p.z]);
+            },
+            &mut heapless::Vec::new(),
+            |_, ()| {},
+        );
         let ws = &self.workspace;
         let (mut g2, mut x2, mut residual) = (0.0, 0.0, 0.0);
         for i in 0..self.n {
             let xi = DVec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]);
-            let normal = self
-                .mesh
-                .normal(self.mesh.nearest_point(xi).triangle as usize);
-            let full = ws.first_moment(i) * -2.0;
-            let g = full - normal * full.dot(normal);
-            grad[3 * i..3 * i + 3].copy_from_slice(&[g.x, g.y, g.z]);
+            let g = DVec3::from_slice(&grad[3 * i..3 * i + 3]);
             g2 += g.length_squared();
             x2 += xi.length_squared();
             let m = ws.masses()[i];
@@ -167,7 +262,7 @@ impl Objective for SurfaceObjective<'_, '_> {
     }
 }
 
-impl Perturbable for SurfaceObjective<'_, '_> {
+impl<E: Executor> Perturbable for SurfaceObjective<'_, '_, E> {
     fn site_dim(&self) -> usize {
         3
     }

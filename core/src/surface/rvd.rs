@@ -25,6 +25,7 @@ use super::grid3::{Buckets, Grid3};
 use super::mesh::{SurfaceMesh, MAX_COORDINATE, NO_TRIANGLE};
 use super::VertexDensity;
 use crate::error::Error;
+use crate::executor::{job_count, runs, Executor, Sequential, MAX_JOBS};
 
 /// Nearest sites kept per site for clipping its pieces.
 pub const NEAREST_SITES: usize = 24;
@@ -65,23 +66,55 @@ const fn site_buckets(n: usize) -> usize {
     2 * n + 8
 }
 
-/// Where each array lives in the workspace's buffers, for `cap` sites.
+/// Where each array lives in the workspace's buffers, for `cap` sites and `jobs` job slots
+/// (after the arrays of the cells).
 #[derive(Clone, Copy, Debug)]
 struct Layout {
     cap: usize,
+    jobs: usize,
 }
 
 impl Layout {
-    const fn f64_len(&self) -> usize {
+    const fn main_f64_len(&self) -> usize {
         // mass, first moment (3), energy, area
         6 * self.cap
     }
 
-    const fn u32_len(&self) -> usize {
+    const fn main_u32_len(&self) -> usize {
         let c = self.cap;
         // bucket offsets, bucket items, nearest lists and their lengths, stamps, flood queue,
         // flags, valences, dual records (4 each) and their order
         (site_buckets(c) + 1) + c + NEAREST_SITES * c + c + c + c + c + c + 5 * dual_capacity(c)
+    }
+
+    /// A job slot's piece moments.
+    const fn slot_f64_len() -> usize {
+        PIECE_F64 * SLOT_PIECES
+    }
+
+    /// A job slot's stamps and flood queue (one per site), piece sites and flags, and dual
+    /// records.
+    const fn slot_u32_len(cap: usize) -> usize {
+        2 * cap + 2 * SLOT_PIECES + 4 * SLOT_DUALS
+    }
+
+    const fn f64_len(&self) -> usize {
+        self.main_f64_len()
+            .saturating_add(self.jobs.saturating_mul(Self::slot_f64_len()))
+    }
+
+    const fn u32_len(&self) -> usize {
+        self.main_u32_len()
+            .saturating_add(self.jobs.saturating_mul(Self::slot_u32_len(self.cap)))
+    }
+}
+
+/// Job slots worth having: no pass uses more than [`MAX_JOBS`].
+const fn usable_jobs(jobs: usize) -> usize {
+    if jobs < MAX_JOBS {
+        jobs
+    } else {
+        MAX_JOBS
     }
 }
 
@@ -91,6 +124,8 @@ pub struct SurfaceWorkspace<'a> {
     f: &'a mut [f64],
     u: &'a mut [u32],
     capacity: usize,
+    /// Job slots for [`evaluate_surface_on`].
+    jobs: usize,
     /// Sites of the last successful evaluation (0 before any).
     n: usize,
     /// Distinct dual triangles of the last evaluation.
@@ -119,26 +154,62 @@ pub struct SurfaceSummary {
 impl<'a> SurfaceWorkspace<'a> {
     /// `f64` elements needed for `n` sites.
     pub const fn f64_len(n: usize) -> usize {
-        Layout { cap: n }.f64_len()
+        Self::f64_len_with_jobs(n, 0)
     }
 
     /// `u32` elements needed for `n` sites.
     pub const fn u32_len(n: usize) -> usize {
-        Layout { cap: n }.u32_len()
+        Self::u32_len_with_jobs(n, 0)
     }
 
-    /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
+    /// `f64` elements needed for `n` sites and `jobs` job slots ([`SurfaceWorkspace::with_jobs`]).
+    pub const fn f64_len_with_jobs(n: usize, jobs: usize) -> usize {
+        Layout {
+            cap: n,
+            jobs: usable_jobs(jobs),
+        }
+        .f64_len()
+    }
+
+    /// `u32` elements needed for `n` sites and `jobs` job slots ([`SurfaceWorkspace::with_jobs`]).
+    pub const fn u32_len_with_jobs(n: usize, jobs: usize) -> usize {
+        Layout {
+            cap: n,
+            jobs: usable_jobs(jobs),
+        }
+        .u32_len()
+    }
+
+    /// A workspace over the caller's buffers for [`evaluate_surface`]; its capacity is the
+    /// largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        let capacity = crate::workspace::largest_fitting(f.len() / 6 + 1, |n| {
-            Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len()
-        });
+        Self::with_jobs(f, u, 0)
+    }
+
+    /// A workspace with `jobs` job slots (at most 64 are used)
+    /// for [`evaluate_surface_on`]: each holds the pieces of a run of triangles computed at
+    /// the same time as the others' (about 8 bytes per site and 280 kB). Its capacity is the
+    /// largest `n` both buffers fit with the slots (0 if they do not hold the slots: every
+    /// evaluation is then [`Error::TooManySites`]).
+    pub fn with_jobs(f: &'a mut [f64], u: &'a mut [u32], jobs: usize) -> Self {
+        let jobs = usable_jobs(jobs);
+        let (fl, ul) = (f.len(), u.len());
+        let fits =
+            |n| Self::f64_len_with_jobs(n, jobs) <= fl && Self::u32_len_with_jobs(n, jobs) <= ul;
+        let capacity = crate::workspace::largest_fitting(fl / 6 + 1, fits);
         SurfaceWorkspace {
             f,
             u,
             capacity,
+            jobs: if fits(capacity) { jobs } else { 0 },
             n: 0,
             duals: 0,
         }
+    }
+
+    /// Job slots of [`evaluate_surface_on`] (0 for a workspace from [`SurfaceWorkspace::new`]).
+    pub fn jobs(&self) -> usize {
+        self.jobs
     }
 
     /// Most sites this workspace holds.
@@ -456,8 +527,30 @@ pub fn validate_surface_sites(sites: &[f64]) -> Result<usize, Error> {
     Ok(n)
 }
 
+/// Triangles per chunk of the triangle loop. The loop runs chunk by chunk, each chunk's
+/// flood seeded afresh (the site nearest its first triangle's centroid) and its pieces summed
+/// into the cells in triangle order, on one thread or as jobs of an executor alike: the
+/// chunks are the same for every thread count, so the bits are too.
+pub const CHUNK_TRIANGLES: usize = 64;
+
+/// Pieces a job slot of [`SurfaceWorkspace::with_jobs`] holds before its chunks are summed
+/// (about 40 chunks of 64 triangles at two pieces a triangle); a chunk that does not fit in
+/// what is left is computed again on the calling thread, with the same bits.
+pub const SLOT_PIECES: usize = 4096;
+
+/// Dual-triangle records a job slot holds (a triangle has fewer Voronoi vertices than pieces
+/// but the records of a chunk must not run out before its pieces do).
+pub const SLOT_DUALS: usize = SLOT_PIECES;
+
+/// `f64`s of a piece record: area, mass, first moment (3), energy.
+const PIECE_F64: usize = 6;
+
+/// Fewest sites per job of the nearest-site lists (each list is a few microseconds).
+const MIN_SITES_PER_JOB: usize = 64;
+
 /// Computes the RVD of `sites` (x, y, z triples, anywhere in space; sites on the surface
-/// for a constrained CVT) on `mesh` under `density`, into `ws`.
+/// for a constrained CVT) on `mesh` under `density`, into `ws`, on the calling thread
+/// ([`evaluate_surface_on`] with [`Sequential`]).
 ///
 /// # Errors
 /// Those of [`validate_surface_sites`]; [`Error::DuplicateSites`] for two sites closer than
@@ -468,6 +561,33 @@ pub fn validate_surface_sites(sites: &[f64]) -> Result<usize, Error> {
 /// [`PIECE_VERTICES`] vertices; [`Error::NeighbourPoolFull`] if there are more dual triangles
 /// than [`dual_capacity`]. After an error `ws` holds no evaluation.
 pub fn evaluate_surface(
+    mesh: &SurfaceMesh<'_>,
+    density: &VertexDensity<'_>,
+    sites: &[f64],
+    ws: &mut SurfaceWorkspace<'_>,
+) -> Result<SurfaceSummary, Error> {
+    evaluate_surface_on(&Sequential, mesh, density, sites, ws)
+}
+
+/// [`evaluate_surface`] with the nearest-site lists and the triangle loop run as jobs of
+/// `executor` (the std adapter's threads), with the same bits and the same errors whatever
+/// the executor.
+///
+/// The lists are split into runs of sites (each list depends on the sites alone). The
+/// triangles are cut into chunks of [`CHUNK_TRIANGLES`]; every job slot of `ws`
+/// ([`SurfaceWorkspace::with_jobs`]) computes a run of chunks into records of its own, and
+/// the records are then added into the cells on the calling thread in triangle order: each
+/// cell has at most one piece in a triangle (a convex cell meets a triangle in a convex
+/// piece), so every cell's sums are added in the order of the sequential loop. A chunk whose
+/// records overflow its slot, or that fails, is computed again at its turn in that loop on
+/// the calling thread, which then meets the sequential loop's first error. With fewer than
+/// two job slots (a workspace from [`SurfaceWorkspace::new`]) or a single-threaded executor
+/// the triangles run on the calling thread.
+///
+/// # Errors
+/// As [`evaluate_surface`].
+pub fn evaluate_surface_on<E: Executor>(
+    executor: &E,
     mesh: &SurfaceMesh<'_>,
     density: &VertexDensity<'_>,
     sites: &[f64],
@@ -496,6 +616,7 @@ pub fn evaluate_surface(
         c * c
     };
     let cap = ws.capacity;
+    let layout = Layout { cap, jobs: ws.jobs };
     let o = UOffsets::new(cap);
 
     let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
@@ -510,7 +631,9 @@ pub fn evaluate_surface(
         2.0 * libm::sqrt(mesh.area() / n as f64),
         site_buckets(n),
     );
-    let (start, rest) = ws.u[o.start..].split_at_mut(o.items - o.start);
+    let (main_u, slots_u) = ws.u.split_at_mut(layout.main_u32_len());
+    let (main_f, slots_f) = ws.f.split_at_mut(layout.main_f64_len());
+    let (start, rest) = main_u[o.start..].split_at_mut(o.items - o.start);
     let (items, rest) = rest.split_at_mut(o.nearest - o.items);
     let (nearest, rest) = rest.split_at_mut(o.nearest_len - o.nearest);
     let (nearest_len, rest) = rest.split_at_mut(o.stamp - o.nearest_len);
@@ -530,12 +653,16 @@ pub fn evaluate_surface(
         buckets: &buckets,
         sites,
     };
-    for i in 0..n {
-        let list = &mut nearest[NEAREST_SITES * i..NEAREST_SITES * (i + 1)];
-        nearest_len[i] = index.nearest_k(i, list, coincident2)? as u32;
-    }
+    nearest_lists(
+        executor,
+        &index,
+        &mut nearest[..NEAREST_SITES * n],
+        &mut nearest_len[..n],
+        coincident2,
+    )?;
+    let (nearest, nearest_len) = (&*nearest, &*nearest_len);
 
-    let (mass, rest) = ws.f.split_at_mut(cap);
+    let (mass, rest) = main_f.split_at_mut(cap);
     let (first, rest) = rest.split_at_mut(3 * cap);
     let (energy, area) = rest.split_at_mut(cap);
     mass[..n].fill(0.0);
@@ -546,112 +673,98 @@ pub fn evaluate_surface(
     flags[..n].fill(0);
     valence[..n].fill(0);
 
-    let mut piece = Piece::new();
-    let mut clipped = Piece::new();
-    let mut records = 0usize;
-    let mut last_seed = None;
-    for t in 0..mesh.triangles().len() {
-        let corners = mesh.corners(t);
-        let rho = density.corners(mesh, t);
-        let g = if density.is_uniform() {
-            DVec3::ZERO
-        } else {
-            density_gradient(corners, rho)
-        };
-        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
-        // Any site whose cell meets the triangle seeds its flood. Consecutive triangles are
-        // mostly near each other, so a walk from the last seed through the nearest-site lists
-        // usually finds one. If its piece is empty, the next candidates are the site nearest
-        // the centroid (whose cell holds the centroid, up to rounding: two sites 1e-10 apart
-        // off a flat mesh tie in distance and not in their bisector), its nearest sites, and
-        // at last every site.
-        let seed = match last_seed {
-            Some(s) => index.walk_towards(s, centroid, nearest, nearest_len),
-            None => index.nearest(centroid),
-        };
-        let mut candidates = SeedCandidates {
-            centroid,
-            nearest: None,
-            next: 0,
-        };
-        let mut found = false;
-        stamp[seed as usize] = t as u32;
-        queue[0] = seed;
-        let (mut head, mut tail) = (0usize, 1usize);
-        while head < tail {
-            let i = queue[head] as usize;
-            head += 1;
-            let xi = sites.at(i);
-            piece.triangle(corners, xi);
-            let list = &nearest[NEAREST_SITES * i..NEAREST_SITES * i + nearest_len[i] as usize];
-            let cutters = index
-                .clip_certified(i, list, &mut piece, &mut clipped)
-                .map_err(|()| Error::CellTooComplex { site: i })?;
-            if piece.len < 3 {
-                // The region across the edge that brought this site here belongs to the
-                // sites that cut its piece away: they carry the flood on. (Two sites closer
-                // than rounding share one bisector with a third, so that third's piece
-                // names only one of them, maybe the one with nothing.)
-                for c in cutters.iter() {
-                    if stamp[c as usize] != t as u32 {
-                        stamp[c as usize] = t as u32;
-                        queue[tail] = c;
-                        tail += 1;
-                    }
-                }
-                if !found {
-                    while let Some(c) = candidates.next(&index, nearest, nearest_len, n) {
-                        if stamp[c as usize] != t as u32 {
-                            stamp[c as usize] = t as u32;
-                            queue[tail] = c;
-                            tail += 1;
-                            break;
-                        }
-                    }
-                }
-                continue;
-            }
-            if !found {
-                found = true;
-                last_seed = Some(i as u32);
-            }
-            let m = piece_moments(&piece, rho[0], g);
-            area[i] += m.area;
-            mass[i] += m.mass;
-            first[3 * i] += m.first.x;
-            first[3 * i + 1] += m.first.y;
-            first[3 * i + 2] += m.first.z;
-            energy[i] += m.energy;
-            for k in 0..piece.len {
-                let label = piece.label[k];
-                if label >= EDGE_LABEL {
-                    if mesh.across(t, (label - EDGE_LABEL) as usize) == NO_TRIANGLE {
-                        flags[i] |= BOUNDARY;
-                    }
-                    continue;
-                }
-                if stamp[label as usize] != t as u32 {
-                    stamp[label as usize] = t as u32;
-                    queue[tail] = label;
-                    tail += 1;
-                }
-                // The vertex where the previous edge ends and this one starts: a Voronoi
-                // vertex of three sites when both are bisectors; the lowest site records it.
-                let prev = piece.label[(k + piece.len - 1) % piece.len];
-                if prev < EDGE_LABEL && prev != label && i < prev as usize && i < label as usize {
-                    if records == dual_capacity(cap) {
-                        return Err(Error::NeighbourPoolFull { site: i });
-                    }
-                    let r = &mut duals[4 * records..4 * records + 4];
-                    r[0] = i as u32;
-                    r[1] = prev.min(label);
-                    r[2] = prev.max(label);
-                    r[3] = t as u32;
-                    records += 1;
-                }
+    let flood = Flood {
+        mesh,
+        density,
+        index: &index,
+        nearest,
+        nearest_len,
+        n,
+    };
+    let mut totals = Totals {
+        mass,
+        first,
+        energy,
+        area,
+        flags,
+        duals,
+        records: 0,
+        cap,
+    };
+    let chunks = mesh.triangles().len().div_ceil(CHUNK_TRIANGLES);
+    let slots = match executor.parallelism() {
+        0 | 1 => 0,
+        p => (2 * p).min(ws.jobs).min(MAX_JOBS).min(chunks),
+    };
+    if slots < 2 {
+        for c in 0..chunks {
+            flood.chunk(c, stamp, queue, &mut totals)?;
+        }
+    } else {
+        let mut jobs: heapless::Vec<Job<'_>, MAX_JOBS> = heapless::Vec::new();
+        let (mut su, mut sf) = (slots_u, slots_f);
+        for _ in 0..slots {
+            let (u, rest_u) = core::mem::take(&mut su).split_at_mut(Layout::slot_u32_len(cap));
+            let (f, rest_f) = core::mem::take(&mut sf).split_at_mut(Layout::slot_f64_len());
+            (su, sf) = (rest_u, rest_f);
+            let (slot_stamp, u) = u.split_at_mut(cap);
+            let (slot_queue, u) = u.split_at_mut(cap);
+            let (piece_sites, slot_duals) = u.split_at_mut(2 * SLOT_PIECES);
+            slot_stamp[..n].fill(u32::MAX);
+            let job = Job {
+                stamp: slot_stamp,
+                queue: slot_queue,
+                sink: SlotSink {
+                    sites: piece_sites,
+                    moments: f,
+                    duals: slot_duals,
+                    pieces: 0,
+                    records: 0,
+                },
+                chunks: 0..0,
+                done: 0,
+                most: (1, 1),
+            };
+            if jobs.push(job).is_err() {
+                unreachable!("slots ≤ MAX_JOBS");
             }
         }
+        // Chunks per slot in a round: one to begin with, then as many as the fullest chunk
+        // seen so far leaves room for twice over.
+        let mut per_slot = 1usize;
+        let mut next = 0usize;
+        while next < chunks {
+            for job in jobs.iter_mut() {
+                let end = (next + per_slot).min(chunks);
+                job.chunks = next..end;
+                next = end;
+                job.done = 0;
+                job.sink.pieces = 0;
+                job.sink.records = 0;
+            }
+            executor.for_each(&mut jobs, |job| job.run(&flood));
+            for job in jobs.iter_mut() {
+                job.sink.replay(&mut totals)?;
+                for c in job.chunks.start + job.done..job.chunks.end {
+                    flood.chunk(c, stamp, queue, &mut totals)?;
+                }
+            }
+            let (most_pieces, most_duals) = jobs
+                .iter()
+                .fold((1, 1), |(p, d), j| (p.max(j.most.0), d.max(j.most.1)));
+            let fit = (SLOT_PIECES / (2 * most_pieces)).min(SLOT_DUALS / (2 * most_duals));
+            per_slot = fit.clamp(1, (chunks - next).div_ceil(slots).max(1));
+        }
     }
+    let Totals {
+        mass,
+        energy,
+        area,
+        flags,
+        duals,
+        records,
+        ..
+    } = totals;
 
     // Distinct dual triangles: records sorted by (sites, mesh triangle), the first of each
     // triple kept.
@@ -698,6 +811,331 @@ pub fn evaluate_surface(
     ws.n = n;
     ws.duals = distinct;
     Ok(summary)
+}
+
+/// Each site's nearest-site list, as runs of sites on `executor`; the error of the first
+/// site (in index order) that has one, as the sequential loop would meet it.
+fn nearest_lists<E: Executor>(
+    executor: &E,
+    index: &SiteIndex<'_, '_>,
+    nearest: &mut [u32],
+    nearest_len: &mut [u32],
+    coincident2: f64,
+) -> Result<(), Error> {
+    let n = nearest_len.len();
+    let fill = |start: usize, lists: &mut [u32], lens: &mut [u32]| -> Result<(), Error> {
+        for (k, len) in lens.iter_mut().enumerate() {
+            let list = &mut lists[NEAREST_SITES * k..NEAREST_SITES * (k + 1)];
+            *len = index.nearest_k(start + k, list, coincident2)? as u32;
+        }
+        Ok(())
+    };
+    let jobs = job_count(executor, n, MIN_SITES_PER_JOB, 4);
+    if jobs <= 1 {
+        return fill(0, nearest, nearest_len);
+    }
+    struct ListJob<'a> {
+        start: usize,
+        lists: &'a mut [u32],
+        lens: &'a mut [u32],
+        result: Result<(), Error>,
+    }
+    let mut items: heapless::Vec<ListJob<'_>, MAX_JOBS> = heapless::Vec::new();
+    for ((start, lists), (_, lens)) in
+        runs(nearest, NEAREST_SITES, jobs)
+            .into_iter()
+            .zip(runs(nearest_len, 1, jobs))
+    {
+        let job = ListJob {
+            start,
+            lists,
+            lens,
+            result: Ok(()),
+        };
+        if items.push(job).is_err() {
+            unreachable!("jobs ≤ MAX_JOBS");
+        }
+    }
+    executor.for_each(&mut items, |job| {
+        job.result = fill(job.start, job.lists, job.lens);
+    });
+    items.into_iter().try_for_each(|job| job.result)
+}
+
+/// Why a job slot stopped before the end of its run: its records are full, or the chunk
+/// failed (the calling thread computes it again and meets the error itself).
+enum SlotStop {
+    Full,
+    Failed,
+}
+
+impl From<Error> for SlotStop {
+    fn from(_: Error) -> Self {
+        SlotStop::Failed
+    }
+}
+
+/// Where the pieces of a flood go: into the cells' sums, or into a job slot's records.
+trait PieceSink {
+    /// Why the sink stops a flood (an evaluation error among others).
+    type Stop: From<Error>;
+    /// The piece of site `i`, touching the mesh boundary or not.
+    fn piece(&mut self, i: usize, m: &PieceMoments, boundary: bool) -> Result<(), Self::Stop>;
+    /// A dual record: its three sites (the lowest first) and its mesh triangle.
+    fn dual(&mut self, record: [u32; 4]) -> Result<(), Self::Stop>;
+}
+
+/// The cells' sums and the dual records of the workspace.
+struct Totals<'a> {
+    mass: &'a mut [f64],
+    first: &'a mut [f64],
+    energy: &'a mut [f64],
+    area: &'a mut [f64],
+    flags: &'a mut [u32],
+    duals: &'a mut [u32],
+    records: usize,
+    cap: usize,
+}
+
+impl PieceSink for Totals<'_> {
+    type Stop = Error;
+
+    fn piece(&mut self, i: usize, m: &PieceMoments, boundary: bool) -> Result<(), Error> {
+        self.area[i] += m.area;
+        self.mass[i] += m.mass;
+        self.first[3 * i] += m.first.x;
+        self.first[3 * i + 1] += m.first.y;
+        self.first[3 * i + 2] += m.first.z;
+        self.energy[i] += m.energy;
+        if boundary {
+            self.flags[i] |= BOUNDARY;
+        }
+        Ok(())
+    }
+
+    fn dual(&mut self, record: [u32; 4]) -> Result<(), Error> {
+        if self.records == dual_capacity(self.cap) {
+            return Err(Error::NeighbourPoolFull {
+                site: record[0] as usize,
+            });
+        }
+        self.duals[4 * self.records..4 * self.records + 4].copy_from_slice(&record);
+        self.records += 1;
+        Ok(())
+    }
+}
+
+/// A job slot's records: pieces (site and boundary flag; moments) and dual records, in the
+/// order the sequential loop would have added them.
+struct SlotSink<'a> {
+    sites: &'a mut [u32],
+    moments: &'a mut [f64],
+    duals: &'a mut [u32],
+    pieces: usize,
+    records: usize,
+}
+
+impl PieceSink for SlotSink<'_> {
+    type Stop = SlotStop;
+
+    fn piece(&mut self, i: usize, m: &PieceMoments, boundary: bool) -> Result<(), SlotStop> {
+        let k = self.pieces;
+        if k == SLOT_PIECES {
+            return Err(SlotStop::Full);
+        }
+        self.sites[2 * k] = i as u32;
+        self.sites[2 * k + 1] = boundary as u32;
+        self.moments[PIECE_F64 * k..PIECE_F64 * (k + 1)]
+            .copy_from_slice(&[m.area, m.mass, m.first.x, m.first.y, m.first.z, m.energy]);
+        self.pieces += 1;
+        Ok(())
+    }
+
+    fn dual(&mut self, record: [u32; 4]) -> Result<(), SlotStop> {
+        let k = self.records;
+        if k == SLOT_DUALS {
+            return Err(SlotStop::Full);
+        }
+        self.duals[4 * k..4 * k + 4].copy_from_slice(&record);
+        self.records += 1;
+        Ok(())
+    }
+}
+
+impl SlotSink<'_> {
+    /// Adds the records into `totals`, in their order.
+    fn replay(&self, totals: &mut Totals<'_>) -> Result<(), Error> {
+        for k in 0..self.pieces {
+            let f = &self.moments[PIECE_F64 * k..PIECE_F64 * (k + 1)];
+            let m = PieceMoments {
+                area: f[0],
+                mass: f[1],
+                first: DVec3::new(f[2], f[3], f[4]),
+                energy: f[5],
+            };
+            totals.piece(self.sites[2 * k] as usize, &m, self.sites[2 * k + 1] != 0)?;
+        }
+        for k in 0..self.records {
+            let r = &self.duals[4 * k..4 * k + 4];
+            totals.dual([r[0], r[1], r[2], r[3]])?;
+        }
+        Ok(())
+    }
+}
+
+/// A job slot: its flood scratch, its records and the run of chunks of this round.
+struct Job<'a> {
+    stamp: &'a mut [u32],
+    queue: &'a mut [u32],
+    sink: SlotSink<'a>,
+    chunks: core::ops::Range<usize>,
+    /// Chunks of the run recorded in full.
+    done: usize,
+    /// Most pieces and dual records of one chunk so far (for the next round's runs).
+    most: (usize, usize),
+}
+
+impl Job<'_> {
+    /// Floods the run's chunks into the records until one does not fit or fails; its
+    /// partial records are dropped, and it and the rest are left to the calling thread.
+    fn run(&mut self, flood: &Flood<'_, '_, '_>) {
+        for c in self.chunks.clone() {
+            let (pieces, records) = (self.sink.pieces, self.sink.records);
+            if flood
+                .chunk(c, self.stamp, self.queue, &mut self.sink)
+                .is_err()
+            {
+                self.sink.pieces = pieces;
+                self.sink.records = records;
+                return;
+            }
+            self.done += 1;
+            self.most.0 = self.most.0.max(self.sink.pieces - pieces);
+            self.most.1 = self.most.1.max(self.sink.records - records);
+        }
+    }
+}
+
+/// What the flood of a triangle reads.
+struct Flood<'a, 'i, 's> {
+    mesh: &'a SurfaceMesh<'a>,
+    density: &'a VertexDensity<'a>,
+    index: &'a SiteIndex<'i, 's>,
+    nearest: &'a [u32],
+    nearest_len: &'a [u32],
+    n: usize,
+}
+
+impl Flood<'_, '_, '_> {
+    /// The pieces of the triangles of chunk `c`, into `sink`, each triangle's in the order
+    /// its flood finds them. `stamp` (one per site) must hold no triangle index of the
+    /// chunk; `queue` holds one per site.
+    fn chunk<S: PieceSink>(
+        &self,
+        c: usize,
+        stamp: &mut [u32],
+        queue: &mut [u32],
+        sink: &mut S,
+    ) -> Result<(), S::Stop> {
+        let (mesh, index, nearest, nearest_len) =
+            (self.mesh, self.index, self.nearest, self.nearest_len);
+        let triangles =
+            c * CHUNK_TRIANGLES..((c + 1) * CHUNK_TRIANGLES).min(mesh.triangles().len());
+        let mut piece = Piece::new();
+        let mut clipped = Piece::new();
+        let mut last_seed = None;
+        for t in triangles {
+            let corners = mesh.corners(t);
+            let rho = self.density.corners(mesh, t);
+            let g = if self.density.is_uniform() {
+                DVec3::ZERO
+            } else {
+                density_gradient(corners, rho)
+            };
+            let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+            // Any site whose cell meets the triangle seeds its flood. Consecutive triangles
+            // are mostly near each other, so a walk from the last seed through the
+            // nearest-site lists usually finds one. If its piece is empty, the next
+            // candidates are the site nearest the centroid (whose cell holds the centroid, up
+            // to rounding: two sites 1e-10 apart off a flat mesh tie in distance and not in
+            // their bisector), its nearest sites, and at last every site.
+            let seed = match last_seed {
+                Some(s) => index.walk_towards(s, centroid, nearest, nearest_len),
+                None => index.nearest(centroid),
+            };
+            let mut candidates = SeedCandidates {
+                centroid,
+                nearest: None,
+                next: 0,
+            };
+            let mut found = false;
+            stamp[seed as usize] = t as u32;
+            queue[0] = seed;
+            let (mut head, mut tail) = (0usize, 1usize);
+            while head < tail {
+                let i = queue[head] as usize;
+                head += 1;
+                let xi = index.sites.at(i);
+                piece.triangle(corners, xi);
+                let list = &nearest[NEAREST_SITES * i..NEAREST_SITES * i + nearest_len[i] as usize];
+                let cutters = index
+                    .clip_certified(i, list, &mut piece, &mut clipped)
+                    .map_err(|()| Error::CellTooComplex { site: i })?;
+                if piece.len < 3 {
+                    // The region across the edge that brought this site here belongs to the
+                    // sites that cut its piece away: they carry the flood on. (Two sites
+                    // closer than rounding share one bisector with a third, so that third's
+                    // piece names only one of them, maybe the one with nothing.)
+                    for c in cutters.iter() {
+                        if stamp[c as usize] != t as u32 {
+                            stamp[c as usize] = t as u32;
+                            queue[tail] = c;
+                            tail += 1;
+                        }
+                    }
+                    if !found {
+                        while let Some(c) = candidates.next(index, nearest, nearest_len, self.n) {
+                            if stamp[c as usize] != t as u32 {
+                                stamp[c as usize] = t as u32;
+                                queue[tail] = c;
+                                tail += 1;
+                                break;
+                            }
+                        }
+                    }
+                    continue;
+                }
+                if !found {
+                    found = true;
+                    last_seed = Some(i as u32);
+                }
+                let m = piece_moments(&piece, rho[0], g);
+                let mut boundary = false;
+                for k in 0..piece.len {
+                    let label = piece.label[k];
+                    if label >= EDGE_LABEL {
+                        boundary |= mesh.across(t, (label - EDGE_LABEL) as usize) == NO_TRIANGLE;
+                        continue;
+                    }
+                    if stamp[label as usize] != t as u32 {
+                        stamp[label as usize] = t as u32;
+                        queue[tail] = label;
+                        tail += 1;
+                    }
+                    // The vertex where the previous edge ends and this one starts: a Voronoi
+                    // vertex of three sites when both are bisectors; the lowest site records
+                    // it.
+                    let prev = piece.label[(k + piece.len - 1) % piece.len];
+                    if prev < EDGE_LABEL && prev != label && i < prev as usize && i < label as usize
+                    {
+                        sink.dual([i as u32, prev.min(label), prev.max(label), t as u32])?;
+                    }
+                }
+                sink.piece(i, &m, boundary)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The sites tried in turn to seed a triangle's flood when the first has an empty piece.
