@@ -230,12 +230,12 @@ fn lbfgs_stage(eps: f64, max_iterations: usize) -> LbfgsConfig {
     c
 }
 
-/// Job slots of a workspace evaluated on `threads`: two per thread, so that a slot whose
-/// chunks run long does not hold the others up (none on one thread).
+/// Job slots of a workspace evaluated on `threads`: four per thread, as many as the core uses
+/// (none on one thread).
 pub fn surface_jobs(threads: &Threads) -> usize {
     match threads.count() {
         0 | 1 => 0,
-        t => 2 * t,
+        t => 4 * t,
     }
 }
 

@@ -601,15 +601,14 @@ fn evaluation_on_threads_has_the_sequential_bits() {
 #[test]
 fn a_chunk_too_big_for_its_job_slot_is_computed_on_the_calling_thread() {
     // 16 × 16 squares: two rows of squares (64 triangles) are one chunk. 1000 sites all over
-    // and 6000 more in the first chunk's band y < 1/8: each of those has a piece there (its
-    // own triangle), more than a slot holds.
+    // and more than a slot holds in the first chunk's band y < 1/8: each of those has a
+    // piece there (in its own triangle).
     let (v, t) = flat_square(16);
     let mut buf = mesh_buf(&t);
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     assert_eq!(t.len(), 8 * CHUNK_TRIANGLES);
     let mut rng = Lcg::new(17);
-    let crowd = 6000;
-    assert!(crowd > SLOT_PIECES);
+    let crowd = SLOT_PIECES + 1000;
     let mut sites = Vec::new();
     for k in 0..1000 + crowd {
         let band = if k < 1000 { 1.0 } else { 0.124 };

@@ -188,7 +188,7 @@ impl<'a> SurfaceWorkspace<'a> {
 
     /// A workspace with `jobs` job slots (at most 64 are used)
     /// for [`evaluate_surface_on`]: each holds the pieces of a run of triangles computed at
-    /// the same time as the others' (about 8 bytes per site and 280 kB). Its capacity is the
+    /// the same time as the others' (about 8 bytes per site and 590 kB). Its capacity is the
     /// largest `n` both buffers fit with the slots (0 if they do not hold the slots: every
     /// evaluation is then [`Error::TooManySites`]).
     pub fn with_jobs(f: &'a mut [f64], u: &'a mut [u32], jobs: usize) -> Self {
@@ -534,9 +534,10 @@ pub fn validate_surface_sites(sites: &[f64]) -> Result<usize, Error> {
 pub const CHUNK_TRIANGLES: usize = 64;
 
 /// Pieces a job slot of [`SurfaceWorkspace::with_jobs`] holds before its chunks are summed
-/// (about 40 chunks of 64 triangles at two pieces a triangle); a chunk that does not fit in
-/// what is left is computed again on the calling thread, with the same bits.
-pub const SLOT_PIECES: usize = 4096;
+/// (about 60 chunks of 64 triangles at two pieces a triangle: a 20,480-triangle mesh in two
+/// rounds of eight slots, each round ending in a wait for the slowest slot); a chunk that
+/// does not fit in what is left is computed again on the calling thread, with the same bits.
+pub const SLOT_PIECES: usize = 8192;
 
 /// Dual-triangle records a job slot holds (a triangle has fewer Voronoi vertices than pieces
 /// but the records of a chunk must not run out before its pieces do).
@@ -694,7 +695,8 @@ pub fn evaluate_surface_on<E: Executor>(
     let chunks = mesh.triangles().len().div_ceil(CHUNK_TRIANGLES);
     let slots = match executor.parallelism() {
         0 | 1 => 0,
-        p => (2 * p).min(ws.jobs).min(MAX_JOBS).min(chunks),
+        // Several slots a thread, so that one whose chunks run long holds no thread idle.
+        p => (4 * p).min(ws.jobs).min(MAX_JOBS).min(chunks),
     };
     if slots < 2 {
         for c in 0..chunks {
