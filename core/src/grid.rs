@@ -33,6 +33,23 @@ pub(crate) struct GridBuffers<'a, 's> {
     pub bucket_of: &'s mut [u32],
 }
 
+/// True if the bucket counts of `n` sites are uneven: the mean count a site sees,
+/// `Σc²/n`, exceeds the mean count of an occupied bucket by more than ½. Sites spread
+/// evenly (a CVT of a uniform density) give about 0.2–0.3 at two per bucket, uniform random
+/// ones 0.7–0.9 (Poisson: `λ + 1` against `λ/(1 − e^{−λ})`), CVTs of Lu's densities 1.3–3.
+/// Exact integer arithmetic: the choice depends on the sites alone, never on rounding or on
+/// the executor.
+fn uneven(counts: &[u32], n: usize) -> bool {
+    let (mut squares, mut occupied) = (0u128, 0u128);
+    for &c in counts {
+        squares += u128::from(c) * u128::from(c);
+        occupied += u128::from(c > 0);
+    }
+    let n = n as u128;
+    // Σc²/n − n/occupied > 1/2, multiplied out by 2·n·occupied.
+    2 * squares * occupied > n * occupied + 2 * n * n
+}
+
 /// Sites sorted into a uniform grid of buckets.
 #[derive(Debug)]
 pub struct SiteGrid<'a> {
@@ -72,45 +89,66 @@ impl<'a> SiteGrid<'a> {
         } = buffers;
         let n = sites.len() / 2;
         let size = bbox.size();
-        // About four sites per bucket: the 3×3 block around a site (about 36 candidates, sorted
-        // nearest-first) then certifies most cells on its own. With two per bucket, three
-        // cells in four also visited the next ring, whose scattered candidates cost more in
-        // mispredicted branches than sorting the larger block (measured at 1e4 to 1e6 sites).
-        let mut target = (n / 4).max(1);
-        if let Some(a) = site_area {
-            let at_density = size.x * size.y / (4.0 * a);
-            if at_density.is_finite() && at_density > target as f64 {
-                target = (at_density as usize).min(bucket_capacity(n));
-            }
-        }
-        let aspect = if size.y > 0.0 { size.x / size.y } else { 1.0 };
-        let mut gx = libm::round(libm::sqrt(target as f64 * aspect)) as i64;
-        gx = gx.clamp(1, target as i64);
-        let gy = (target as i64 / gx).max(1);
-        let (gx, gy) = (gx as i32, gy as i32);
-        let cell = DVec2::new(size.x / gx as f64, size.y / gy as f64);
-        let inv_cell = DVec2::new(1.0 / cell.x, 1.0 / cell.y);
-        let nb = (gx * gy) as usize;
-        // The buckets are found once, in parallel: the count and the scatter below read them
-        // (finding each twice was a third of the sort's time, all on one thread).
+        // About two sites per bucket where the sites are spread evenly, four where they are
+        // not. Near a CVT of a uniform density — where the optimisers spend nearly all their
+        // evaluations — the 3×3 block then holds the six neighbours among about 18
+        // candidates and certifies every cell on its own (the security radius 2R ≈ 1.15
+        // spacings is less than the bucket side, √2 spacings): 6,118 instead of 7,368
+        // instructions per cell (cachegrind, 20,000 sites in `unit` minimised to ε ≤ 1e-3),
+        // about 10 % less time per evaluation at 1e5, 20 % less for a whole MCM run on 2000
+        // sites in `oct` and 15 % less per L-BFGS evaluation at 16,000.
+        // Uneven sites (uniform random ones, or a CVT of a varying density) reach farther
+        // from sparse buckets: with two per bucket three random cells in four also visited
+        // the next ring, whose scattered candidates cost more in mispredicted branches (45
+        // instead of 36 per cell) than sorting the larger block saves, 9 % more time at 1e5.
+        // So the buckets are counted at two per bucket first and, if the counts are uneven,
+        // counted again at four.
         let bucket_of = &mut bucket_of[..n];
-        executor.for_each(
-            &mut runs(bucket_of, 1, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
-            |(first, buckets)| {
-                let sites = &sites[2 * *first..];
-                for (b, p) in buckets.iter_mut().zip(sites.chunks_exact(2)) {
-                    let bx = (((p[0] - bbox.min.x) * inv_cell.x) as i32).clamp(0, gx - 1);
-                    let by = (((p[1] - bbox.min.y) * inv_cell.y) as i32).clamp(0, gy - 1);
-                    *b = (by * gx + bx) as u32;
+        let mut per_bucket = 2;
+        let (gx, gy, cell, inv_cell) = loop {
+            let mut target = (n / per_bucket).max(1);
+            if let Some(a) = site_area {
+                let at_density = size.x * size.y / (per_bucket as f64 * a);
+                if at_density.is_finite() && at_density > target as f64 {
+                    target = (at_density as usize).min(bucket_capacity(n));
                 }
-            },
-        );
+            }
+            let aspect = if size.y > 0.0 { size.x / size.y } else { 1.0 };
+            let mut gx = libm::round(libm::sqrt(target as f64 * aspect)) as i64;
+            gx = gx.clamp(1, target as i64);
+            let gy = (target as i64 / gx).max(1);
+            let (gx, gy) = (gx as i32, gy as i32);
+            let cell = DVec2::new(size.x / gx as f64, size.y / gy as f64);
+            let inv_cell = DVec2::new(1.0 / cell.x, 1.0 / cell.y);
+            let nb = (gx * gy) as usize;
+            // The buckets are found once, in parallel: the count and the scatter below read
+            // them (finding each twice was a third of the sort's time, all on one thread).
+            executor.for_each(
+                &mut runs(bucket_of, 1, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
+                |(first, buckets)| {
+                    let sites = &sites[2 * *first..];
+                    for (b, p) in buckets.iter_mut().zip(sites.chunks_exact(2)) {
+                        let bx = (((p[0] - bbox.min.x) * inv_cell.x) as i32).clamp(0, gx - 1);
+                        let by = (((p[1] - bbox.min.y) * inv_cell.y) as i32).clamp(0, gy - 1);
+                        *b = (by * gx + bx) as u32;
+                    }
+                },
+            );
+            let counts = &mut bucket_start[1..nb + 1];
+            counts.fill(0);
+            for &b in &*bucket_of {
+                counts[b as usize] += 1;
+            }
+            if per_bucket == 2 && uneven(counts, n) {
+                per_bucket = 4;
+                continue;
+            }
+            break (gx, gy, cell, inv_cell);
+        };
+        let nb = (gx * gy) as usize;
         let bucket_of = &*bucket_of;
         let bucket_start = &mut bucket_start[..nb + 1];
-        bucket_start.fill(0);
-        for &b in bucket_of {
-            bucket_start[b as usize + 1] += 1;
-        }
+        bucket_start[0] = 0;
         for b in 0..nb {
             bucket_start[b + 1] += bucket_start[b];
         }
@@ -236,5 +274,36 @@ impl<'a> SiteGrid<'a> {
         let dx = (lo.x - p.x).max(p.x - hi.x).max(0.0);
         let dy = (lo.y - p.y).max(p.y - hi.y).max(0.0);
         dx * dx + dy * dy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::uneven;
+    use std::vec::Vec;
+
+    #[test]
+    fn even_counts_keep_two_per_bucket() {
+        assert!(!uneven(&[2; 100], 200));
+        // Empty buckets (outside a non-rectangular domain) do not count against evenness.
+        let half_empty: Vec<u32> = (0..100).map(|k| if k % 2 == 0 { 0 } else { 2 }).collect();
+        assert!(!uneven(&half_empty, 100));
+        // A hexagonal lattice cut into square buckets: ones and threes, exactly at the bound.
+        let ones_and_threes: Vec<u32> = (0..100).map(|k| 1 + 2 * (k % 2)).collect();
+        assert!(!uneven(&ones_and_threes, 200));
+    }
+
+    #[test]
+    fn poisson_counts_take_four_per_bucket() {
+        // Bucket counts of uniform random sites at two per bucket: Poisson(2) frequencies
+        // per thousand buckets.
+        let per_thousand = [135, 271, 271, 180, 90, 36, 12, 3];
+        let counts: Vec<u32> = per_thousand
+            .iter()
+            .enumerate()
+            .flat_map(|(c, &k)| core::iter::repeat_n(c as u32, k))
+            .collect();
+        let n = counts.iter().sum::<u32>() as usize;
+        assert!(uneven(&counts, n));
     }
 }
