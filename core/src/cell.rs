@@ -703,8 +703,8 @@ impl Near {
         // vectors, and the padding ranks are never read.
         let padded = (n + 7) & !7;
         self.keys[n..padded].fill(Key::MAX);
-        // The usual sizes (a 3×3 block holds about 36 sites) with a fixed row width, so the
-        // keys and counts stay in registers.
+        // The usual sizes (a 3×3 block holds about 18 or 36 sites, at two or four per
+        // bucket) with a fixed row width, so the keys and counts stay in registers.
         match padded {
             0..=16 => rank_order::<16>(&self.keys, n, &mut self.order),
             17..=24 => rank_order::<24>(&self.keys, n, &mut self.order),

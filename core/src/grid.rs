@@ -1,6 +1,7 @@
 //! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers.
 //!
-//! Sites are counting-sorted into buckets (about four per bucket); the sorted order is
+//! Sites are counting-sorted into buckets (about two per bucket where they are spread evenly,
+//! four where they are not; see [`SiteGrid::build`]); the sorted order is
 //! the order cells are computed in, so consecutive cells touch the same memory, and the
 //! buckets of one grid row are consecutive slots, so a row of buckets is one contiguous range
 //! ([`crate::cell`] visits rings of buckets row by row).
@@ -13,9 +14,8 @@ use crate::geometry::Aabb;
 /// Fewest sites worth a job of their own when finding buckets (a few nanoseconds each).
 const MIN_SITES_PER_JOB: usize = 8192;
 
-/// Buckets the grid uses for `n` sites (at most; a `const fn` so buffers can be sized statically).
-/// (Room for two sites per bucket, more than the grid uses, so workspace sizes stay as they
-/// were.)
+/// Buckets the grid uses for `n` sites (at most; a `const fn` so buffers can be sized statically):
+/// room for two sites per bucket, the finest grid the build chooses.
 pub const fn bucket_capacity(n: usize) -> usize {
     n / 2 + 1
 }
@@ -288,7 +288,7 @@ mod tests {
         // Empty buckets (outside a non-rectangular domain) do not count against evenness.
         let half_empty: Vec<u32> = (0..100).map(|k| if k % 2 == 0 { 0 } else { 2 }).collect();
         assert!(!uneven(&half_empty, 100));
-        // A hexagonal lattice cut into square buckets: ones and threes, exactly at the bound.
+        // Counts of one and three, a spread of ±1 about two: exactly at the bound.
         let ones_and_threes: Vec<u32> = (0..100).map(|k| 1 + 2 * (k % 2)).collect();
         assert!(!uneven(&ones_and_threes, 200));
     }
