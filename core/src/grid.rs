@@ -1,7 +1,7 @@
 //! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers.
 //!
 //! Sites are counting-sorted into buckets (about two per bucket where they are spread evenly,
-//! four where they are not; see [`SiteGrid::build`]); the sorted order is
+//! four where they are not, decided by the counts); the sorted order is
 //! the order cells are computed in, so consecutive cells touch the same memory, and the
 //! buckets of one grid row are consecutive slots, so a row of buckets is one contiguous range
 //! ([`crate::cell`] visits rings of buckets row by row).
