@@ -4,7 +4,7 @@
 //! domains), the domain's bounding box (non-convex domains, intersected with the convex pieces
 //! afterwards), or the box `x_i + [−W/2, W/2] × [−H/2, H/2]` (periodic domains, whose edges are
 //! the bisectors with `x_i`'s own images). It is then cut by the bisector of each nearby site,
-//! visiting grid buckets nearest-first.
+//! visiting grid buckets (or the k-d tree the grid keeps for very uneven sites) nearest-first.
 //!
 //! **Certificate (security radius).** Let `r` be the largest distance from `x_i` to a vertex
 //! of the current polygon. A site `x_j` with `|x_j − x_i| ≥ 2r` cannot cut it: its bisector is
@@ -22,7 +22,7 @@ use crate::density::Density;
 use crate::domain::{wrap, Domain};
 use crate::error::Error;
 use crate::geometry::{polygon_moments_exact, Aabb, Moments};
-use crate::grid::SiteGrid;
+use crate::grid::{split_axis, split_box, SiteGrid, LEAF, TREE_DEPTH};
 use crate::quadrature::QuadratureRule;
 
 /// Most convex fragments one cell may have in a non-convex domain.
@@ -237,7 +237,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 false
             }
         };
-        self.clip_by_neighbours(slot, site, p)?;
+        match grid.tree {
+            Some(root) => self.clip_by_tree(slot, site, p, root)?,
+            None => self.clip_by_neighbours(slot, site, p)?,
+        }
         let cell = &self.bufs[self.cur];
 
         let period = self.domain.period();
@@ -469,6 +472,94 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             k += 1;
         }
+    }
+}
+
+impl CellBuilder<'_, '_> {
+    /// Cuts the cell by the bisectors of all sites that can reach it, found in the k-d tree
+    /// of [`SiteGrid`] (see `grid::build_tree`) instead of its buckets.
+    ///
+    /// Nearest-first in the classic way: down to the site's own leaf, whose sites are
+    /// clipped first, then back up, each ancestor's median and the far side of its split
+    /// only if their box is nearer than `2r` (security radius, with `r` as it is then: it
+    /// only shrinks, so every site skipped is at least `2r` away at the end too).
+    fn clip_by_tree(
+        &mut self,
+        slot: usize,
+        site: usize,
+        p: DVec2,
+        root: Aabb,
+    ) -> Result<(), Error> {
+        let grid = self.grid;
+        let mut clipper = Clipper {
+            grid,
+            bufs: &mut self.bufs,
+            cur: &mut self.cur,
+            site,
+            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
+            r2: 0.0,
+            r: 0.0,
+        };
+        clipper.set_radius();
+        let candidate = |j: usize| {
+            let u = grid.position(j) - p;
+            Candidate {
+                u,
+                u2: u.length_squared(),
+                label: j as u32,
+            }
+        };
+        // Deferred at each level of the way down: the node's median and its far half.
+        let mut deferred: heapless::Vec<(usize, usize, usize, Aabb), TREE_DEPTH> =
+            heapless::Vec::new();
+        let mut next = Some((0, grid.len(), root));
+        loop {
+            if let Some((mut lo, mut hi, mut b)) = next.take() {
+                while hi - lo > LEAF {
+                    let m = lo + (hi - lo) / 2;
+                    let axis = split_axis(&b);
+                    let at = grid.position(m)[axis];
+                    let (low, high) = split_box(&b, axis, at);
+                    let far = if p[axis] < at {
+                        let far = (m, m + 1, hi, high);
+                        (hi, b) = (m, low);
+                        far
+                    } else {
+                        let far = (m, lo, m, low);
+                        (lo, b) = (m + 1, high);
+                        far
+                    };
+                    if deferred.push(far).is_err() {
+                        unreachable!("a tree of usize sites is at most 64 deep");
+                    }
+                }
+                for j in lo..hi {
+                    if j != slot {
+                        clipper.clip(candidate(j))?;
+                    }
+                }
+            }
+            let Some((m, lo, hi, b)) = deferred.pop() else {
+                break;
+            };
+            if m != slot {
+                clipper.clip(candidate(m))?;
+            }
+            // A site cuts the cell only inside the flower: the discs through the site
+            // centred on the cell's vertices (|q − v| < |v|).
+            let b = b.translated(-p);
+            let reaches = clipper.bufs[*clipper.cur].vertices().iter().any(|v| {
+                let dx = (b.min.x - v.x).max(v.x - b.max.x).max(0.0);
+                let dy = (b.min.y - v.y).max(v.y - b.max.y).max(0.0);
+                // (A relative margin far above the rounding of these sums keeps every site
+                // that cuts by more than the clip's snapping tolerance.)
+                dx * dx + dy * dy < v.length_squared() * (1.0 + 1e-12)
+            });
+            if lo < hi && reaches {
+                next = Some((lo, hi, b.translated(p)));
+            }
+        }
+        Ok(())
     }
 }
 

@@ -1,10 +1,22 @@
-//! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers.
+//! The spatial index: a uniform bucket grid over the domain's bounding box, in caller buffers,
+//! or an implicit k-d tree where no single bucket size suits the sites.
 //!
 //! Sites are counting-sorted into buckets (about two per bucket where they are spread evenly,
 //! four where they are not, decided by the counts); the sorted order is
 //! the order cells are computed in, so consecutive cells touch the same memory, and the
 //! buckets of one grid row are consecutive slots, so a row of buckets is one contiguous range
 //! ([`crate::cell`] visits rings of buckets row by row).
+//!
+//! CVTs of strongly varying densities (Lu's ρ2 on `sq1`: cells 150 times wider at the corners
+//! than in the middle) defeat any one bucket size: the 3×3 blocks of dense buckets hold more
+//! than a hundred candidates and sparse cells search rings of empty buckets. For sites whose
+//! counts at four per bucket are very uneven (non-periodic domains only), the slots are
+//! instead the sites in the order of an implicit k-d tree (median splits on the longer side
+//! of each box, leaves of at most eight sites; nothing stored but the order), which
+//! [`crate::cell`] searches nearest-first. On a ρ2 CVT of 1024 sites that is a third fewer
+//! instructions per cell than the grid and 1.3–1.5 times less time; on uniform random sites
+//! the grid is faster (the tree took 1.85 times its instructions at 1e5), so it stays the
+//! default.
 
 use glam::DVec2;
 
@@ -50,6 +62,24 @@ fn uneven(counts: &[u32], n: usize) -> bool {
     2 * squares * occupied > n * occupied + 2 * n * n
 }
 
+/// Most sites in a leaf of the k-d tree.
+pub(crate) const LEAF: usize = 8;
+
+/// Deepest k-d tree path: the tree halves its ranges, so 64 levels hold any `usize` count.
+pub(crate) const TREE_DEPTH: usize = 64;
+
+/// True if the counts at four per bucket are so uneven (Σc²/n − n/occupied above 4, in
+/// exact integers) that a k-d tree indexes the sites better than any one bucket size.
+fn very_uneven(counts: &[u32], n: usize) -> bool {
+    let (mut squares, mut occupied) = (0u128, 0u128);
+    for &c in counts {
+        squares += u128::from(c) * u128::from(c);
+        occupied += u128::from(c > 0);
+    }
+    let n = n as u128;
+    squares * occupied > n * n + 4 * n * occupied
+}
+
 /// Sites sorted into a uniform grid of buckets.
 #[derive(Debug)]
 pub struct SiteGrid<'a> {
@@ -61,6 +91,8 @@ pub struct SiteGrid<'a> {
     bucket_start: &'a [u32],
     order: &'a [u32],
     positions: &'a [f64],
+    /// `Some(root box)` when the slots are in k-d tree order instead of bucket order.
+    pub(crate) tree: Option<Aabb>,
 }
 
 impl<'a> SiteGrid<'a> {
@@ -146,6 +178,35 @@ impl<'a> SiteGrid<'a> {
             break (gx, gy, cell, inv_cell);
         };
         let nb = (gx * gy) as usize;
+        if period.is_none() && very_uneven(&bucket_start[1..nb + 1], n) {
+            let order = &mut order[..n];
+            for (k, o) in order.iter_mut().enumerate() {
+                *o = k as u32;
+            }
+            build_tree(sites, order, bbox);
+            let positions = &mut positions[..2 * n];
+            let order = &*order;
+            executor.for_each(
+                &mut runs(positions, 2, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
+                |(first, positions)| {
+                    for (p, &i) in positions.chunks_exact_mut(2).zip(&order[*first..]) {
+                        p.copy_from_slice(&sites[2 * i as usize..2 * i as usize + 2]);
+                    }
+                },
+            );
+            return SiteGrid {
+                origin: bbox.min,
+                cell,
+                inv_cell,
+                dims: (gx, gy),
+                period,
+                bucket_start,
+                order,
+                positions,
+                tree: Some(bbox),
+            };
+        }
+        let nb = (gx * gy) as usize;
         let bucket_of = &*bucket_of;
         let bucket_start = &mut bucket_start[..nb + 1];
         bucket_start[0] = 0;
@@ -184,6 +245,7 @@ impl<'a> SiteGrid<'a> {
             bucket_start,
             order,
             positions,
+            tree: None,
         }
     }
 
@@ -277,9 +339,75 @@ impl<'a> SiteGrid<'a> {
     }
 }
 
+/// The axis a k-d node with box `b` splits: its longer side (the same in the build and the
+/// queries, so the tree stores nothing but the order).
+#[inline(always)]
+pub(crate) fn split_axis(b: &Aabb) -> usize {
+    usize::from(b.max.y - b.min.y > b.max.x - b.min.x)
+}
+
+/// The boxes of the two children of a k-d node with box `b`, split at `at` on `axis`.
+#[inline(always)]
+pub(crate) fn split_box(b: &Aabb, axis: usize, at: f64) -> (Aabb, Aabb) {
+    let (mut low, mut high) = (*b, *b);
+    if axis == 0 {
+        low.max.x = at;
+        high.min.x = at;
+    } else {
+        low.max.y = at;
+        high.min.y = at;
+    }
+    (low, high)
+}
+
+/// Orders `order` (site indices) as an implicit k-d tree over `bbox`: a range of more than
+/// [`LEAF`] slots `lo..hi` has its median `m = lo + (hi − lo)/2` on the longer side of its box,
+/// the lower sites in `lo..m` and the higher in `m + 1..hi`, each with its half of the box.
+/// Ties are broken by site index and every leaf is sorted by site index, so the order
+/// depends on the sites alone, not on how the selection permutes.
+fn build_tree(sites: &[f64], order: &mut [u32], bbox: Aabb) {
+    let mut stack: heapless::Vec<(usize, usize, Aabb), TREE_DEPTH> = heapless::Vec::new();
+    let _ = stack.push((0, order.len(), bbox));
+    while let Some((lo, hi, b)) = stack.pop() {
+        let range = &mut order[lo..hi];
+        if range.len() <= LEAF {
+            range.sort_unstable();
+            continue;
+        }
+        let axis = split_axis(&b);
+        let key = |i: u32| sites[2 * i as usize + axis];
+        let m = range.len() / 2;
+        range.select_nth_unstable_by(m, |&a, &c| key(a).total_cmp(&key(c)).then(a.cmp(&c)));
+        let (low, high) = split_box(&b, axis, key(range[m]));
+        // Pushed high first so the low half is ordered first (the stack stays shallow: each
+        // pop pushes two halves of it).
+        let _ = stack.push((lo + m + 1, hi, high));
+        let _ = stack.push((lo, lo + m, low));
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::uneven;
+    use super::{uneven, very_uneven};
+
+    #[test]
+    fn only_clustered_counts_take_the_tree() {
+        // Poisson(4) frequencies per thousand buckets (uniform random sites at four per
+        // bucket): Σc²/n − n/occupied ≈ 0.9.
+        let per_thousand = [18, 73, 147, 195, 195, 156, 104, 60, 30, 13, 5, 2, 1];
+        let mut counts = Vec::new();
+        for (c, &f) in per_thousand.iter().enumerate() {
+            counts.extend(core::iter::repeat_n(c as u32, f));
+        }
+        let n: u32 = counts.iter().sum();
+        assert!(!very_uneven(&counts, n as usize));
+        // A cluster: 10 buckets of 60 sites among 990 of one.
+        let mut clustered = vec![60u32; 10];
+        clustered.extend(core::iter::repeat_n(1, 990));
+        assert!(very_uneven(&clustered, 1590));
+    }
+
+    use std::vec;
     use std::vec::Vec;
 
     #[test]

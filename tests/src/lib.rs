@@ -750,3 +750,32 @@ pub fn surface_fingerprint(
     }
     bits
 }
+
+/// `n` sites clustered the way CVTs of Lu's densities are, but more so: 85 % Gaussian around
+/// a point of `domain` (σ = 3 % of its extent), the rest uniform, all inside `domain`. Their
+/// bucket counts are uneven enough for the core to index them with its k-d tree.
+pub fn clustered_sites(domain: &Domain<'_>, n: usize, seed: u64) -> Vec<f64> {
+    let uniform = random_sites(domain, n, seed);
+    let centre = (uniform[0], uniform[1]);
+    let sigma = 0.03 * domain.extent();
+    let mut lcg = Lcg::new(seed ^ 0x5eed);
+    let mut out = Vec::with_capacity(2 * n);
+    for k in 0..n {
+        if k % 7 == 6 {
+            out.extend_from_slice(&uniform[2 * k..2 * k + 2]);
+            continue;
+        }
+        loop {
+            // Box–Muller.
+            let (a, b) = (lcg.next_f64().max(1e-300), lcg.next_f64());
+            let r = sigma * (-2.0 * a.ln()).sqrt();
+            let t = std::f64::consts::TAU * b;
+            let p = (centre.0 + r * t.cos(), centre.1 + r * t.sin());
+            if domain.contains(gersho_core::DVec2::new(p.0, p.1)) {
+                out.extend_from_slice(&[p.0, p.1]);
+                break;
+            }
+        }
+    }
+    out
+}

@@ -4,8 +4,8 @@
 use gersho_core::DVec2;
 use gersho_core::{Domain, PeriodicDomain, Uniform};
 use gersho_tests::{
-    compare_with_reference, eval, named_domains, random_sites, sorted, try_eval_rule, Edge, Lcg,
-    NeighbourCheck, RefDomain,
+    clustered_sites, compare_with_reference, eval, named_domains, random_sites, sorted,
+    try_eval_rule, Edge, Lcg, NeighbourCheck, RefDomain,
 };
 
 fn report(bad: &[String]) -> String {
@@ -475,4 +475,38 @@ fn convex_domains_accept_points_within_rounding_of_their_boundary() {
 #[test]
 fn hexpat_accepts_points_within_rounding_of_its_boundary() {
     check_boundary_tolerance(&["hexpat20x20"]);
+}
+
+/// (b) + (d) on clustered sites, which the core indexes with its k-d tree instead of the
+/// bucket grid (dense clusters, sparse surroundings, huge cells next to tiny ones), in
+/// convex domains and the non-convex hexagon pattern; and a dense square-lattice cluster
+/// (co-circular sites with tied coordinates, the k-d splits' worst case) with sparse sites
+/// around it.
+#[test]
+fn cells_match_reference_clustered() {
+    let mut bad = Vec::new();
+    for (name, domain, reference) in named_domains() {
+        if domain.period().is_some() {
+            continue;
+        }
+        for n in [60, 300, 1000] {
+            let sites = clustered_sites(&domain, n, 5 * n as u64);
+            match compare_with_reference(&domain, &reference, &sites, NeighbourCheck::Exact) {
+                Ok(b) => bad.extend(b.into_iter().map(|s| format!("{name} n={n}: {s}"))),
+                Err(e) => bad.push(format!("{name} n={n}: error {e:?}")),
+            }
+        }
+    }
+    let (domain, reference) = (Domain::unit(), RefDomain::unit());
+    let mut sites = random_sites(&domain, 40, 3);
+    for i in 0..24 {
+        for j in 0..24 {
+            sites.extend([0.3 + 0.004 * i as f64, 0.6 + 0.004 * j as f64]);
+        }
+    }
+    match compare_with_reference(&domain, &reference, &sites, NeighbourCheck::Sandwich) {
+        Ok(b) => bad.extend(b.into_iter().map(|s| format!("lattice cluster: {s}"))),
+        Err(e) => bad.push(format!("lattice cluster: error {e:?}")),
+    }
+    assert!(bad.is_empty(), "{}", report(&bad));
 }

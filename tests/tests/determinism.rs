@@ -7,7 +7,7 @@ use gersho_core::{
     evaluate, evaluate_on, evaluate_with, Density, Domain, Error, Executor, QuadratureRule, Rho1,
     Rho2, Uniform, Workspace,
 };
-use gersho_tests::{named_domains, random_sites};
+use gersho_tests::{clustered_sites, named_domains, random_sites};
 
 /// One scoped thread per job, started in reverse order: jobs finish in whatever order the
 /// scheduler likes, the opposite of the sequential loop's.
@@ -153,9 +153,21 @@ fn same_input_same_bits() {
 #[test]
 fn threads_give_the_same_bits() {
     let pools = [2, 4].map(|t| Threads::new(t).expect("threads"));
-    for (name, domain, _) in named_domains() {
+    let clustered = named_domains()
+        .into_iter()
+        .filter(|(_, d, _)| d.period().is_none())
+        .map(|(name, d, r)| (format!("{name} clustered"), d, r, true));
+    let all = named_domains()
+        .into_iter()
+        .map(|(name, d, r)| (name.to_string(), d, r, false))
+        .chain(clustered);
+    for (name, domain, _, clustered) in all {
         let n = 2600;
-        let sites = random_sites(&domain, n, 77);
+        let sites = if clustered {
+            clustered_sites(&domain, n, 78)
+        } else {
+            random_sites(&domain, n, 77)
+        };
         let (mut f, mut u) = (
             vec![0.0; Workspace::f64_len(n)],
             vec![0u32; Workspace::u32_len(n)],

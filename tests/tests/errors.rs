@@ -5,7 +5,7 @@ use gersho_core::{
     evaluate, ConvexDomain, DVec2, Density, Domain, DomainError, Error, HexPattern, PeriodicDomain,
     QuadratureRule, Uniform, Workspace,
 };
-use gersho_tests::{eval, random_sites};
+use gersho_tests::{clustered_sites, eval, random_sites};
 
 fn bits(s: &[f64]) -> Vec<u64> {
     s.iter().map(|v| v.to_bits()).collect()
@@ -155,6 +155,22 @@ fn duplicate_sites() {
         s[462] = s[14];
         s[463] = s[15];
         assert_eq!(err(&d, &s), Error::DuplicateSites { a: 7, b: 231 }, "{d:?}");
+    }
+    // Clustered sites (indexed by the k-d tree): a repeat inside the cluster, and one in the
+    // sparse surroundings.
+    for d in [Domain::unit(), hexpat().1] {
+        let mut s = clustered_sites(&d, 600, 8);
+        s[2 * 300] = s[2 * 100];
+        s[2 * 300 + 1] = s[2 * 100 + 1];
+        assert_eq!(
+            err(&d, &s),
+            Error::DuplicateSites { a: 100, b: 300 },
+            "{d:?}"
+        );
+        let mut s = clustered_sites(&d, 600, 8);
+        s[2 * 599] = s[2 * 6];
+        s[2 * 599 + 1] = s[2 * 6 + 1];
+        assert_eq!(err(&d, &s), Error::DuplicateSites { a: 6, b: 599 }, "{d:?}");
     }
     assert_eq!(
         err(&Domain::unit(), &[0.5, 0.5, 0.5, 0.5]),
