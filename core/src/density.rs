@@ -2,6 +2,8 @@
 
 use glam::DVec2;
 
+use crate::elementary::{exp, sin_pi};
+
 /// A density ρ(x) ≥ 0.
 ///
 /// Implementations must be deterministic and return finite, non-negative values on the domain
@@ -49,8 +51,8 @@ impl Density for Rho1 {
 
     #[inline]
     fn value(&self, p: DVec2) -> f64 {
-        let s = libm::sin(core::f64::consts::PI * p.x) * libm::sin(core::f64::consts::PI * p.y);
-        libm::exp(-20.0 * (p.x * p.x + p.y * p.y)) + 0.05 * s * s
+        let s = sin_pi(p.x) * sin_pi(p.y);
+        exp(-20.0 * (p.x * p.x + p.y * p.y)) + 0.05 * s * s
     }
 }
 
@@ -66,7 +68,7 @@ impl Density for Rho2 {
 
     #[inline]
     fn value(&self, p: DVec2) -> f64 {
-        libm::exp(-10.0 * (p.x * p.x + p.y * p.y))
+        exp(-10.0 * (p.x * p.x + p.y * p.y))
     }
 }
 

@@ -74,6 +74,7 @@ pub mod cell;
 pub mod clip;
 pub mod density;
 pub mod domain;
+mod elementary;
 pub mod energy;
 pub mod error;
 pub mod executor;
