@@ -715,8 +715,45 @@ where
 /// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
 /// minimiser (the objective's last evaluation is at it). It starts with [`begin`], or from
 /// `resume`.
+///
+/// The objective evaluates as for intermediate minimisations until the polish
+/// ([`Objective::set_intermediate`]), and as usual again afterwards, errors included.
 #[allow(clippy::too_many_arguments)]
 fn drive<O, L, R, P, S, B, C>(
+    objective: &mut O,
+    x: &mut [f64],
+    config: &McmConfig,
+    acceptance: Acceptance,
+    rng: &mut R,
+    propose: P,
+    rescale: S,
+    search: &mut L,
+    memory: &mut McmMemory<'_>,
+    resume: Option<&McmState>,
+    observer: &mut B,
+    checkpoint: &mut C,
+) -> Result<McmReport, Error>
+where
+    O: Objective,
+    L: LocalSearch<O>,
+    R: Rng + ?Sized,
+    P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
+    S: Fn(&O, &mut [f64]),
+    B: Observer,
+    C: Checkpoint<R>,
+{
+    objective.set_intermediate(true);
+    let report = drive_stages(
+        objective, x, config, acceptance, rng, propose, rescale, search, memory, resume, observer,
+        checkpoint,
+    );
+    objective.set_intermediate(false);
+    report
+}
+
+/// [`drive`] itself.
+#[allow(clippy::too_many_arguments)]
+fn drive_stages<O, L, R, P, S, B, C>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
@@ -872,6 +909,7 @@ fn finish<O: Objective, L: LocalSearch<O>>(
     state: &McmState,
     interrupted: bool,
 ) -> Result<McmReport, Error> {
+    objective.set_intermediate(false);
     let polish = search.minimize_stage(objective, x, &config.polish, &mut |_: &Event| {
         ControlFlow::Continue(())
     })?;

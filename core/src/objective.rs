@@ -52,6 +52,12 @@ pub trait Objective {
     /// Applies a symmetric positive definite approximation `P` of the inverse Hessian at the
     /// last evaluated point to `v`, in place (the identity by default).
     fn precondition(&self, _v: &mut [f64]) {}
+
+    /// Global methods ([`mod@crate::mcm`]) call this with `true` before their intermediate
+    /// minimisations and with `false` before the final polish: an objective may evaluate
+    /// more cheaply in between ([`CvtObjective::with_intermediate_rule`]). Nothing changes
+    /// by default.
+    fn set_intermediate(&mut self, _intermediate: bool) {}
 }
 
 /// The CVT energy of sites in a domain under a density.
@@ -62,6 +68,9 @@ pub struct CvtObjective<'w, 'd, D, E = Sequential> {
     domain: Domain<'d>,
     density: D,
     rule: QuadratureRule,
+    /// The rule of intermediate minimisations, if cheaper ([`Objective::set_intermediate`]).
+    intermediate_rule: Option<QuadratureRule>,
+    intermediate: bool,
     workspace: Workspace<'w>,
     /// Wrapped copy of the sites (periodic domains), `2n` values.
     scratch: &'w mut [f64],
@@ -105,6 +114,8 @@ impl<'w, 'd, D: Density> CvtObjective<'w, 'd, D> {
             domain,
             density,
             rule,
+            intermediate_rule: None,
+            intermediate: false,
             workspace,
             scratch,
             last: Evaluation::default(),
@@ -122,12 +133,27 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
             domain: self.domain,
             density: self.density,
             rule: self.rule,
+            intermediate_rule: self.intermediate_rule,
+            intermediate: self.intermediate,
             workspace: self.workspace,
             scratch: self.scratch,
             last: self.last,
             n: self.n,
             executor,
         }
+    }
+
+    /// The same objective evaluating with `rule` between [`Objective::set_intermediate`]`(true)`
+    /// and `(false)`: the intermediate minimisations of MCM and its baselines, whose energies
+    /// only decide acceptance, while the final polish uses the objective's own rule.
+    ///
+    /// A coarser rule must still be accurate well past the intermediate tolerance: the
+    /// adapter uses order 5 for Lu's "Fast" runs (updates to ‖∇F‖/‖X‖ ≤ 1e-7), whose gradient
+    /// error on the minimisers of Lu's ρ1 and ρ2 examples is 1e-13 to 5e-13 of ‖X‖ and energy
+    /// error 4e-10 to 9e-9, for 0.7 times the density evaluations of the default order 6.
+    pub fn with_intermediate_rule(mut self, rule: QuadratureRule) -> Self {
+        self.intermediate_rule = Some(rule);
+        self
     }
 
     /// The workspace, holding the per-cell results of the last evaluation.
@@ -165,7 +191,11 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
         } else {
             x
         };
-        let (domain, density, rule) = (&self.domain, &self.density, &self.rule);
+        let rule = match (&self.intermediate_rule, self.intermediate) {
+            (Some(coarse), true) => coarse,
+            _ => &self.rule,
+        };
+        let (domain, density) = (&self.domain, &self.density);
         let e = match hessian {
             Some(h) => {
                 evaluate_hessian(domain, density, rule, sites, &mut self.workspace, grad, h)?
@@ -203,6 +233,10 @@ impl<D: Density, E: Executor> Objective for CvtObjective<'_, '_, D, E> {
 
     fn last(&self) -> Evaluation {
         self.last
+    }
+
+    fn set_intermediate(&mut self, intermediate: bool) {
+        self.intermediate = intermediate;
     }
 
     /// The Lloyd scaling `P = diag(1/(2 m_i))`: `−P∇F` moves every site to its centroid, so
@@ -331,6 +365,10 @@ impl<D: Density, E: Executor> Objective for CvtHessianObjective<'_, '_, D, E> {
 
     fn precondition(&self, v: &mut [f64]) {
         self.inner.precondition(v);
+    }
+
+    fn set_intermediate(&mut self, intermediate: bool) {
+        self.inner.set_intermediate(intermediate);
     }
 }
 

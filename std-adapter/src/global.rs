@@ -359,6 +359,21 @@ impl<B: Observer, C: FnMut(&Snapshot<'_>)> WithDensity for Global<'_, '_, B, C> 
     }
 }
 
+/// Gauss–Legendre order of the quadrature of MCM's intermediate minimisations.
+pub const INTERMEDIATE_QUADRATURE_ORDER: usize = 5;
+
+/// The quadrature order the intermediate minimisations of `config` use, if not the default
+/// rule's: [`INTERMEDIATE_QUADRATURE_ORDER`] under a density other than ρ ≡ 1 when they stop
+/// at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). Its gradient error on Lu's ρ1 and ρ2
+/// minimisers is 1e-13 to 5e-13 of ‖X‖, far below that tolerance, for 0.7 times the density
+/// evaluations; the final polish uses the default rule
+/// ([`gersho_core::CvtObjective::with_intermediate_rule`]).
+pub fn intermediate_quadrature_order(config: &McmConfig, uniform: bool) -> Option<usize> {
+    let stage = &config.intermediate;
+    let loose = stage.tol_grad_rel >= 1e-9 || stage.tol_eps >= 1e-9;
+    (!uniform && loose).then_some(INTERMEDIATE_QUADRATURE_ORDER)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     domain: &Domain<'_>,
@@ -375,15 +390,20 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     let mut u = vec![0; Workspace::u32_len(n)];
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
     let ws = Workspace::new(&mut f, &mut u);
-    let objective = CvtObjective::new(
+    let mut objective = CvtObjective::new(
         *domain,
         density,
         QuadratureRule::default(),
         ws,
         &mut scratch,
         n,
-    )?
-    .with_executor(&*settings.threads);
+    )?;
+    if let Some(order) = intermediate_quadrature_order(&settings.config, D::UNIFORM) {
+        let rule = QuadratureRule::new(order, 0)
+            .unwrap_or_else(|_| unreachable!("order {order} has {} points", order * order));
+        objective = objective.with_intermediate_rule(rule);
+    }
+    let objective = objective.with_executor(&*settings.threads);
     let mut config = settings.config;
     config.acceptance = match settings.method {
         GlobalMethod::Descent => Acceptance::Descent,

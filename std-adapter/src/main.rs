@@ -1335,6 +1335,11 @@ fn run_method(
                 "search": settings.search.name(),
                 "update_tol": c.intermediate.tol_eps,
                 "update_tol_grad": c.intermediate.tol_grad_rel,
+                "update_quadrature_order": gersho::global::intermediate_quadrature_order(
+                    c,
+                    matches!(density, DensityKind::Uniform),
+                )
+                .unwrap_or(gersho_core::QuadratureRule::default().order()),
                 "updates": rep.updates,
                 "accepted": rep.accepted,
                 "best_update": rep.best_update,

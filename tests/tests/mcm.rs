@@ -646,3 +646,70 @@ fn a_resumed_state_past_the_budget_is_a_typed_error() {
     );
     assert_eq!(r, Err(Error::InvalidParameter { name: "resume" }));
 }
+
+/// With an intermediate rule, the updates evaluate with it and the polish with the
+/// objective's own rule: the run takes another path than without it, its reported energy is
+/// the full rule's at the returned sites (bits), and the objective evaluates with the full
+/// rule again afterwards — also after a run that failed.
+#[test]
+fn intermediate_minimisations_use_the_intermediate_rule_and_the_polish_the_full_one() {
+    let domain = Domain::sq1();
+    let n = 40;
+    let start = random_sites(&domain, n, 21);
+    let mut f = vec![0.0; Workspace::f64_len(n)];
+    let mut u = vec![0; Workspace::u32_len(n)];
+    let mut scratch = vec![0.0; 2 * n];
+    let mut lbfgs_buf = vec![0.0; LbfgsMemory::f64_len(2 * n, 7)];
+    let mut buf = vec![0.0; McmMemory::f64_len(2 * n)];
+    let mut config = small_config(6);
+    config.h = 0.6;
+    let mut run = |coarse: Option<usize>, config: &McmConfig| {
+        let ws = Workspace::new(&mut f, &mut u);
+        let mut objective =
+            CvtObjective::new(domain, Rho2, QuadratureRule::default(), ws, &mut scratch, n)
+                .unwrap();
+        if let Some(order) = coarse {
+            objective = objective.with_intermediate_rule(QuadratureRule::new(order, 0).unwrap());
+        }
+        let mut lbfgs = LbfgsMemory::new(&mut lbfgs_buf, 2 * n, 7).unwrap();
+        let mut memory = McmMemory::new(&mut buf, 2 * n).unwrap();
+        let mut x = start.clone();
+        let mut energies = Vec::new();
+        let mut observer = |e: &Event| {
+            if let Event::Update { energy, .. } = *e {
+                energies.push(energy);
+            }
+            ControlFlow::Continue(())
+        };
+        let r = mcm(
+            &mut objective,
+            &mut x,
+            config,
+            &mut Xoshiro256PlusPlus::seed_from_u64(4),
+            &mut lbfgs,
+            &mut memory,
+            &mut observer,
+        );
+        // The objective afterwards: the full rule, whatever happened.
+        let mut g = vec![0.0; 2 * n];
+        let after = objective.evaluate(&start, &mut g).unwrap();
+        (r, x, energies, after)
+    };
+    let (plain, x_plain, e_plain, after_plain) = run(None, &config);
+    let (coarse, x_coarse, e_coarse, after_coarse) = run(Some(2), &config);
+    let (plain, coarse) = (plain.unwrap(), coarse.unwrap());
+    assert_ne!(
+        e_plain, e_coarse,
+        "the updates did not see the intermediate rule"
+    );
+    for (r, x) in [(&plain, &x_plain), (&coarse, &x_coarse)] {
+        let fresh = gersho_tests::eval(&domain, &Rho2, x).e.energy;
+        assert_eq!(r.polish.energy.to_bits(), fresh.to_bits());
+    }
+    assert_eq!(after_plain.to_bits(), after_coarse.to_bits());
+    // A failing run (bad h) leaves the objective on its full rule too.
+    config.h = -1.0;
+    let (failed, _, _, after_failed) = run(Some(2), &config);
+    assert!(failed.is_err());
+    assert_eq!(after_failed.to_bits(), after_plain.to_bits());
+}
