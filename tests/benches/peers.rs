@@ -4,6 +4,11 @@
 //!
 //! `cargo bench -p gersho-tests --bench peers [-- N ...]` prints one JSON line per n with the
 //! medians (ns per site or cell) and the ratios the foundation issue sets targets on.
+//!
+//! The three are timed in interleaved rounds (gersho, delaunator, voronoice, then again), and
+//! each ratio is the median of the per-round ratios: this machine's speed drifts by up to 2×
+//! within a minute, and timing each program's repetitions in a block of their own gave
+//! delaunator ratios from 0.56 to 1.01 in three runs of the same binary.
 
 use std::time::Instant;
 
@@ -11,17 +16,11 @@ use gersho::bench::median;
 use gersho::{random_sites, DensityKind, Evaluator};
 use gersho_core::Domain;
 
-fn time_reps(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Seconds one call of `f` takes.
+fn time_once(f: &mut impl FnMut()) -> f64 {
+    let t = Instant::now();
     f();
-    median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64()
-            })
-            .collect(),
-    )
+    t.elapsed().as_secs_f64()
 }
 
 fn main() {
@@ -37,36 +36,47 @@ fn main() {
     for n in sizes {
         let domain = Domain::unit();
         let sites = random_sites(&domain, n, 1);
-        let reps = if n >= 1_000_000 { 5 } else { 9 };
+        let reps = if n >= 1_000_000 { 7 } else { 15 };
 
         let mut ev = Evaluator::new(n);
-        let gersho_s = time_reps(reps, || {
+        let mut gersho = || {
             ev.evaluate(&domain, DensityKind::Uniform, &sites)
                 .expect("valid sites");
-        });
-
+        };
         let dpts: Vec<delaunator::Point> = sites
             .chunks_exact(2)
             .map(|p| delaunator::Point { x: p[0], y: p[1] })
             .collect();
-        let delaunator_s = time_reps(reps, || {
+        let mut delaunay = || {
             let t = delaunator::triangulate(&dpts);
             assert!(!t.triangles.is_empty());
-        });
-
+        };
         let vpts: Vec<voronoice::Point> = sites
             .chunks_exact(2)
             .map(|p| voronoice::Point { x: p[0], y: p[1] })
             .collect();
         let bbox = voronoice::BoundingBox::new(voronoice::Point { x: 0.5, y: 0.5 }, 1.0, 1.0);
-        let voronoice_s = time_reps(reps, || {
+        let mut voronoi = || {
             let v = voronoice::VoronoiBuilder::default()
                 .set_sites(vpts.clone())
                 .set_bounding_box(bbox.clone())
                 .build()
                 .expect("voronoice diagram");
             assert_eq!(v.sites().len(), n);
-        });
+        };
+        // One warm-up round, then `reps` timed ones.
+        gersho();
+        delaunay();
+        voronoi();
+        let (mut g, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..reps {
+            g.push(time_once(&mut gersho));
+            d.push(time_once(&mut delaunay));
+            v.push(time_once(&mut voronoi));
+        }
+        let ratio = |peer: &[f64]| median(peer.iter().zip(&g).map(|(p, g)| p / g).collect());
+        let (delaunator_ratio, voronoice_ratio) = (ratio(&d), ratio(&v));
+        let (gersho_s, delaunator_s, voronoice_s) = (median(g), median(d), median(v));
 
         let per = |s: f64| s * 1e9 / n as f64;
         println!(
@@ -79,8 +89,8 @@ fn main() {
                 "gersho_eval_ns_per_cell": per(gersho_s),
                 "delaunator_ns_per_site": per(delaunator_s),
                 "voronoice_ns_per_cell": per(voronoice_s),
-                "delaunator_over_gersho": delaunator_s / gersho_s,
-                "voronoice_over_gersho": voronoice_s / gersho_s,
+                "delaunator_over_gersho": delaunator_ratio,
+                "voronoice_over_gersho": voronoice_ratio,
                 "target_delaunator_over_gersho": 1.0,
                 "target_voronoice_over_gersho": 1.8,
             })
