@@ -381,16 +381,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
     fn clip_by_neighbours(&mut self, slot: usize, site: usize, p: DVec2) -> Result<(), Error> {
         let grid = self.grid;
         let (bx, by) = grid.bucket_coords(p);
-        let mut clipper = Clipper {
-            grid,
-            bufs: &mut self.bufs,
-            cur: &mut self.cur,
-            site,
-            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
-            r2: 0.0,
-            r: 0.0,
-        };
-        clipper.set_radius();
+        let mut clipper = Clipper::new(grid, &mut self.bufs, &mut self.cur, site, p);
 
         let near = &mut self.near;
         near.len = 0;
@@ -491,16 +482,7 @@ impl CellBuilder<'_, '_> {
         root: Aabb,
     ) -> Result<(), Error> {
         let grid = self.grid;
-        let mut clipper = Clipper {
-            grid,
-            bufs: &mut self.bufs,
-            cur: &mut self.cur,
-            site,
-            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
-            r2: 0.0,
-            r: 0.0,
-        };
-        clipper.set_radius();
+        let mut clipper = Clipper::new(grid, &mut self.bufs, &mut self.cur, site, p);
         let candidate = |j: usize| {
             let u = grid.position(j) - p;
             Candidate {
@@ -631,7 +613,29 @@ struct Clipper<'a> {
     r: f64,
 }
 
-impl Clipper<'_> {
+impl<'a> Clipper<'a> {
+    /// The clipping state of the cell of `site` at `p`, whose start polygon is
+    /// `bufs[*cur]`.
+    fn new(
+        grid: &'a SiteGrid<'a>,
+        bufs: &'a mut [Polygon; 2],
+        cur: &'a mut usize,
+        site: usize,
+        p: DVec2,
+    ) -> Self {
+        let mut clipper = Clipper {
+            grid,
+            bufs,
+            cur,
+            site,
+            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
+            r2: 0.0,
+            r: 0.0,
+        };
+        clipper.set_radius();
+        clipper
+    }
+
     /// Takes the radius from the current polygon, once per cut.
     #[inline]
     fn set_radius(&mut self) {

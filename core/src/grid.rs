@@ -184,16 +184,8 @@ impl<'a> SiteGrid<'a> {
                 *o = k as u32;
             }
             build_tree(sites, order, bbox);
-            let positions = &mut positions[..2 * n];
             let order = &*order;
-            executor.for_each(
-                &mut runs(positions, 2, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
-                |(first, positions)| {
-                    for (p, &i) in positions.chunks_exact_mut(2).zip(&order[*first..]) {
-                        p.copy_from_slice(&sites[2 * i as usize..2 * i as usize + 2]);
-                    }
-                },
-            );
+            let positions = gather_positions(executor, sites, order, positions);
             return SiteGrid {
                 origin: bbox.min,
                 cell,
@@ -219,18 +211,8 @@ impl<'a> SiteGrid<'a> {
             bucket_start[b as usize] += 1;
             order[slot] = i as u32;
         }
-        // The positions are gathered by slot, in parallel: scattered with the order, they
-        // were most of the sort's time on one thread.
-        let positions = &mut positions[..2 * n];
         let order = &*order;
-        executor.for_each(
-            &mut runs(positions, 2, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
-            |(first, positions)| {
-                for (p, &i) in positions.chunks_exact_mut(2).zip(&order[*first..]) {
-                    p.copy_from_slice(&sites[2 * i as usize..2 * i as usize + 2]);
-                }
-            },
-        );
+        let positions = gather_positions(executor, sites, order, positions);
         for b in (1..=nb).rev() {
             bucket_start[b] = bucket_start[b - 1];
         }
@@ -337,6 +319,27 @@ impl<'a> SiteGrid<'a> {
         let dy = (lo.y - p.y).max(p.y - hi.y).max(0.0);
         dx * dx + dy * dy
     }
+}
+
+/// Writes the sites' positions in slot order (`order[slot]` = site) into `positions`, in
+/// parallel: scattered with the order instead, they were most of the sort's time on one thread.
+fn gather_positions<'a, E: Executor>(
+    executor: &E,
+    sites: &[f64],
+    order: &[u32],
+    positions: &'a mut [f64],
+) -> &'a [f64] {
+    let n = order.len();
+    let positions = &mut positions[..2 * n];
+    executor.for_each(
+        &mut runs(positions, 2, job_count(executor, n, MIN_SITES_PER_JOB, 2)),
+        |(first, positions)| {
+            for (p, &i) in positions.chunks_exact_mut(2).zip(&order[*first..]) {
+                p.copy_from_slice(&sites[2 * i as usize..2 * i as usize + 2]);
+            }
+        },
+    );
+    positions
 }
 
 /// The axis a k-d node with box `b` splits: its longer side (the same in the build and the
