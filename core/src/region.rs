@@ -22,7 +22,14 @@
 //!
 //! On a periodic domain the region is unwrapped around its centre into a rectangle of the
 //! plane and wrapped back when written; a region whose frame cells reach that rectangle
-//! (one that wraps around the torus) is [`Error::RegionSpansPeriod`].
+//! (one that wraps around the torus) is [`Error::RegionSpansPeriod`]. Unwrapping adds a
+//! period to the coordinates of the sites across the seam, which rounds them to the period's
+//! ulps: two distinct sites closer than that (`(0, 0)` and `(1e-76, 0)` on the unit torus,
+//! found by fuzzing) become one, and the region reports [`Error::DuplicateSites`] where the
+//! whole evaluation did not.
+//!
+//! Site indices in the errors of [`RegionObjective`] are positions in the region (the order
+//! of the `index` it was made from), as for [`Error::RegionFrameBreached`].
 
 use glam::DVec2;
 

@@ -869,6 +869,20 @@ fn check_region(input: &RegionInput) {
         {
             return
         }
+        // On a torus, unwrapping adds a period to the coordinates of the sites across the
+        // seam, rounding them to its ulps: sites closer than that merge (documented in
+        // `region`). The indices are positions in the region.
+        Err(Error::DuplicateSites { a, b })
+            if domain.period().is_some_and(|w| {
+                let (i, j) = (index[a] as usize, index[b] as usize);
+                let d = DVec2::new(s[2 * j] - s[2 * i], s[2 * j + 1] - s[2 * i + 1]);
+                // The minimum image.
+                let d = d - w * (d / w).round();
+                d.length() <= 8.0 * f64::EPSILON * domain.extent()
+            }) =>
+        {
+            return
+        }
         Err(e) => panic!("a fresh region fails to evaluate: {e:?}"),
     };
     // The region's cells are clipped in another order than the whole's (its grid covers
