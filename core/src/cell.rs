@@ -471,9 +471,12 @@ impl CellBuilder<'_, '_> {
     /// of [`SiteGrid`] (see `grid::build_tree`) instead of its buckets.
     ///
     /// Nearest-first in the classic way: down to the site's own leaf, whose sites are
-    /// clipped first, then back up, each ancestor's median and the far side of its split
-    /// only if their box is nearer than `2r` (security radius, with `r` as it is then: it
-    /// only shrinks, so every site skipped is at least `2r` away at the end too).
+    /// clipped first, then back up, each ancestor's median (by the `2r` reach test) and the
+    /// far side of its split only if its box meets the cell's flower, the union of the discs
+    /// through the site centred on the cell's vertices: a site outside all of them is nearer
+    /// its own site than every vertex is, so its bisector cannot cut. The flower is the one
+    /// of the cell as it is then; it only shrinks with the cell, so a box skipped holds no
+    /// site that cuts the final cell either.
     fn clip_by_tree(
         &mut self,
         slot: usize,
@@ -528,17 +531,24 @@ impl CellBuilder<'_, '_> {
                 clipper.clip(candidate(m))?;
             }
             // A site cuts the cell only inside the flower: the discs through the site
-            // centred on the cell's vertices (|q − v| < |v|).
-            let b = b.translated(-p);
+            // centred on the cell's vertices (|q − v| < |v|). The box itself is left as the
+            // build made it (its sides decide the split axes below it); the vertices are
+            // moved to it instead, and `slack` covers the rounding of that move, while the
+            // relative margin keeps every site that cuts by more than the clip's snapping
+            // tolerance.
+            let scale = libm::fabs(p.x) + libm::fabs(p.y);
             let reaches = clipper.bufs[*clipper.cur].vertices().iter().any(|v| {
-                let dx = (b.min.x - v.x).max(v.x - b.max.x).max(0.0);
-                let dy = (b.min.y - v.y).max(v.y - b.max.y).max(0.0);
-                // (A relative margin far above the rounding of these sums keeps every site
-                // that cuts by more than the clip's snapping tolerance.)
-                dx * dx + dy * dy < v.length_squared() * (1.0 + 1e-12)
+                let q = p + *v;
+                let dx = (b.min.x - q.x).max(q.x - b.max.x).max(0.0);
+                let dy = (b.min.y - q.y).max(q.y - b.max.y).max(0.0);
+                let l1 = libm::fabs(v.x) + libm::fabs(v.y);
+                let slack = 8.0 * f64::EPSILON * (scale + l1);
+                // (|v| + slack)² ≤ |v|² + 2·slack·|v|₁ + slack².
+                let bound = v.length_squared() * (1.0 + 1e-12) + slack * (2.0 * l1 + slack);
+                dx * dx + dy * dy < bound
             });
             if lo < hi && reaches {
-                next = Some((lo, hi, b.translated(p)));
+                next = Some((lo, hi, b));
             }
         }
         Ok(())
