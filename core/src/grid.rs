@@ -178,45 +178,33 @@ impl<'a> SiteGrid<'a> {
             break (gx, gy, cell, inv_cell);
         };
         let nb = (gx * gy) as usize;
-        if period.is_none() && very_uneven(&bucket_start[1..nb + 1], n) {
-            let order = &mut order[..n];
+        let tree = (period.is_none() && very_uneven(&bucket_start[1..nb + 1], n)).then_some(bbox);
+        let order = &mut order[..n];
+        let bucket_start = &mut bucket_start[..nb + 1];
+        if tree.is_some() {
             for (k, o) in order.iter_mut().enumerate() {
                 *o = k as u32;
             }
             build_tree(sites, order, bbox);
-            let order = &*order;
-            let positions = gather_positions(executor, sites, order, positions);
-            return SiteGrid {
-                origin: bbox.min,
-                cell,
-                inv_cell,
-                dims: (gx, gy),
-                period,
-                bucket_start,
-                order,
-                positions,
-                tree: Some(bbox),
-            };
-        }
-        let nb = (gx * gy) as usize;
-        let bucket_of = &*bucket_of;
-        let bucket_start = &mut bucket_start[..nb + 1];
-        bucket_start[0] = 0;
-        for b in 0..nb {
-            bucket_start[b + 1] += bucket_start[b];
-        }
-        let order = &mut order[..n];
-        for (i, &b) in bucket_of.iter().enumerate() {
-            let slot = bucket_start[b as usize] as usize;
-            bucket_start[b as usize] += 1;
-            order[slot] = i as u32;
+        } else {
+            bucket_start[0] = 0;
+            for b in 0..nb {
+                bucket_start[b + 1] += bucket_start[b];
+            }
+            for (i, &b) in bucket_of.iter().enumerate() {
+                let slot = bucket_start[b as usize] as usize;
+                bucket_start[b as usize] += 1;
+                order[slot] = i as u32;
+            }
         }
         let order = &*order;
         let positions = gather_positions(executor, sites, order, positions);
-        for b in (1..=nb).rev() {
-            bucket_start[b] = bucket_start[b - 1];
+        if tree.is_none() {
+            for b in (1..=nb).rev() {
+                bucket_start[b] = bucket_start[b - 1];
+            }
+            bucket_start[0] = 0;
         }
-        bucket_start[0] = 0;
 
         SiteGrid {
             origin: bbox.min,
@@ -227,7 +215,7 @@ impl<'a> SiteGrid<'a> {
             bucket_start,
             order,
             positions,
-            tree: None,
+            tree,
         }
     }
 
