@@ -49,17 +49,21 @@ pub(crate) struct GridBuffers<'a, 's> {
 /// `Σc²/n`, exceeds the mean count of an occupied bucket by more than ½. Sites spread
 /// evenly (a CVT of a uniform density) give about 0.2–0.3 at two per bucket, uniform random
 /// ones 0.7–0.9 (Poisson: `λ + 1` against `λ/(1 − e^{−λ})`), CVTs of Lu's densities 1.3–3.
-/// Exact integer arithmetic: the choice depends on the sites alone, never on rounding or on
-/// the executor.
 fn uneven(counts: &[u32], n: usize) -> bool {
+    unevenness_above(counts, n, 1, 2)
+}
+
+/// True if `Σc²/n − n/occupied > num/den` for the bucket counts `c` of `n` sites, multiplied
+/// out by `den·n·occupied`: exact integer arithmetic, so the choice depends on the sites
+/// alone, never on rounding or on the executor.
+fn unevenness_above(counts: &[u32], n: usize, num: u128, den: u128) -> bool {
     let (mut squares, mut occupied) = (0u128, 0u128);
     for &c in counts {
         squares += u128::from(c) * u128::from(c);
         occupied += u128::from(c > 0);
     }
     let n = n as u128;
-    // Σc²/n − n/occupied > 1/2, multiplied out by 2·n·occupied.
-    2 * squares * occupied > n * occupied + 2 * n * n
+    den * squares * occupied > den * n * n + num * n * occupied
 }
 
 /// Most sites in a leaf of the k-d tree.
@@ -68,16 +72,10 @@ pub(crate) const LEAF: usize = 8;
 /// Deepest k-d tree path: the tree halves its ranges, so 64 levels hold any `usize` count.
 pub(crate) const TREE_DEPTH: usize = 64;
 
-/// True if the counts at four per bucket are so uneven (Σc²/n − n/occupied above 4, in
-/// exact integers) that a k-d tree indexes the sites better than any one bucket size.
+/// True if the counts at four per bucket are so uneven (Σc²/n − n/occupied above 4) that a
+/// k-d tree indexes the sites better than any one bucket size.
 fn very_uneven(counts: &[u32], n: usize) -> bool {
-    let (mut squares, mut occupied) = (0u128, 0u128);
-    for &c in counts {
-        squares += u128::from(c) * u128::from(c);
-        occupied += u128::from(c > 0);
-    }
-    let n = n as u128;
-    squares * occupied > n * n + 4 * n * occupied
+    unevenness_above(counts, n, 4, 1)
 }
 
 /// Sites sorted into a uniform grid of buckets.
