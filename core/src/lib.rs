@@ -96,6 +96,7 @@ pub mod repair;
 pub mod sampling;
 pub mod surface;
 pub mod topology;
+mod triangle_rules;
 pub mod workspace;
 
 pub use cell::{Cell, CellBuilder};

@@ -1,38 +1,40 @@
 //! Fixed-step quadrature of a density's moments over a cell.
 //!
 //! A cell (convex polygon) is split into a triangle fan from its first vertex; each triangle is
-//! integrated with a *collapsed Gauss–Legendre* rule: the square `[0,1]²` is mapped onto the
-//! triangle by `(u, v) ↦ (u, (1 − u)v)` (Duffy), with `q` Gauss–Legendre points in each
-//! direction and the Jacobian `(1 − u)` folded into the weights. It is exact for polynomials
-//! of total degree `2q − 2` in x, y; optionally every triangle is first split into `4^s`
-//! congruent sub-triangles. Nodes and weights are computed once, deterministically (Newton
-//! iteration on the Legendre recurrence with `libm`), when the rule is made.
+//! integrated with a fixed rule. Orders up to 6 use the fully symmetric rules of
+//! `triangle_rules` (Dunavant 1985) of degree `2q − 2`: 25 points at the default `q = 6`
+//! (degree 10). Higher orders, used as references, use a *collapsed Gauss–Legendre* rule: the
+//! square `[0,1]²` is mapped onto the triangle by `(u, v) ↦ (u, (1 − u)v)` (Duffy), with `q`
+//! Gauss–Legendre points in each direction and the Jacobian `(1 − u)` folded into the weights,
+//! exact for polynomials of total degree `2q − 2` with `q²` points; its nodes and weights are
+//! computed deterministically (Newton iteration on the Legendre recurrence with `libm`) when the
+//! rule is made. Optionally every triangle is first split into `4^s` congruent sub-triangles.
 //!
-//! Error: for a smooth ρ the error on a triangle of diameter `h` is `O(h^{2q})` times the
-//! `2q − 1`-st derivatives of `ρ·|x − x_i|²`. To keep `h` small against ρ's own length scale
-//! whatever the cell size, every fan triangle is split into `4^L` congruent pieces no longer
-//! than [`Density::length_scale`] (see [`QuadratureRule::polygon_moments`]). Pieces much
-//! smaller than the length scale take a coarser rule ([`COARSE_ORDERS`]) whose error bound
-//! `r^{2q−1}/(2q−1)!` (`r` = size / length scale) is no worse than the full rule's at `r = 1`,
-//! the largest piece the split leaves: this cuts the density evaluations of Lu's examples by a
-//! third at no loss of the bound. The default rule (`q = 6`, exact to degree 10) meets the
-//! foundation target with a wide margin: energy and mass of 444 random sites in `sq2` under ρ1
-//! within 5e-13 relative of a high-order reference (the target is 1e-8; tested in `tests/`).
-//! The margin is needed: F is only piecewise smooth where a piece changes its split level or
-//! rule, and with `q = 5` those jumps stopped L-BFGS short of Lu's ‖∇F‖/‖X‖ ≤ 1e-12 polish
-//! (at 1e-10) on 1024 sites under ρ2; with `q = 6` every row of Lu Table 3 reaches it.
-//! Densities of infinite length scale (the trait's default, e.g. polynomials) always get the
-//! full rule.
+//! Error: for a smooth ρ the error of a degree-`d` rule on a triangle of diameter `h` is
+//! `O(h^{d+1})` times the `d + 1`-st derivatives of `ρ·|x − x_i|²`. To keep `h` small against
+//! ρ's own length scale whatever the cell size, every fan triangle is split into `k²`
+//! congruent pieces no longer than [`Density::length_scale`] (see
+//! [`QuadratureRule::polygon_moments`]). Pieces much smaller than the length scale take a
+//! coarser symmetric rule ([`COARSE_DEGREES`]) whose error bound `r^{d+1}/(d+1)!` (`r` = size
+//! / length scale) is no worse than the full rule's at `r = 1`, the largest piece the split
+//! leaves. The default rule meets the foundation target with a wide margin: energy and mass of
+//! 444 random sites in `sq2` under ρ1 within 1e-12 relative of a high-order reference (the
+//! target is 1e-8; tested in `tests/`). The margin is needed: F is only piecewise smooth where
+//! a piece changes its split or rule, and with degree 8 those jumps stopped L-BFGS short
+//! of Lu's ‖∇F‖/‖X‖ ≤ 1e-12 polish (at 1e-10) on 1024 sites under ρ2; with degree 10 every row
+//! of Lu Table 3 reaches it. Densities of infinite length scale (the trait's default, e.g.
+//! polynomials) always get the full rule.
 
 use glam::DVec2;
 
 use crate::density::Density;
 use crate::geometry::{cross, Moments};
+use crate::triangle_rules::{symmetric_rule, SYMMETRIC_RULES};
 
 /// Most points a rule may have on the reference triangle.
 pub const MAX_RULE_POINTS: usize = 1024;
 
-/// Largest Gauss–Legendre order per direction.
+/// Largest order (collapsed Gauss–Legendre points per direction).
 pub const MAX_ORDER: usize = 16;
 
 /// A point of a rule: barycentric-like coordinates `(l1, l2)` on the reference triangle and a
@@ -58,14 +60,16 @@ pub struct QuadratureRule {
     /// For each coarser rule: its range in `points` and the largest triangle size (relative
     /// to the density's length scale) at which its error bound is no worse than the rule's
     /// own worst case.
-    coarse: heapless::Vec<(usize, usize, f64), 3>,
+    coarse: heapless::Vec<(usize, usize, f64), 4>,
+    degree: usize,
     order: usize,
     subdivision: u32,
 }
 
-/// Orders of the coarser rules used on triangles much smaller than the density's length
-/// scale.
-pub const COARSE_ORDERS: [usize; 3] = [3, 4, 5];
+/// Degrees of the coarser rules used on triangles much smaller than the density's length
+/// scale (symmetric rules: 7, 12, 16 and 19 points). Degree 4 (6 points) is left out: degree 5
+/// costs one point more and reaches twice as far.
+pub const COARSE_DEGREES: [usize; 3] = [6, 8, 9];
 
 /// The requested rule has more than [`MAX_RULE_POINTS`] points or an order outside `1..=16`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,8 +93,9 @@ impl Default for QuadratureRule {
 }
 
 impl QuadratureRule {
-    /// Collapsed Gauss–Legendre of `order` points per direction on each of `4^subdivision`
-    /// sub-triangles.
+    /// The rule of order `order` (exact to degree `2·order − 2`: symmetric up to order 6,
+    /// collapsed Gauss–Legendre of `order` points per direction above) on each of
+    /// `4^subdivision` sub-triangles.
     ///
     /// # Errors
     /// [`RuleTooLarge`] if `order` is 0 or above [`MAX_ORDER`] or the rule would exceed
@@ -103,23 +108,8 @@ impl QuadratureRule {
         if order * order * pieces > MAX_RULE_POINTS {
             return Err(RuleTooLarge);
         }
-        let mut nodes = [0.0; MAX_ORDER];
-        let mut weights = [0.0; MAX_ORDER];
-        gauss_legendre_unit(order, &mut nodes, &mut weights);
         let mut base: heapless::Vec<RulePoint, { MAX_ORDER * MAX_ORDER }> = heapless::Vec::new();
-        for i in 0..order {
-            for j in 0..order {
-                let u = nodes[i];
-                let v = nodes[j];
-                let w = 2.0 * weights[i] * weights[j] * (1.0 - u);
-                base.push(RulePoint {
-                    l1: u,
-                    l2: (1.0 - u) * v,
-                    w,
-                })
-                .map_err(|_| RuleTooLarge)?;
-            }
-        }
+        let degree = base_rule(order, &mut base)?;
         let mut points = heapless::Vec::new();
         // Sub-triangles of the reference triangle (0,0), (1,0), (0,1): a regular split into
         // k² pieces with k = 2^s, upright and inverted.
@@ -155,30 +145,25 @@ impl QuadratureRule {
         let main_len = points.len();
         let mut coarse = heapless::Vec::new();
         if subdivision == 0 {
-            // Error bound of a degree-(2q − 2) rule on a triangle of size r (in units of the
-            // density's length scale): ~ r^(2q−1) / (2q − 1)!. The split keeps r ≤ 1, where the
-            // rule's own bound is 1 / (2·order − 1)!; a coarser rule q is used up to the r at
-            // which its bound reaches that.
+            // Error bound of a degree-d rule on a triangle of size r (in units of the density's
+            // length scale): ~ r^(d+1) / (d+1)!. The split keeps r ≤ 1, where the rule's own
+            // bound is 1 / (degree+1)!; a coarser rule is used up to the r at which its bound
+            // reaches that.
             let log_fact = |k: usize| (2..=k).map(|i| libm::log(i as f64)).sum::<f64>();
-            let worst = -log_fact(2 * order - 1);
-            for &q in COARSE_ORDERS.iter().filter(|&&q| q < order) {
-                let k = 2 * q - 1;
+            let worst = -log_fact(degree + 1);
+            for rule in SYMMETRIC_RULES
+                .iter()
+                .filter(|r| COARSE_DEGREES.contains(&r.degree) && r.degree < degree)
+            {
+                let k = rule.degree + 1;
                 let r_max = libm::exp((worst + log_fact(k)) / k as f64);
                 let start = points.len();
-                let mut base_q = [0.0; MAX_ORDER];
-                let mut weights_q = [0.0; MAX_ORDER];
-                gauss_legendre_unit(q, &mut base_q, &mut weights_q);
-                for i in 0..q {
-                    for j in 0..q {
-                        let u = base_q[i];
-                        points
-                            .push(RulePoint {
-                                l1: u,
-                                l2: (1.0 - u) * base_q[j],
-                                w: 2.0 * weights_q[i] * weights_q[j] * (1.0 - u),
-                            })
-                            .map_err(|_| RuleTooLarge)?;
-                    }
+                let mut full = false;
+                rule.for_each_point(|l1, l2, w| {
+                    full |= points.push(RulePoint { l1, l2, w }).is_err();
+                });
+                if full {
+                    return Err(RuleTooLarge);
                 }
                 coarse
                     .push((start, points.len(), r_max))
@@ -189,6 +174,7 @@ impl QuadratureRule {
             points,
             main_len,
             coarse,
+            degree,
             order,
             subdivision,
         })
@@ -215,7 +201,7 @@ impl QuadratureRule {
         &self.points[..self.main_len]
     }
 
-    /// Gauss–Legendre order per direction.
+    /// Order: the rule is exact to degree `2·order − 2`.
     pub fn order(&self) -> usize {
         self.order
     }
@@ -225,15 +211,15 @@ impl QuadratureRule {
         self.subdivision
     }
 
-    /// Polynomial degree integrated exactly.
+    /// Polynomial degree integrated exactly (at least `2·order − 2`).
     pub fn degree(&self) -> usize {
-        2 * self.order - 2
+        self.degree
     }
 
     /// Moments of ρ over a convex polygon given relative to `origin` (the site), about `origin`.
     ///
-    /// Each fan triangle is split regularly into `4^L` congruent pieces, with the smallest `L`
-    /// (at most [`MAX_SPLIT_LEVEL`]) that makes their longest edge no longer than the
+    /// Each fan triangle is split regularly into `k²` congruent pieces, with the smallest `k`
+    /// (at most [`MAX_SPLIT`]) that makes their longest edge no longer than the
     /// density's [`Density::length_scale`].
     ///
     /// Returns `None` if ρ is negative or not finite at a quadrature point.
@@ -255,12 +241,11 @@ impl QuadratureRule {
                 .length_squared()
                 .max((c - b).length_squared())
                 .max((a - c).length_squared());
-            let mut level = 0u32;
-            while level < MAX_SPLIT_LEVEL && longest > scale * scale * (1u64 << (2 * level)) as f64
-            {
-                level += 1;
-            }
-            let split = 1usize << level;
+            let split = if longest > scale * scale {
+                (libm::ceil(libm::sqrt(longest) / scale) as usize).min(MAX_SPLIT)
+            } else {
+                1
+            };
             let step = 1.0 / split as f64;
             let (e1, e2) = ((b - a) * step, (c - a) * step);
             let points = self.points_for(longest * step * step, scale);
@@ -285,6 +270,45 @@ impl QuadratureRule {
         Some(m)
     }
 }
+
+/// The rule on the reference triangle that `order` asks for, into `base`; returns its degree.
+///
+/// Orders up to 6 (degree 10) take the symmetric rule of degree `2·order − 2` (of degree 1 for
+/// order 1), higher orders the collapsed Gauss–Legendre product of `order²` points.
+fn base_rule(
+    order: usize,
+    base: &mut heapless::Vec<RulePoint, { MAX_ORDER * MAX_ORDER }>,
+) -> Result<usize, RuleTooLarge> {
+    if let Some(rule) = symmetric_rule(2 * order - 2).filter(|_| order <= SYMMETRIC_MAX_ORDER) {
+        let mut full = false;
+        rule.for_each_point(|l1, l2, w| full |= base.push(RulePoint { l1, l2, w }).is_err());
+        return if full {
+            Err(RuleTooLarge)
+        } else {
+            Ok(rule.degree)
+        };
+    }
+    let mut nodes = [0.0; MAX_ORDER];
+    let mut weights = [0.0; MAX_ORDER];
+    gauss_legendre_unit(order, &mut nodes, &mut weights);
+    for i in 0..order {
+        for j in 0..order {
+            let u = nodes[i];
+            let v = nodes[j];
+            let w = 2.0 * weights[i] * weights[j] * (1.0 - u);
+            base.push(RulePoint {
+                l1: u,
+                l2: (1.0 - u) * v,
+                w,
+            })
+            .map_err(|_| RuleTooLarge)?;
+        }
+    }
+    Ok(2 * order - 2)
+}
+
+/// Highest order served by a symmetric rule.
+const SYMMETRIC_MAX_ORDER: usize = 6;
 
 /// Moments of the triangle `(o, o + e1, o + e2)` (coordinates relative to `origin`) by the
 /// rule `points`.
@@ -319,8 +343,8 @@ fn triangle_moments<D: Density>(
     })
 }
 
-/// Deepest regular split of a fan triangle (`4^4 = 256` pieces).
-pub const MAX_SPLIT_LEVEL: u32 = 4;
+/// Most pieces per side of a fan triangle's regular split (`16² = 256` pieces).
+pub const MAX_SPLIT: usize = 16;
 
 /// Gauss–Legendre nodes and weights on `[0, 1]`.
 pub(crate) fn gauss_legendre_unit(

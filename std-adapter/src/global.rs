@@ -359,14 +359,14 @@ impl<B: Observer, C: FnMut(&Snapshot<'_>)> WithDensity for Global<'_, '_, B, C> 
     }
 }
 
-/// Gauss–Legendre order of the quadrature of MCM's intermediate minimisations.
+/// Quadrature order of MCM's intermediate minimisations (degree 8 against the default's 10).
 pub const INTERMEDIATE_QUADRATURE_ORDER: usize = 5;
 
 /// The quadrature order the intermediate minimisations of `config` use, if not the default
 /// rule's: [`INTERMEDIATE_QUADRATURE_ORDER`] under a density other than ρ ≡ 1 when they stop
 /// at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). Its gradient error on Lu's ρ1 and ρ2
-/// minimisers is 1e-13 to 5e-13 of ‖X‖, far below that tolerance, for 0.7 times the density
-/// evaluations; the final polish uses the default rule
+/// minimisers is 2e-15 to 1.3e-13 of ‖X‖, far below that tolerance, for 0.74 to 0.91 times the
+/// density evaluations; the final polish uses the default rule
 /// ([`gersho_core::CvtObjective::with_intermediate_rule`]).
 pub fn intermediate_quadrature_order(config: &McmConfig, uniform: bool) -> Option<usize> {
     let stage = &config.intermediate;
