@@ -2,7 +2,7 @@
 
 use glam::DVec2;
 
-use crate::elementary::{exp, sin_pi};
+use crate::elementary::{exp, exp_unchecked, sin_pi, sin_pi_unchecked, EXP_RANGE, SIN_PI_RANGE};
 
 /// A density ρ(x) ≥ 0.
 ///
@@ -16,6 +16,17 @@ pub trait Density: Sync {
 
     /// ρ at `p`.
     fn value(&self, p: DVec2) -> f64;
+
+    /// ρ at `(xs[k], ys[k])` into `out[k]` for every `k` (the three slices have one length, at
+    /// most [`crate::quadrature::BATCH`]). The quadrature asks for a triangle's points at once
+    /// through this, so that a density can evaluate them in SIMD lanes; an override must give
+    /// exactly the bits of [`Density::value`]. The default calls `value` point by point.
+    #[inline]
+    fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+            *o = self.value(DVec2::new(x, y));
+        }
+    }
 
     /// A length over which ρ changes by a factor of order one (infinite if ρ is a low-degree
     /// polynomial). The quadrature splits every triangle until it is no larger than this, so
@@ -54,6 +65,25 @@ impl Density for Rho1 {
         let s = sin_pi(p.x) * sin_pi(p.y);
         exp(-20.0 * (p.x * p.x + p.y * p.y)) + 0.05 * s * s
     }
+
+    /// Branch-free lanes (the same formulas as [`Rho1::value`]); a batch with any argument
+    /// outside the fast range is recomputed point by point.
+    #[inline]
+    fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        let mut fast = true;
+        for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+            let a = -20.0 * (x * x + y * y);
+            fast &=
+                (a > -EXP_RANGE) & (libm::fabs(x) < SIN_PI_RANGE) & (libm::fabs(y) < SIN_PI_RANGE);
+            let s = sin_pi_unchecked(x) * sin_pi_unchecked(y);
+            *o = exp_unchecked(a) + 0.05 * s * s;
+        }
+        if !fast {
+            for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+                *o = self.value(DVec2::new(x, y));
+            }
+        }
+    }
 }
 
 /// Lu's ρ2(x, y) = e^{−10(x²+y²)}.
@@ -70,6 +100,23 @@ impl Density for Rho2 {
     fn value(&self, p: DVec2) -> f64 {
         exp(-10.0 * (p.x * p.x + p.y * p.y))
     }
+
+    /// Branch-free lanes (the same formula as [`Rho2::value`]); a batch with any argument
+    /// outside the fast range is recomputed point by point.
+    #[inline]
+    fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        let mut fast = true;
+        for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+            let a = -10.0 * (x * x + y * y);
+            fast &= a > -EXP_RANGE;
+            *o = exp_unchecked(a);
+        }
+        if !fast {
+            for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+                *o = self.value(DVec2::new(x, y));
+            }
+        }
+    }
 }
 
 impl<D: Density> Density for &D {
@@ -80,7 +127,74 @@ impl<D: Density> Density for &D {
         (**self).value(p)
     }
 
+    #[inline(always)]
+    fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        (**self).values(xs, ys, out)
+    }
+
     fn length_scale(&self) -> f64 {
         (**self).length_scale()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of `[−3, 3]²` from a fixed sequence, with non-finite and out-of-range coordinates
+    /// at `specials`.
+    fn batch(len: usize, seed: u64, specials: &[(usize, f64)]) -> ([f64; 32], [f64; 32]) {
+        let (mut xs, mut ys) = ([0.0; 32], [0.0; 32]);
+        let mut state = seed;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+        };
+        for k in 0..len {
+            (xs[k], ys[k]) = (next(), next());
+        }
+        for &(k, v) in specials {
+            xs[k] = v;
+        }
+        (xs, ys)
+    }
+
+    fn same_bits_as_value<D: Density>(density: &D) {
+        let specials: [&[(usize, f64)]; 5] = [
+            &[],
+            &[(3, f64::NAN)],
+            &[(0, f64::INFINITY)],
+            &[(7, 1e300)],
+            &[(1, -2e15), (4, 40.0)],
+        ];
+        for (seed, special) in specials.iter().enumerate() {
+            for len in [1, 7, 25, 32] {
+                let special: heapless::Vec<(usize, f64), 2> =
+                    special.iter().copied().filter(|&(k, _)| k < len).collect();
+                let (xs, ys) = batch(len, seed as u64, &special);
+                let mut out = [0.0; 32];
+                density.values(&xs[..len], &ys[..len], &mut out[..len]);
+                for k in 0..len {
+                    let one = density.value(DVec2::new(xs[k], ys[k]));
+                    assert_eq!(
+                        out[k].to_bits(),
+                        one.to_bits(),
+                        "({}, {}): {} against {one}",
+                        xs[k],
+                        ys[k],
+                        out[k]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batches_have_the_bits_of_single_points() {
+        same_bits_as_value(&Rho1);
+        same_bits_as_value(&Rho2);
+        same_bits_as_value(&&Rho1);
     }
 }

@@ -17,14 +17,26 @@
 /// Horner's chain of 13 dependent steps), and `2^k` put into the exponent bits.
 #[inline(always)]
 pub(crate) fn exp(x: f64) -> f64 {
+    if !(x > -EXP_RANGE && x < EXP_RANGE) {
+        return libm::exp(x);
+    }
+    exp_unchecked(x)
+}
+
+/// Bound of [`exp`]'s own range: `|x| < EXP_RANGE`.
+pub(crate) const EXP_RANGE: f64 = 708.0;
+
+/// [`exp`] without the range test: the bits of [`exp`] for `|x| < EXP_RANGE`, garbage beyond.
+/// Straight-line code (no branch, no float-to-integer conversion), so that a loop of it runs
+/// in SIMD lanes.
+#[inline(always)]
+pub(crate) fn exp_unchecked(x: f64) -> f64 {
     // ln 2 = LN2_HI + LN2_LO, LN2_HI with its low 32 bits zero.
     const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
     const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
     const LOG2_E: f64 = core::f64::consts::LOG2_E;
-    if !(x > -708.0 && x < 708.0) {
-        return libm::exp(x);
-    }
-    let kf = round(x * LOG2_E);
+    let shifted = x * LOG2_E + SHIFT;
+    let kf = shifted - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
     let c = &EXP_TAYLOR;
     let (r2, a0, a1, a2, a3, a4, a5, a6) = (
@@ -41,8 +53,10 @@ pub(crate) fn exp(x: f64) -> f64 {
     let (b0, b1, b2) = (a0 + a1 * r2, a2 + a3 * r2, a4 + a5 * r2);
     let (d0, d1) = (b0 + b1 * r4, b2 + a6 * r4);
     let poly = d0 + d1 * (r4 * r4);
-    // |k| ≤ 1022 here, so 2^k is a normal number.
-    poly * f64::from_bits(((kf as i64 + 1023) as u64) << 52)
+    // |k| ≤ 1022 here, so 2^k is a normal number. `shifted` is SHIFT + k exactly, so its low
+    // bits minus SHIFT's are k in two's complement.
+    let k = shifted.to_bits().wrapping_sub(SHIFT.to_bits());
+    poly * f64::from_bits(k.wrapping_add(1023) << 52)
 }
 
 /// `sin(πx)`, within a few ulps for `|x| < 2^50` (and `libm::sin(π·x)` beyond).
@@ -52,12 +66,24 @@ pub(crate) fn exp(x: f64) -> f64 {
 /// 1e-20), by Estrin's scheme in `r²`.
 #[inline(always)]
 pub(crate) fn sin_pi(x: f64) -> f64 {
-    // 2^50: x − n is exact and n's parity is in an i64. NaN and ±∞ fail the test too.
-    let in_range = libm::fabs(x) < 1.125_899_906_842_624e15;
+    // NaN and ±∞ fail the test too.
+    let in_range = libm::fabs(x) < SIN_PI_RANGE;
     if !in_range {
         return libm::sin(core::f64::consts::PI * x);
     }
-    let nf = round(x);
+    sin_pi_unchecked(x)
+}
+
+/// Bound of [`sin_pi`]'s own range, 2^50: `x − n` is exact and `n`'s parity is the last bit of
+/// `x + SHIFT`.
+pub(crate) const SIN_PI_RANGE: f64 = 1.125_899_906_842_624e15;
+
+/// [`sin_pi`] without the range test: its bits for `|x| < SIN_PI_RANGE`, garbage beyond.
+/// Straight-line code, as [`exp_unchecked`].
+#[inline(always)]
+pub(crate) fn sin_pi_unchecked(x: f64) -> f64 {
+    let shifted = x + SHIFT;
+    let nf = shifted - SHIFT;
     let r = x - nf;
     let z = r * r;
     let c = &SIN_PI_TAYLOR;
@@ -74,18 +100,15 @@ pub(crate) fn sin_pi(x: f64) -> f64 {
     let (b0, b1, b2) = (a0 + a1 * z2, a2 + a3 * z2, a4 + a5 * z2);
     let poly = (b0 + b1 * z4) + b2 * (z4 * z4);
     let s = r * poly;
-    // (−1)^n by the parity of n, without a branch.
-    let odd = (nf as i64 & 1) as u64;
+    // (−1)^n by the parity of n (SHIFT's last bit is 0), without a branch.
+    let odd = shifted.to_bits() & 1;
     f64::from_bits(s.to_bits() ^ (odd << 63))
 }
 
-/// `x` rounded to the nearest integer (ties to even), for `|x| < 2^51`: adding and
-/// subtracting `1.5·2^52` leaves no fraction bits.
-#[inline(always)]
-fn round(x: f64) -> f64 {
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    (x + SHIFT) - SHIFT
-}
+/// `1.5·2^52`: for `|x| < 2^51`, `x + SHIFT` has no fraction bits, so it is `SHIFT` plus `x`
+/// rounded to the nearest integer (ties to even), and subtracting `SHIFT` again gives that
+/// integer exactly.
+const SHIFT: f64 = 6_755_399_441_055_744.0;
 
 /// `1/k!` for `k = 0..14`.
 const EXP_TAYLOR: [f64; 14] = {

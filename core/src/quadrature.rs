@@ -312,6 +312,9 @@ const SYMMETRIC_MAX_ORDER: usize = 6;
 
 /// Moments of the triangle `(o, o + e1, o + e2)` (coordinates relative to `origin`) by the
 /// rule `points`.
+///
+/// The points go to the density [`BATCH`] at a time ([`Density::values`]), so that it can
+/// evaluate them in SIMD lanes; the sums run point by point in the rule's order.
 #[inline]
 fn triangle_moments<D: Density>(
     points: &[RulePoint],
@@ -325,16 +328,25 @@ fn triangle_moments<D: Density>(
     let mut mass = 0.0;
     let mut first = DVec2::ZERO;
     let mut second = 0.0;
-    for q in points {
-        let p = o + e1 * q.l1 + e2 * q.l2;
-        let rho = density.value(origin + p);
-        if !(rho >= 0.0 && rho.is_finite()) {
-            return None;
+    let mut local = [DVec2::ZERO; BATCH];
+    let (mut xs, mut ys, mut rho) = ([0.0; BATCH], [0.0; BATCH], [0.0; BATCH]);
+    for batch in points.chunks(BATCH) {
+        let len = batch.len();
+        for (k, q) in batch.iter().enumerate() {
+            let p = o + e1 * q.l1 + e2 * q.l2;
+            let x = origin + p;
+            (local[k], xs[k], ys[k]) = (p, x.x, x.y);
         }
-        let w = q.w * rho;
-        mass += w;
-        first += p * w;
-        second += w * p.length_squared();
+        density.values(&xs[..len], &ys[..len], &mut rho[..len]);
+        for ((q, &p), &rho) in batch.iter().zip(&local).zip(&rho) {
+            if !(rho >= 0.0 && rho.is_finite()) {
+                return None;
+            }
+            let w = q.w * rho;
+            mass += w;
+            first += p * w;
+            second += w * p.length_squared();
+        }
     }
     Some(Moments {
         mass: area * mass,
@@ -342,6 +354,10 @@ fn triangle_moments<D: Density>(
         second: area * second,
     })
 }
+
+/// Most points the quadrature hands a density at once ([`Density::values`]): the largest
+/// symmetric rule has 25.
+pub const BATCH: usize = 32;
 
 /// Most pieces per side of a fan triangle's regular split (`16² = 256` pieces).
 pub const MAX_SPLIT: usize = 16;
