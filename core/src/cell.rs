@@ -518,10 +518,23 @@ impl CellBuilder<'_, '_> {
                         unreachable!("a tree of usize sites is at most 64 deep");
                     }
                 }
-                for j in lo..hi {
-                    if j != slot {
-                        clipper.clip(candidate(j))?;
+                // A leaf's sites nearest first: the first leaf is the site's own, its first
+                // clips start from the whole domain, and a near cut first leaves less to cut
+                // for the others (21.9 clips a cell instead of 23.4 on a ρ1 CVT).
+                let mut leaf = [candidate(lo); LEAF];
+                let mut len = 0;
+                for j in (lo..hi).filter(|&j| j != slot) {
+                    let c = candidate(j);
+                    let mut k = len;
+                    while k > 0 && leaf[k - 1].u2 > c.u2 {
+                        leaf[k] = leaf[k - 1];
+                        k -= 1;
                     }
+                    leaf[k] = c;
+                    len += 1;
+                }
+                for &c in &leaf[..len] {
+                    clipper.clip(c)?;
                 }
             }
             let Some((m, lo, hi, b)) = deferred.pop() else {
@@ -536,17 +549,29 @@ impl CellBuilder<'_, '_> {
             // moved to it instead, and `slack` covers the rounding of that move, while the
             // relative margin keeps every site that cuts by more than the clip's snapping
             // tolerance.
+            // The flower lies in the disc of radius 2r about the site: a box outside it is
+            // passed by one distance instead of a test per vertex. Its slack is four times
+            // the largest a vertex's test below allows (|v|₁ ≤ √2·r), which covers that slack
+            // reached from both the vertex and the site, and the rounding of this distance.
             let scale = libm::fabs(p.x) + libm::fabs(p.y);
-            let reaches = clipper.bufs[*clipper.cur].vertices().iter().any(|v| {
-                let q = p + *v;
-                let dx = (b.min.x - q.x).max(q.x - b.max.x).max(0.0);
-                let dy = (b.min.y - q.y).max(q.y - b.max.y).max(0.0);
-                let l1 = libm::fabs(v.x) + libm::fabs(v.y);
-                let slack = 8.0 * f64::EPSILON * (scale + l1);
-                // (|v| + slack)² ≤ |v|² + 2·slack·|v|₁ + slack².
-                let bound = v.length_squared() * (1.0 + 1e-12) + slack * (2.0 * l1 + slack);
+            let near = {
+                let dx = (b.min.x - p.x).max(p.x - b.max.x).max(0.0);
+                let dy = (b.min.y - p.y).max(p.y - b.max.y).max(0.0);
+                let slack = 32.0 * f64::EPSILON * (scale + 2.0 * clipper.r);
+                let bound = 4.0 * clipper.r2 * (1.0 + 1e-12) + slack * (4.0 * clipper.r + slack);
                 dx * dx + dy * dy < bound
-            });
+            };
+            let reaches = near
+                && clipper.bufs[*clipper.cur].vertices().iter().any(|v| {
+                    let q = p + *v;
+                    let dx = (b.min.x - q.x).max(q.x - b.max.x).max(0.0);
+                    let dy = (b.min.y - q.y).max(q.y - b.max.y).max(0.0);
+                    let l1 = libm::fabs(v.x) + libm::fabs(v.y);
+                    let slack = 8.0 * f64::EPSILON * (scale + l1);
+                    // (|v| + slack)² ≤ |v|² + 2·slack·|v|₁ + slack².
+                    let bound = v.length_squared() * (1.0 + 1e-12) + slack * (2.0 * l1 + slack);
+                    dx * dx + dy * dy < bound
+                });
             if lo < hi && reaches {
                 next = Some((lo, hi, b));
             }
