@@ -18,7 +18,7 @@
 //! coarser symmetric rule ([`COARSE_DEGREES`]) whose error bound `r^{d+1}/(d+1)!` (`r` = size
 //! / length scale) is no worse than the full rule's at `r = 1`, the largest piece the split
 //! leaves. The default rule meets the foundation target with a wide margin: energy and mass of
-//! 444 random sites in `sq2` under ρ1 within 1e-12 relative of a high-order reference (the
+//! 444 random sites in `sq2` under ρ1 within about 1e-12 relative of a high-order reference (the
 //! target is 1e-8; tested in `tests/`). The margin is needed: F is only piecewise smooth where
 //! a piece changes its split or rule, and with degree 8 those jumps stopped L-BFGS short
 //! of Lu's ‖∇F‖/‖X‖ ≤ 1e-12 polish (at 1e-10) on 1024 sites under ρ2; with degree 10 every row
@@ -29,7 +29,7 @@ use glam::DVec2;
 
 use crate::density::Density;
 use crate::geometry::{cross, Moments};
-use crate::triangle_rules::{symmetric_rule, SYMMETRIC_RULES};
+use crate::triangle_rules::{symmetric_rule, SymmetricRule, SYMMETRIC_RULES};
 
 /// Most points a rule may have on the reference triangle.
 pub const MAX_RULE_POINTS: usize = 1024;
@@ -60,15 +60,17 @@ pub struct QuadratureRule {
     /// For each coarser rule: its range in `points` and the largest triangle size (relative
     /// to the density's length scale) at which its error bound is no worse than the rule's
     /// own worst case.
-    coarse: heapless::Vec<(usize, usize, f64), 4>,
+    coarse: heapless::Vec<(usize, usize, f64), { COARSE_DEGREES.len() }>,
     degree: usize,
     order: usize,
     subdivision: u32,
 }
 
 /// Degrees of the coarser rules used on triangles much smaller than the density's length
-/// scale (symmetric rules: 7, 12, 16 and 19 points). Degree 4 (6 points) is left out: degree 5
-/// costs one point more and reaches twice as far.
+/// scale (symmetric rules of 12, 16 and 19 points). Degrees 4 and 5 are left out: the error
+/// bound's constant flatters them, and on a ρ1 minimiser of 2000 sites in `hex` they raised
+/// the default rule's energy error from 1.2e-11 to 7e-11 and order 5's from 2.5e-10 to 6e-8
+/// for 5 % fewer points.
 pub const COARSE_DEGREES: [usize; 3] = [6, 8, 9];
 
 /// The requested rule has more than [`MAX_RULE_POINTS`] points or an order outside `1..=16`.
@@ -158,13 +160,7 @@ impl QuadratureRule {
                 let k = rule.degree + 1;
                 let r_max = libm::exp((worst + log_fact(k)) / k as f64);
                 let start = points.len();
-                let mut full = false;
-                rule.for_each_point(|l1, l2, w| {
-                    full |= points.push(RulePoint { l1, l2, w }).is_err();
-                });
-                if full {
-                    return Err(RuleTooLarge);
-                }
+                push_symmetric(rule, &mut points)?;
                 coarse
                     .push((start, points.len(), r_max))
                     .map_err(|_| RuleTooLarge)?;
@@ -280,13 +276,8 @@ fn base_rule(
     base: &mut heapless::Vec<RulePoint, { MAX_ORDER * MAX_ORDER }>,
 ) -> Result<usize, RuleTooLarge> {
     if let Some(rule) = symmetric_rule(2 * order - 2).filter(|_| order <= SYMMETRIC_MAX_ORDER) {
-        let mut full = false;
-        rule.for_each_point(|l1, l2, w| full |= base.push(RulePoint { l1, l2, w }).is_err());
-        return if full {
-            Err(RuleTooLarge)
-        } else {
-            Ok(rule.degree)
-        };
+        push_symmetric(rule, base)?;
+        return Ok(rule.degree);
     }
     let mut nodes = [0.0; MAX_ORDER];
     let mut weights = [0.0; MAX_ORDER];
@@ -305,6 +296,20 @@ fn base_rule(
         }
     }
     Ok(2 * order - 2)
+}
+
+/// Appends the points of `rule` to `points`.
+fn push_symmetric<const N: usize>(
+    rule: &SymmetricRule,
+    points: &mut heapless::Vec<RulePoint, N>,
+) -> Result<(), RuleTooLarge> {
+    let mut full = false;
+    rule.for_each_point(|l1, l2, w| full |= points.push(RulePoint { l1, l2, w }).is_err());
+    if full {
+        Err(RuleTooLarge)
+    } else {
+        Ok(())
+    }
 }
 
 /// Highest order served by a symmetric rule.
