@@ -1,7 +1,8 @@
 //! Fixed-step quadrature of a density's moments over a cell.
 //!
-//! A cell (convex polygon) is split into a triangle fan from its first vertex; each triangle is
-//! integrated with a fixed rule. Orders up to 6 use the fully symmetric rules of
+//! A cell (convex polygon) is split into a triangle fan, from its first vertex or (under a
+//! density of finite length scale, when that needs fewer density points) from the mean of its
+//! vertices; each triangle is integrated with a fixed rule. Orders up to 6 use the fully symmetric rules of
 //! `triangle_rules` (Dunavant 1985) of degree `2q − 2`: 25 points at the default `q = 6`
 //! (degree 10). Higher orders, used as references, use a *collapsed Gauss–Legendre* rule: the
 //! square `[0,1]²` is mapped onto the triangle by `(u, v) ↦ (u, (1 − u)v)` (Duffy), with `q`
@@ -214,9 +215,10 @@ impl QuadratureRule {
 
     /// Moments of ρ over a convex polygon given relative to `origin` (the site), about `origin`.
     ///
-    /// Each fan triangle is split regularly into `k²` congruent pieces, with the smallest `k`
-    /// (at most [`MAX_SPLIT`]) that makes their longest edge no longer than the
-    /// density's [`Density::length_scale`].
+    /// The fan is from the first vertex, or from the vertices' mean if that needs fewer
+    /// density points. Each fan triangle is split regularly into `k²` congruent pieces, with
+    /// the smallest `k` (at most [`MAX_SPLIT`]) that makes their longest edge no longer than
+    /// the density's [`Density::length_scale`].
     ///
     /// Returns `None` if ρ is negative or not finite at a quadrature point.
     pub fn polygon_moments<D: Density>(
@@ -226,44 +228,91 @@ impl QuadratureRule {
         vertices: &[DVec2],
     ) -> Option<Moments> {
         let mut m = Moments::default();
-        if vertices.len() < 3 {
+        let n = vertices.len();
+        if n < 3 {
             return Some(m);
         }
         let scale = density.length_scale();
         let v0 = vertices[0];
-        for k in 1..vertices.len() - 1 {
-            let (a, b, c) = (v0, vertices[k], vertices[k + 1]);
-            let longest = (b - a)
-                .length_squared()
-                .max((c - b).length_squared())
-                .max((a - c).length_squared());
-            let split = if longest > scale * scale {
-                (libm::ceil(libm::sqrt(longest) / scale) as usize).min(MAX_SPLIT)
-            } else {
-                1
+        let from_first = (1..n - 1).map(|k| (v0, vertices[k], vertices[k + 1]));
+        if scale.is_finite() && n > 3 {
+            // A fan from the first vertex has n − 2 triangles, but its diagonals are as long
+            // as the cell: a cell a little wider than the length scale gets every triangle
+            // split. A fan from the vertices' mean has n triangles no longer than the cell's
+            // radius. Take the one with fewer density points (the same error bound per piece).
+            let centre = vertices.iter().fold(DVec2::ZERO, |s, &v| s + v) / n as f64;
+            let from_centre = (0..n).map(|k| (centre, vertices[k], vertices[(k + 1) % n]));
+            let cost = |fan: &mut dyn Iterator<Item = (DVec2, DVec2, DVec2)>| -> usize {
+                fan.map(|(a, b, c)| {
+                    let (split, points) = self.split(a, b, c, scale);
+                    split * split * points.len()
+                })
+                .sum()
             };
-            let step = 1.0 / split as f64;
-            let (e1, e2) = ((b - a) * step, (c - a) * step);
-            let points = self.points_for(longest * step * step, scale);
-            for i in 0..split {
-                for j in 0..(split - i) {
-                    let o = a + e1 * i as f64 + e2 * j as f64;
-                    m.add(&triangle_moments(points, density, origin, o, e1, e2)?);
-                    if i + j + 1 < split {
-                        // The inverted piece between three upright ones.
-                        m.add(&triangle_moments(
-                            points,
-                            density,
-                            origin,
-                            o + e1 + e2,
-                            -e1,
-                            -e2,
-                        )?);
-                    }
+            if cost(&mut from_centre.clone()) < cost(&mut from_first.clone()) {
+                for (a, b, c) in from_centre {
+                    self.triangle(density, origin, a, b, c, scale, &mut m)?;
+                }
+                return Some(m);
+            }
+        }
+        for (a, b, c) in from_first {
+            self.triangle(density, origin, a, b, c, scale, &mut m)?;
+        }
+        Some(m)
+    }
+
+    /// The regular split of the triangle `(a, b, c)` into `split²` pieces no longer than
+    /// `scale`, and the rule for its pieces.
+    #[inline]
+    fn split(&self, a: DVec2, b: DVec2, c: DVec2, scale: f64) -> (usize, &[RulePoint]) {
+        let longest = (b - a)
+            .length_squared()
+            .max((c - b).length_squared())
+            .max((a - c).length_squared());
+        let split = if longest > scale * scale {
+            (libm::ceil(libm::sqrt(longest) / scale) as usize).min(MAX_SPLIT)
+        } else {
+            1
+        };
+        let step = 1.0 / split as f64;
+        (split, self.points_for(longest * step * step, scale))
+    }
+
+    /// Adds the moments of the triangle `(a, b, c)` to `m`, by pieces ([`QuadratureRule::split`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn triangle<D: Density>(
+        &self,
+        density: &D,
+        origin: DVec2,
+        a: DVec2,
+        b: DVec2,
+        c: DVec2,
+        scale: f64,
+        m: &mut Moments,
+    ) -> Option<()> {
+        let (split, points) = self.split(a, b, c, scale);
+        let step = 1.0 / split as f64;
+        let (e1, e2) = ((b - a) * step, (c - a) * step);
+        for i in 0..split {
+            for j in 0..(split - i) {
+                let o = a + e1 * i as f64 + e2 * j as f64;
+                m.add(&triangle_moments(points, density, origin, o, e1, e2)?);
+                if i + j + 1 < split {
+                    // The inverted piece between three upright ones.
+                    m.add(&triangle_moments(
+                        points,
+                        density,
+                        origin,
+                        o + e1 + e2,
+                        -e1,
+                        -e2,
+                    )?);
                 }
             }
         }
-        Some(m)
+        Some(())
     }
 }
 
