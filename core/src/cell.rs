@@ -23,7 +23,7 @@ use crate::domain::{wrap, Domain};
 use crate::error::Error;
 use crate::geometry::{polygon_moments_exact, Aabb, Moments};
 use crate::grid::{split_axis, split_box, SiteGrid, LEAF, TREE_DEPTH};
-use crate::quadrature::QuadratureRule;
+use crate::quadrature::{QuadratureRule, BATCH};
 
 /// Most convex fragments one cell may have in a non-convex domain.
 pub const MAX_FRAGMENTS: usize = 128;
@@ -1036,6 +1036,22 @@ impl<D: Density> Density for Periodized<'_, D> {
         self.density.value(w)
     }
 
+    #[inline]
+    fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        let (mut wx, mut wy) = ([0.0; BATCH], [0.0; BATCH]);
+        for ((xs, ys), out) in xs
+            .chunks(BATCH)
+            .zip(ys.chunks(BATCH))
+            .zip(out.chunks_mut(BATCH))
+        {
+            let len = xs.len();
+            for k in 0..len {
+                (wx[k], wy[k]) = (wrap(xs[k], self.period.x), wrap(ys[k], self.period.y));
+            }
+            self.density.values(&wx[..len], &wy[..len], out);
+        }
+    }
+
     fn length_scale(&self) -> f64 {
         self.density.length_scale()
     }
@@ -1159,7 +1175,26 @@ pub fn is_site_label(label: u32) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::sqrt_upper_bound;
+    use super::{sqrt_upper_bound, Periodized};
+    use crate::density::Density;
+    use glam::DVec2;
+
+    #[test]
+    fn periodized_batches_have_the_bits_of_single_points() {
+        let density = Periodized {
+            density: &crate::Rho1,
+            period: DVec2::new(2.0, 0.7),
+        };
+        // Points around and across the seams, some far outside the fundamental domain.
+        let xs: [f64; 40] = core::array::from_fn(|k| -3.1 + 0.17 * k as f64);
+        let ys: [f64; 40] = core::array::from_fn(|k| 1.9 - 0.11 * k as f64);
+        let mut out = [0.0; 40];
+        density.values(&xs, &ys, &mut out);
+        for k in 0..40 {
+            let one = density.value(DVec2::new(xs[k], ys[k]));
+            assert_eq!(out[k].to_bits(), one.to_bits(), "point {k}");
+        }
+    }
 
     #[test]
     fn sqrt_upper_bound_is_an_upper_bound_within_seven_percent() {
