@@ -70,19 +70,20 @@ impl Density for Rho1 {
     /// outside the fast range is recomputed point by point.
     #[inline]
     fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
-        let mut fast = true;
-        for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
-            let a = -20.0 * (x * x + y * y);
-            fast &=
-                (a > -EXP_RANGE) & (libm::fabs(x) < SIN_PI_RANGE) & (libm::fabs(y) < SIN_PI_RANGE);
-            let s = sin_pi_unchecked(x) * sin_pi_unchecked(y);
-            *o = exp_unchecked(a) + 0.05 * s * s;
-        }
-        if !fast {
-            for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
-                *o = self.value(DVec2::new(x, y));
-            }
-        }
+        in_lanes(
+            xs,
+            ys,
+            out,
+            |p| self.value(p),
+            |x, y| {
+                let a = -20.0 * (x * x + y * y);
+                let s = sin_pi_unchecked(x) * sin_pi_unchecked(y);
+                let fast = (a > -EXP_RANGE)
+                    & (libm::fabs(x) < SIN_PI_RANGE)
+                    & (libm::fabs(y) < SIN_PI_RANGE);
+                (exp_unchecked(a) + 0.05 * s * s, fast)
+            },
+        );
     }
 }
 
@@ -105,16 +106,39 @@ impl Density for Rho2 {
     /// outside the fast range is recomputed point by point.
     #[inline]
     fn values(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
-        let mut fast = true;
+        in_lanes(
+            xs,
+            ys,
+            out,
+            |p| self.value(p),
+            |x, y| {
+                let a = -10.0 * (x * x + y * y);
+                (exp_unchecked(a), a > -EXP_RANGE)
+            },
+        );
+    }
+}
+
+/// [`Density::values`] by a branch-free `lane` that returns ρ and whether its arguments were in
+/// its fast range: if any lane was not, the whole batch is recomputed point by point by
+/// `value` (the same formulas with their range tests), so the bits are `value`'s either way.
+#[inline(always)]
+fn in_lanes(
+    xs: &[f64],
+    ys: &[f64],
+    out: &mut [f64],
+    value: impl Fn(DVec2) -> f64,
+    lane: impl Fn(f64, f64) -> (f64, bool),
+) {
+    let mut fast = true;
+    for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+        let (rho, in_range) = lane(x, y);
+        *o = rho;
+        fast &= in_range;
+    }
+    if !fast {
         for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
-            let a = -10.0 * (x * x + y * y);
-            fast &= a > -EXP_RANGE;
-            *o = exp_unchecked(a);
-        }
-        if !fast {
-            for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
-                *o = self.value(DVec2::new(x, y));
-            }
+            *o = value(DVec2::new(x, y));
         }
     }
 }
