@@ -555,22 +555,17 @@ impl CellBuilder<'_, '_> {
             // reached from both the vertex and the site, and the rounding of this distance.
             let scale = libm::fabs(p.x) + libm::fabs(p.y);
             let near = {
-                let dx = (b.min.x - p.x).max(p.x - b.max.x).max(0.0);
-                let dy = (b.min.y - p.y).max(p.y - b.max.y).max(0.0);
                 let slack = 32.0 * f64::EPSILON * (scale + 2.0 * clipper.r);
                 let bound = 4.0 * clipper.r2 * (1.0 + 1e-12) + slack * (4.0 * clipper.r + slack);
-                dx * dx + dy * dy < bound
+                b.distance_squared(p) < bound
             };
             let reaches = near
                 && clipper.bufs[*clipper.cur].vertices().iter().any(|v| {
-                    let q = p + *v;
-                    let dx = (b.min.x - q.x).max(q.x - b.max.x).max(0.0);
-                    let dy = (b.min.y - q.y).max(q.y - b.max.y).max(0.0);
                     let l1 = libm::fabs(v.x) + libm::fabs(v.y);
                     let slack = 8.0 * f64::EPSILON * (scale + l1);
                     // (|v| + slack)² ≤ |v|² + 2·slack·|v|₁ + slack².
                     let bound = v.length_squared() * (1.0 + 1e-12) + slack * (2.0 * l1 + slack);
-                    dx * dx + dy * dy < bound
+                    b.distance_squared(p + *v) < bound
                 });
             if lo < hi && reaches {
                 next = Some((lo, hi, b));

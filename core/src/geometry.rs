@@ -128,6 +128,14 @@ impl Aabb {
             && o.min.y <= self.max.y
     }
 
+    /// Squared distance from `p` to the (closed) box: 0 inside.
+    #[inline(always)]
+    pub fn distance_squared(&self, p: DVec2) -> f64 {
+        let dx = (self.min.x - p.x).max(p.x - self.max.x).max(0.0);
+        let dy = (self.min.y - p.y).max(p.y - self.max.y).max(0.0);
+        dx * dx + dy * dy
+    }
+
     /// The box moved by `d`.
     #[inline]
     pub fn translated(&self, d: DVec2) -> Aabb {

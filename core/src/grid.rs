@@ -300,10 +300,7 @@ impl<'a> SiteGrid<'a> {
     #[inline(always)]
     pub(crate) fn distance2_to_bucket(&self, p: DVec2, bx: i32, by: i32) -> f64 {
         let lo = self.origin + DVec2::new(bx as f64 * self.cell.x, by as f64 * self.cell.y);
-        let hi = lo + self.cell;
-        let dx = (lo.x - p.x).max(p.x - hi.x).max(0.0);
-        let dy = (lo.y - p.y).max(p.y - hi.y).max(0.0);
-        dx * dx + dy * dy
+        Aabb::new(lo, lo + self.cell).distance_squared(p)
     }
 }
 

@@ -242,14 +242,9 @@ impl QuadratureRule {
             // radius. Take the one with fewer density points (the same error bound per piece).
             let centre = vertices.iter().fold(DVec2::ZERO, |s, &v| s + v) / n as f64;
             let from_centre = (0..n).map(|k| (centre, vertices[k], vertices[(k + 1) % n]));
-            let cost = |fan: &mut dyn Iterator<Item = (DVec2, DVec2, DVec2)>| -> usize {
-                fan.map(|(a, b, c)| {
-                    let (split, points) = self.split(a, b, c, scale);
-                    split * split * points.len()
-                })
-                .sum()
-            };
-            if cost(&mut from_centre.clone()) < cost(&mut from_first.clone()) {
+            if self.fan_points(from_centre.clone(), scale)
+                < self.fan_points(from_first.clone(), scale)
+            {
                 for (a, b, c) in from_centre {
                     self.triangle(density, origin, a, b, c, scale, &mut m)?;
                 }
@@ -260,6 +255,15 @@ impl QuadratureRule {
             self.triangle(density, origin, a, b, c, scale, &mut m)?;
         }
         Some(m)
+    }
+
+    /// Density points of a fan of triangles.
+    fn fan_points(&self, fan: impl Iterator<Item = (DVec2, DVec2, DVec2)>, scale: f64) -> usize {
+        fan.map(|(a, b, c)| {
+            let (split, points) = self.split(a, b, c, scale);
+            split * split * points.len()
+        })
+        .sum()
     }
 
     /// The regular split of the triangle `(a, b, c)` into `split²` pieces no longer than
