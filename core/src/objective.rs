@@ -147,10 +147,11 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
     /// and `(false)`: the intermediate minimisations of MCM and its baselines, whose energies
     /// only decide acceptance, while the final polish uses the objective's own rule.
     ///
-    /// A coarser rule must still be accurate well past the intermediate tolerance: the
-    /// adapter uses order 5 for Lu's "Fast" runs (updates to ‖∇F‖/‖X‖ ≤ 1e-7), whose gradient
-    /// error on the minimisers of Lu's ρ1 and ρ2 examples is 1e-13 to 5e-13 of ‖X‖ and energy
-    /// error 4e-10 to 9e-9, for 0.7 times the density evaluations of the default order 6.
+    /// A coarser rule must still be accurate well past the intermediate tolerance: for Lu's
+    /// "Fast" runs (updates to ‖∇F‖/‖X‖ ≤ 1e-7) the adapter uses the default rule on pieces
+    /// of two length scales ([`QuadratureRule::with_reach`]), whose gradient error on the
+    /// minimisers of Lu's ρ1 and ρ2 examples is at most 4.5e-12 of ‖X‖ and energy error at
+    /// most 9e-8, for 0.34 to 0.86 times the density points of the default rule.
     pub fn with_intermediate_rule(mut self, rule: QuadratureRule) -> Self {
         self.intermediate_rule = Some(rule);
         self

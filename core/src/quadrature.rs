@@ -65,6 +65,8 @@ pub struct QuadratureRule {
     degree: usize,
     order: usize,
     subdivision: u32,
+    /// Largest piece, in units of the density's length scale ([`QuadratureRule::with_reach`]).
+    reach: f64,
 }
 
 /// Degrees of the coarser rules used on triangles much smaller than the density's length
@@ -88,6 +90,18 @@ impl core::fmt::Display for RuleTooLarge {
 }
 
 impl core::error::Error for RuleTooLarge {}
+
+/// A reach ([`QuadratureRule::with_reach`]) that is not finite and positive.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InvalidReach;
+
+impl core::fmt::Display for InvalidReach {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "quadrature reach must be finite and positive")
+    }
+}
+
+impl core::error::Error for InvalidReach {}
 
 impl Default for QuadratureRule {
     fn default() -> Self {
@@ -146,35 +160,72 @@ impl QuadratureRule {
             }
         }
         let main_len = points.len();
-        let mut coarse = heapless::Vec::new();
-        if subdivision == 0 {
-            // Error bound of a degree-d rule on a triangle of size r (in units of the density's
-            // length scale): ~ r^(d+1) / (d+1)!. The split keeps r ≤ 1, where the rule's own
-            // bound is 1 / (degree+1)!; a coarser rule is used up to the r at which its bound
-            // reaches that.
-            let log_fact = |k: usize| (2..=k).map(|i| libm::log(i as f64)).sum::<f64>();
-            let worst = -log_fact(degree + 1);
-            for rule in SYMMETRIC_RULES
-                .iter()
-                .filter(|r| COARSE_DEGREES.contains(&r.degree) && r.degree < degree)
-            {
-                let k = rule.degree + 1;
-                let r_max = libm::exp((worst + log_fact(k)) / k as f64);
-                let start = points.len();
-                push_symmetric(rule, &mut points)?;
-                coarse
-                    .push((start, points.len(), r_max))
-                    .map_err(|_| RuleTooLarge)?;
-            }
-        }
-        Ok(QuadratureRule {
+        let mut rule = QuadratureRule {
             points,
             main_len,
-            coarse,
+            coarse: heapless::Vec::new(),
             degree,
             order,
             subdivision,
-        })
+            reach: 1.0,
+        };
+        if subdivision == 0 {
+            rule.add_coarse_rules()?;
+        }
+        Ok(rule)
+    }
+
+    /// The same rule on pieces up to `reach` length scales long (1 for [`QuadratureRule::new`]).
+    ///
+    /// A reach above 1 trades accuracy for fewer density points: the error bound of each piece
+    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses it only for the intermediate
+    /// minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]).
+    ///
+    /// # Errors
+    /// [`InvalidReach`] unless `reach` is finite and positive.
+    pub fn with_reach(mut self, reach: f64) -> Result<Self, InvalidReach> {
+        if !(reach > 0.0 && reach.is_finite()) {
+            return Err(InvalidReach);
+        }
+        self.reach = reach;
+        if self.subdivision == 0 {
+            // The same coarse rules as before, with new limits: they fitted then.
+            self.points.truncate(self.main_len);
+            self.coarse.clear();
+            self.add_coarse_rules()
+                .unwrap_or_else(|_| unreachable!("the coarse rules fitted before"));
+        }
+        Ok(self)
+    }
+
+    /// Largest piece of the split, in units of the density's length scale.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// Appends the coarser rules of [`COARSE_DEGREES`] below the rule's degree, each with the
+    /// largest piece (in length scales) at which its error bound is no worse than the rule's
+    /// own worst case.
+    fn add_coarse_rules(&mut self) -> Result<(), RuleTooLarge> {
+        // Error bound of a degree-d rule on a triangle of size r (in units of the density's
+        // length scale): ~ r^(d+1) / (d+1)!. The split keeps r ≤ reach, where the rule's own
+        // bound is reach^(degree+1) / (degree+1)!; a coarser rule is used up to the r at
+        // which its bound reaches that.
+        let log_fact = |k: usize| (2..=k).map(|i| libm::log(i as f64)).sum::<f64>();
+        let worst = (self.degree + 1) as f64 * libm::log(self.reach) - log_fact(self.degree + 1);
+        for rule in SYMMETRIC_RULES
+            .iter()
+            .filter(|r| COARSE_DEGREES.contains(&r.degree) && r.degree < self.degree)
+        {
+            let k = rule.degree + 1;
+            let r_max = libm::exp((worst + log_fact(k)) / k as f64);
+            let start = self.points.len();
+            push_symmetric(rule, &mut self.points)?;
+            self.coarse
+                .push((start, self.points.len(), r_max))
+                .map_err(|_| RuleTooLarge)?;
+        }
+        Ok(())
     }
 
     /// The points to use on a triangle whose longest edge squared is `longest2`, for a
@@ -274,8 +325,9 @@ impl QuadratureRule {
             .length_squared()
             .max((c - b).length_squared())
             .max((a - c).length_squared());
-        let split = if longest > scale * scale {
-            (libm::ceil(libm::sqrt(longest) / scale) as usize).min(MAX_SPLIT)
+        let piece = scale * self.reach;
+        let split = if longest > piece * piece {
+            (libm::ceil(libm::sqrt(longest) / piece) as usize).min(MAX_SPLIT)
         } else {
             1
         };
@@ -502,6 +554,66 @@ mod tests {
         assert!((a.mass - b.mass).abs() < 1e-14 * b.mass.abs());
         assert!((a.second - b.second).abs() < 1e-14 * b.second.abs());
         assert!((a.first - b.first).length() < 1e-14 * b.first.length());
+    }
+
+    /// ρ2 of SPEC §2, counting its density points.
+    struct CountingGaussian(core::sync::atomic::AtomicUsize);
+    impl Density for CountingGaussian {
+        fn value(&self, p: DVec2) -> f64 {
+            self.0.fetch_add(1, core::sync::atomic::Ordering::Relaxed);
+            crate::Rho2.value(p)
+        }
+        fn length_scale(&self) -> f64 {
+            crate::Rho2.length_scale()
+        }
+    }
+
+    #[test]
+    fn a_longer_reach_takes_fewer_points_within_its_error_bound() {
+        // A hexagonal cell about three length scales across, off the Gaussian's centre.
+        let cell: [DVec2; 6] = core::array::from_fn(|k| {
+            let a = core::f64::consts::FRAC_PI_3 * k as f64;
+            DVec2::new(0.35 * libm::cos(a) + 0.2, 0.35 * libm::sin(a) - 0.1)
+        });
+        let reference = QuadratureRule::new(16, 1)
+            .unwrap()
+            .polygon_moments(&crate::Rho2, DVec2::ZERO, &cell)
+            .unwrap();
+        let measure = |rule: &QuadratureRule| {
+            let density = CountingGaussian(core::sync::atomic::AtomicUsize::new(0));
+            let m = rule.polygon_moments(&density, DVec2::ZERO, &cell).unwrap();
+            let points = density.0.load(core::sync::atomic::Ordering::Relaxed);
+            (
+                m,
+                points,
+                (m.second - reference.second).abs() / reference.second,
+            )
+        };
+        let default = QuadratureRule::default();
+        let (m1, p1, e1) = measure(&default);
+        // Reach 1 is the rule itself, bit for bit.
+        let (m1b, p1b, _) = measure(&default.clone().with_reach(1.0).unwrap());
+        assert_eq!(
+            (m1.mass.to_bits(), m1.second.to_bits()),
+            (m1b.mass.to_bits(), m1b.second.to_bits())
+        );
+        assert_eq!(p1, p1b);
+        let (_, p2, e2) = measure(&default.clone().with_reach(2.0).unwrap());
+        assert!(p2 * 2 < p1, "reach 2: {p2} points against {p1}");
+        // The bound grows as reach^11 = 2048 (degree 10), and the coarse rules take larger
+        // pieces by the same factor: measured 1.1e-11 → 3.9e-8 on this cell.
+        assert!(e1 < 2e-11, "reach 1: error {e1:e}");
+        assert!(e2 > e1 && e2 < 1e4 * e1 && e2 < 1e-7, "reach 2: error {e2:e} against {e1:e}");
+    }
+
+    #[test]
+    fn rejects_invalid_reaches() {
+        for reach in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(
+                QuadratureRule::default().with_reach(reach).unwrap_err(),
+                InvalidReach
+            );
+        }
     }
 
     #[test]

@@ -359,19 +359,25 @@ impl<B: Observer, C: FnMut(&Snapshot<'_>)> WithDensity for Global<'_, '_, B, C> 
     }
 }
 
-/// Quadrature order of MCM's intermediate minimisations (degree 8 against the default's 10).
-pub const INTERMEDIATE_QUADRATURE_ORDER: usize = 5;
+/// Reach of MCM's intermediate quadrature rule: the default rule (degree 10) on pieces up to
+/// two length scales of the density long instead of one ([`QuadratureRule::with_reach`]).
+pub const INTERMEDIATE_QUADRATURE_REACH: f64 = 2.0;
 
-/// The quadrature order the intermediate minimisations of `config` use, if not the default
-/// rule's: [`INTERMEDIATE_QUADRATURE_ORDER`] under a density other than ρ ≡ 1 when they stop
-/// at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). Its gradient error on Lu's ρ1 and ρ2
-/// minimisers is 2e-15 to 1.3e-13 of ‖X‖, far below that tolerance, for 0.74 to 0.91 times the
-/// density evaluations; the final polish uses the default rule
-/// ([`gersho_core::CvtObjective::with_intermediate_rule`]).
-pub fn intermediate_quadrature_order(config: &McmConfig, uniform: bool) -> Option<usize> {
+/// The quadrature rule the intermediate minimisations of `config` use, if not the default:
+/// the default rule with [`INTERMEDIATE_QUADRATURE_REACH`] under a density other than ρ ≡ 1
+/// when they stop at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). On the minimisers of
+/// Lu's ρ1 and ρ2 rows (Table 3, rows 4–7) its gradient error is 6e-15 to 4.5e-12 of ‖X‖, far
+/// below that tolerance, and its energy error 2e-9 to 9e-8, for 0.34 to 0.86 times the
+/// density points of the default rule (row 4: 76 points a cell against 220); the final polish
+/// uses the default rule ([`gersho_core::CvtObjective::with_intermediate_rule`]).
+pub fn intermediate_quadrature_rule(config: &McmConfig, uniform: bool) -> Option<QuadratureRule> {
     let stage = &config.intermediate;
     let loose = stage.tol_grad_rel >= 1e-9 || stage.tol_eps >= 1e-9;
-    (!uniform && loose).then_some(INTERMEDIATE_QUADRATURE_ORDER)
+    (!uniform && loose).then(|| {
+        QuadratureRule::default()
+            .with_reach(INTERMEDIATE_QUADRATURE_REACH)
+            .unwrap_or_else(|_| unreachable!("the reach is finite and positive"))
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -398,9 +404,7 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
         &mut scratch,
         n,
     )?;
-    if let Some(order) = intermediate_quadrature_order(&settings.config, D::UNIFORM) {
-        let rule = QuadratureRule::new(order, 0)
-            .unwrap_or_else(|_| unreachable!("order {order} has {} points", order * order));
+    if let Some(rule) = intermediate_quadrature_rule(&settings.config, D::UNIFORM) {
         objective = objective.with_intermediate_rule(rule);
     }
     let objective = objective.with_executor(&*settings.threads);

@@ -1327,6 +1327,11 @@ fn run_method(
             };
             let c = &settings.config;
             let rep = &r.report;
+            let update_rule = gersho::global::intermediate_quadrature_rule(
+                c,
+                matches!(density, DensityKind::Uniform),
+            )
+            .unwrap_or_default();
             let fields = serde_json::json!({
                 "k": c.updates,
                 "h": c.h,
@@ -1335,11 +1340,8 @@ fn run_method(
                 "search": settings.search.name(),
                 "update_tol": c.intermediate.tol_eps,
                 "update_tol_grad": c.intermediate.tol_grad_rel,
-                "update_quadrature_order": gersho::global::intermediate_quadrature_order(
-                    c,
-                    matches!(density, DensityKind::Uniform),
-                )
-                .unwrap_or(gersho_core::QuadratureRule::default().order()),
+                "update_quadrature_order": update_rule.order(),
+                "update_quadrature_reach": update_rule.reach(),
                 "updates": rep.updates,
                 "accepted": rep.accepted,
                 "best_update": rep.best_update,
