@@ -397,16 +397,24 @@ fn segment_moments<D: Density>(
     }
     let step = e / pieces as f64;
     let w_len = len / pieces as f64;
+    // A piece's nodes go to the density at once (`Density::values`, SIMD lanes for ρ1, ρ2).
+    let order = rule.order;
+    let mut local = [DVec2::ZERO; MAX_ORDER];
+    let (mut xs, mut ys, mut rho) = ([0.0; MAX_ORDER], [0.0; MAX_ORDER], [0.0; MAX_ORDER]);
     for p in 0..pieces {
         let o = a + step * p as f64;
-        for q in 0..rule.order {
+        for q in 0..order {
             let u = o + step * rule.nodes[q];
             let x = if periodic {
                 domain.project(origin + u)
             } else {
                 origin + u
             };
-            let rho = density.value(x);
+            (local[q], xs[q], ys[q]) = (u, x.x, x.y);
+        }
+        density.values(&xs[..order], &ys[..order], &mut rho[..order]);
+        for q in 0..order {
+            let (u, rho) = (local[q], rho[q]);
             if !(rho >= 0.0 && rho.is_finite()) {
                 return None;
             }

@@ -603,7 +603,10 @@ mod tests {
         // The bound grows as reach^11 = 2048 (degree 10), and the coarse rules take larger
         // pieces by the same factor: measured 1.1e-11 → 3.9e-8 on this cell.
         assert!(e1 < 2e-11, "reach 1: error {e1:e}");
-        assert!(e2 > e1 && e2 < 1e4 * e1 && e2 < 1e-7, "reach 2: error {e2:e} against {e1:e}");
+        assert!(
+            e2 > e1 && e2 < 1e4 * e1 && e2 < 1e-7,
+            "reach 2: error {e2:e} against {e1:e}"
+        );
     }
 
     #[test]
