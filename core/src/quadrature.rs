@@ -228,20 +228,33 @@ impl QuadratureRule {
         Ok(())
     }
 
-    /// The points to use on a triangle whose longest edge squared is `longest2`, for a
-    /// density of length scale `scale`: the coarsest rule whose error bound there is no worse
-    /// than this rule's worst case (the full rule if the length scale is infinite).
+    /// The rule to use on a triangle whose longest edge squared is `longest2`, for a density
+    /// of length scale `scale`: the coarsest rule whose error bound there is no worse than
+    /// this rule's worst case (the full rule, 0, if the length scale is infinite; coarse rule
+    /// `k` is `k + 1`).
     #[inline]
-    fn points_for(&self, longest2: f64, scale: f64) -> &[RulePoint] {
+    fn rule_for(&self, longest2: f64, scale: f64) -> u8 {
         if scale.is_finite() {
-            for &(start, end, r_max) in &self.coarse {
+            for (k, &(_, _, r_max)) in self.coarse.iter().enumerate() {
                 let limit = r_max * scale;
                 if longest2 <= limit * limit {
-                    return &self.points[start..end];
+                    return k as u8 + 1;
                 }
             }
         }
-        &self.points[..self.main_len]
+        0
+    }
+
+    /// The points of rule `rule` ([`QuadratureRule::rule_for`]).
+    #[inline]
+    fn rule_points(&self, rule: u8) -> &[RulePoint] {
+        match rule.checked_sub(1) {
+            Some(k) => {
+                let (start, end, _) = self.coarse[usize::from(k)];
+                &self.points[start..end]
+            }
+            None => &self.points[..self.main_len],
+        }
     }
 
     /// The rule's points.
@@ -285,70 +298,109 @@ impl QuadratureRule {
         }
         let scale = density.length_scale();
         let v0 = vertices[0];
-        let from_first = (1..n - 1).map(|k| (v0, vertices[k], vertices[k + 1]));
+        let from_first = |k: usize| [v0, vertices[k + 1], vertices[k + 2]];
+        // The splits of the fan's first triangles, worked out once (for the count and for the
+        // integration); larger fans work the rest out twice.
+        let mut first_splits = [Split::default(); SPLIT_MEMO];
         if scale.is_finite() && n > 3 {
             // A fan from the first vertex has n − 2 triangles, but its diagonals are as long
             // as the cell: a cell a little wider than the length scale gets every triangle
             // split. A fan from the vertices' mean has n triangles no longer than the cell's
-            // radius. Take the one with fewer density points (the same error bound per piece).
+            // radius. Take the one with fewer density points (the same error bound per piece;
+            // the first fan on a tie).
+            let mut first_points = 0;
+            for k in 0..n - 2 {
+                let split = self.split(from_first(k), scale);
+                first_points += self.points_of(split);
+                if k < SPLIT_MEMO {
+                    first_splits[k] = split;
+                }
+            }
             let centre = vertices.iter().fold(DVec2::ZERO, |s, &v| s + v) / n as f64;
-            let from_centre = (0..n).map(|k| (centre, vertices[k], vertices[(k + 1) % n]));
-            if self.fan_points(from_centre.clone(), scale)
-                < self.fan_points(from_first.clone(), scale)
-            {
-                for (a, b, c) in from_centre {
-                    self.triangle(density, origin, a, b, c, scale, &mut m)?;
+            let from_centre = |k: usize| [centre, vertices[k], vertices[(k + 1) % n]];
+            let mut centre_splits = [Split::default(); SPLIT_MEMO];
+            let mut centre_points = 0;
+            for k in 0..n {
+                let split = self.split(from_centre(k), scale);
+                centre_points += self.points_of(split);
+                if centre_points >= first_points {
+                    break;
+                }
+                if k < SPLIT_MEMO {
+                    centre_splits[k] = split;
+                }
+            }
+            if centre_points < first_points {
+                for k in 0..n {
+                    let t = from_centre(k);
+                    let split = centre_splits
+                        .get(k)
+                        .copied()
+                        .unwrap_or_else(|| self.split(t, scale));
+                    self.triangle(density, origin, t, split, &mut m)?;
                 }
                 return Some(m);
             }
+            for k in 0..n - 2 {
+                let t = from_first(k);
+                let split = first_splits
+                    .get(k)
+                    .copied()
+                    .unwrap_or_else(|| self.split(t, scale));
+                self.triangle(density, origin, t, split, &mut m)?;
+            }
+            return Some(m);
         }
-        for (a, b, c) in from_first {
-            self.triangle(density, origin, a, b, c, scale, &mut m)?;
+        for k in 0..n - 2 {
+            let t = from_first(k);
+            self.triangle(density, origin, t, self.split(t, scale), &mut m)?;
         }
         Some(m)
     }
 
-    /// Density points of a fan of triangles.
-    fn fan_points(&self, fan: impl Iterator<Item = (DVec2, DVec2, DVec2)>, scale: f64) -> usize {
-        fan.map(|(a, b, c)| {
-            let (split, points) = self.split(a, b, c, scale);
-            split * split * points.len()
-        })
-        .sum()
+    /// Density points of a triangle split by `split`.
+    #[inline]
+    fn points_of(&self, split: Split) -> usize {
+        let pieces = usize::from(split.pieces);
+        pieces * pieces * self.rule_points(split.rule).len()
     }
 
-    /// The regular split of the triangle `(a, b, c)` into `split²` pieces no longer than
-    /// `scale`, and the rule for its pieces.
+    /// The regular split of the triangle `t` into pieces no longer than `reach × scale`, and
+    /// the rule for its pieces.
     #[inline]
-    fn split(&self, a: DVec2, b: DVec2, c: DVec2, scale: f64) -> (usize, &[RulePoint]) {
+    fn split(&self, t: [DVec2; 3], scale: f64) -> Split {
+        let [a, b, c] = t;
         let longest = (b - a)
             .length_squared()
             .max((c - b).length_squared())
             .max((a - c).length_squared());
         let piece = scale * self.reach;
-        let split = if longest > piece * piece {
+        let pieces = if longest > piece * piece {
             (libm::ceil(libm::sqrt(longest) / piece) as usize).min(MAX_SPLIT)
         } else {
             1
         };
-        let step = 1.0 / split as f64;
-        (split, self.points_for(longest * step * step, scale))
+        let step = 1.0 / pieces as f64;
+        Split {
+            pieces: pieces as u8,
+            rule: self.rule_for(longest * step * step, scale),
+        }
     }
 
-    /// Adds the moments of the triangle `(a, b, c)` to `m`, by pieces ([`QuadratureRule::split`]).
-    #[allow(clippy::too_many_arguments)]
+    /// Adds the moments of the triangle `t` to `m`, by the pieces of `split`
+    /// ([`QuadratureRule::split`]).
     #[inline]
     fn triangle<D: Density>(
         &self,
         density: &D,
         origin: DVec2,
-        a: DVec2,
-        b: DVec2,
-        c: DVec2,
-        scale: f64,
+        t: [DVec2; 3],
+        split: Split,
         m: &mut Moments,
     ) -> Option<()> {
-        let (split, points) = self.split(a, b, c, scale);
+        let [a, b, c] = t;
+        let points = self.rule_points(split.rule);
+        let split = usize::from(split.pieces);
         let step = 1.0 / split as f64;
         let (e1, e2) = ((b - a) * step, (c - a) * step);
         for i in 0..split {
@@ -471,6 +523,18 @@ pub const BATCH: usize = 32;
 
 /// Most pieces per side of a fan triangle's regular split (`16² = 256` pieces).
 pub const MAX_SPLIT: usize = 16;
+
+/// How a fan triangle is integrated: `pieces²` congruent pieces, each by rule `rule`
+/// ([`QuadratureRule::rule_for`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Split {
+    pieces: u8,
+    rule: u8,
+}
+
+/// Fan triangles of a cell whose splits are kept between counting and integrating (cells of
+/// more vertices work the rest out twice).
+const SPLIT_MEMO: usize = 32;
 
 /// Gauss–Legendre nodes and weights on `[0, 1]`.
 pub(crate) fn gauss_legendre_unit(
