@@ -91,13 +91,13 @@ impl core::fmt::Display for RuleTooLarge {
 
 impl core::error::Error for RuleTooLarge {}
 
-/// A reach ([`QuadratureRule::with_reach`]) that is not finite and positive.
+/// A reach ([`QuadratureRule::with_reach`]) that is not positive.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct InvalidReach;
 
 impl core::fmt::Display for InvalidReach {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "quadrature reach must be finite and positive")
+        write!(f, "quadrature reach must be positive")
     }
 }
 
@@ -178,22 +178,30 @@ impl QuadratureRule {
     /// The same rule on pieces up to `reach` length scales long (1 for [`QuadratureRule::new`]).
     ///
     /// A reach above 1 trades accuracy for fewer density points: the error bound of each piece
-    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses it only for the intermediate
-    /// minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]).
+    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses reach 2 for the intermediate
+    /// minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]). An infinite
+    /// reach never splits: the rule itself is used once on each triangle of the fan from the
+    /// cell's first vertex, as codes with a fixed rule per triangle do. That is for
+    /// comparisons with them: its error grows with the cells' size against the density's
+    /// length scale (1e-3 of the energy of Lu's 256 sites under ρ2 with order 4), and it
+    /// jumps where a cell's first vertex changes, which can stall a tight minimisation.
     ///
     /// # Errors
-    /// [`InvalidReach`] unless `reach` is finite and positive.
+    /// [`InvalidReach`] unless `reach` is positive (and not NaN).
     pub fn with_reach(mut self, reach: f64) -> Result<Self, InvalidReach> {
-        if !(reach > 0.0 && reach.is_finite()) {
+        if reach.is_nan() || reach <= 0.0 {
             return Err(InvalidReach);
         }
         self.reach = reach;
         if self.subdivision == 0 {
-            // The same coarse rules as before, with new limits: they fitted then.
+            // The same coarse rules as before, with new limits (none at an infinite reach):
+            // they fitted then.
             self.points.truncate(self.main_len);
             self.coarse.clear();
-            self.add_coarse_rules()
-                .unwrap_or_else(|_| unreachable!("the coarse rules fitted before"));
+            if reach.is_finite() {
+                self.add_coarse_rules()
+                    .unwrap_or_else(|_| unreachable!("the coarse rules fitted before"));
+            }
         }
         Ok(self)
     }
@@ -299,6 +307,14 @@ impl QuadratureRule {
         let scale = density.length_scale();
         let v0 = vertices[0];
         let from_first = |k: usize| [v0, vertices[k + 1], vertices[k + 2]];
+        if self.reach == f64::INFINITY {
+            // Never split: the rule itself once on each triangle of the fan.
+            let whole = Split { pieces: 1, rule: 0 };
+            for k in 0..n - 2 {
+                self.triangle(density, origin, from_first(k), whole, &mut m)?;
+            }
+            return Some(m);
+        }
         // The splits of the fan's first triangles, worked out once (for the count and for the
         // integration); larger fans work the rest out twice.
         let mut first_splits = [Split::default(); SPLIT_MEMO];
@@ -674,8 +690,60 @@ mod tests {
     }
 
     #[test]
+    fn an_infinite_reach_is_exact_for_polynomials_of_its_degree() {
+        // Vertices relative to the site: the site inside the polygon, and outside it (a
+        // fragment of a non-convex domain).
+        let polygon = [
+            DVec2::new(0.1, 0.2),
+            DVec2::new(1.3, -0.1),
+            DVec2::new(1.5, 0.8),
+            DVec2::new(0.4, 0.9),
+        ];
+        let rule = QuadratureRule::new(4, 0)
+            .unwrap()
+            .with_reach(f64::INFINITY)
+            .unwrap();
+        let reference = QuadratureRule::new(8, 2).unwrap();
+        for shift in [DVec2::new(-0.8, -0.4), DVec2::ZERO, DVec2::new(1.0, 3.0)] {
+            let local: [DVec2; 4] = core::array::from_fn(|k| polygon[k] - shift);
+            let a = rule.polygon_moments(&Poly, shift, &local).unwrap();
+            let b = reference.polygon_moments(&Poly, shift, &local).unwrap();
+            assert!((a.mass - b.mass).abs() < 1e-13 * b.mass.abs(), "{shift}");
+            assert!(
+                (a.second - b.second).abs() < 1e-13 * b.second.abs(),
+                "{shift}"
+            );
+            assert!(
+                (a.first - b.first).length() < 1e-13 * b.first.length(),
+                "{shift}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_infinite_reach_takes_the_rule_once_per_fan_triangle() {
+        // A hexagon ten length scales across: every fan triangle would be split at reach 1.
+        let cell: [DVec2; 6] = core::array::from_fn(|k| {
+            let a = core::f64::consts::FRAC_PI_3 * k as f64;
+            DVec2::new(1.1 * libm::cos(a), 1.1 * libm::sin(a))
+        });
+        for order in [3, 4, 6] {
+            let rule = QuadratureRule::new(order, 0)
+                .unwrap()
+                .with_reach(f64::INFINITY)
+                .unwrap();
+            let density = CountingGaussian(core::sync::atomic::AtomicUsize::new(0));
+            let m = rule.polygon_moments(&density, DVec2::ZERO, &cell).unwrap();
+            let points = density.0.load(core::sync::atomic::Ordering::Relaxed);
+            // The fan from the first vertex: four triangles, the rule once on each.
+            assert_eq!(points, 4 * rule.points().len(), "order {order}");
+            assert!(m.mass > 0.0 && m.second > 0.0);
+        }
+    }
+
+    #[test]
     fn rejects_invalid_reaches() {
-        for reach in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        for reach in [0.0, -1.0, f64::NAN, f64::NEG_INFINITY] {
             assert_eq!(
                 QuadratureRule::default().with_reach(reach).unwrap_err(),
                 InvalidReach

@@ -291,8 +291,11 @@ pub struct GlobalRun {
     pub seed: u64,
     /// Energy of the start's local minimiser.
     pub start_energy: f64,
-    /// Final (polished) energy.
+    /// Final (polished) energy, evaluated afresh with the default quadrature rule.
     pub energy: f64,
+    /// With a chosen quadrature rule ([`GlobalSettings::quadrature`]): the final energy in
+    /// that rule (the run's own arithmetic, as its start energy is).
+    pub rule_energy: Option<f64>,
     /// Final ‖∇F‖/‖X‖.
     pub grad_rel: f64,
     /// Accepted proposals.
@@ -320,6 +323,7 @@ impl GlobalRun {
             "seed": self.seed,
             "start_energy": self.start_energy,
             "energy": self.energy,
+            "energy_in_rule": self.rule_energy,
             "grad_rel": self.grad_rel,
             "accepted": self.accepted,
             "best_update": self.best_update,
@@ -393,6 +397,7 @@ pub fn global_runs(
             seed,
             start_energy: out.report.start_energy,
             energy: out.evaluation.energy,
+            rule_energy: run_settings.quadrature.map(|_| out.report.polish.energy),
             grad_rel: out.evaluation.grad_rel,
             accepted: out.report.accepted,
             best_update: out.report.best_update,
@@ -409,16 +414,25 @@ pub fn global_runs(
 }
 
 /// Mean, best and mean wall time of a set of runs (NaN for none: Ctrl-C before the first
-/// run ended).
+/// run ended). The energies are in the runs' own quadrature rule if one was chosen
+/// ([`GlobalRun::rule_energy`]).
 pub fn summary(runs: &[GlobalRun]) -> (f64, f64, f64) {
+    let (mean, best) = energy_summary(runs, |r| r.rule_energy.unwrap_or(r.energy));
     if runs.is_empty() {
-        return (f64::NAN, f64::NAN, f64::NAN);
+        return (mean, best, f64::NAN);
     }
-    let k = runs.len() as f64;
-    let mean = runs.iter().map(|r| r.energy).sum::<f64>() / k;
-    let best = runs.iter().map(|r| r.energy).fold(f64::INFINITY, f64::min);
-    let t = runs.iter().map(|r| r.wall_s).sum::<f64>() / k;
+    let t = runs.iter().map(|r| r.wall_s).sum::<f64>() / runs.len() as f64;
     (mean, best, t)
+}
+
+/// Mean and best of `energy` over a set of runs (NaN for none).
+pub fn energy_summary(runs: &[GlobalRun], energy: impl Fn(&GlobalRun) -> f64) -> (f64, f64) {
+    if runs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = runs.iter().map(&energy).sum::<f64>() / runs.len() as f64;
+    let best = runs.iter().map(&energy).fold(f64::INFINITY, f64::min);
+    (mean, best)
 }
 
 /// One example of Lu Table 2 (K sweep) and Figs. 11–13 (methods compared), SPEC §3.

@@ -125,6 +125,54 @@ impl Search {
     }
 }
 
+/// A quadrature rule chosen on the command line (`--quadrature ORDER[:REACH]`): the rule of
+/// order `ORDER` on pieces up to `REACH` length scales of the density (`inf`: never split, the
+/// rule once per fan triangle), see [`QuadratureRule::with_reach`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuleChoice {
+    /// Order (1..=16; up to 6 the symmetric rule of degree `2·order − 2`).
+    pub order: usize,
+    /// Largest piece in length scales of the density (may be infinite).
+    pub reach: f64,
+}
+
+impl RuleChoice {
+    /// Parses `ORDER` or `ORDER:REACH` (`REACH` a positive number or `inf`).
+    ///
+    /// # Errors
+    /// A message naming what is wrong.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (order, reach) = s.split_once(':').unwrap_or((s, "1"));
+        let order: usize = order
+            .parse()
+            .map_err(|_| format!("--quadrature '{s}': the order must be a whole number"))?;
+        let reach: f64 = reach
+            .parse()
+            .map_err(|_| format!("--quadrature '{s}': the reach must be a number or inf"))?;
+        let choice = RuleChoice { order, reach };
+        choice
+            .rule()
+            .map_err(|e| format!("--quadrature '{s}': {e}"))?;
+        Ok(choice)
+    }
+
+    /// The rule.
+    ///
+    /// # Errors
+    /// A message if the order or the reach is out of range.
+    pub fn rule(&self) -> Result<QuadratureRule, String> {
+        QuadratureRule::new(self.order, 0)
+            .map_err(|e| e.to_string())?
+            .with_reach(self.reach)
+            .map_err(|e| e.to_string())
+    }
+
+    /// `ORDER:REACH`, as parsed.
+    pub fn name(&self) -> String {
+        format!("{}:{}", self.order, self.reach)
+    }
+}
+
 /// Settings of a global run.
 #[derive(Debug, Clone)]
 pub struct GlobalSettings {
@@ -140,6 +188,11 @@ pub struct GlobalSettings {
     pub threads: Arc<Threads>,
     /// The chain's stream: `chain` `long_jump()`s after the method's (0: a single run).
     pub chain: u64,
+    /// The quadrature rule of every evaluation of the run (intermediate minimisations and
+    /// polish alike), instead of the default rule and [`intermediate_quadrature_rule`]: for
+    /// comparisons with codes of another rule. `None` for ρ ≡ 1's exact moments, or the
+    /// default.
+    pub quadrature: Option<RuleChoice>,
 }
 
 impl GlobalSettings {
@@ -154,6 +207,7 @@ impl GlobalSettings {
             seed,
             threads: Arc::new(Threads::single()),
             chain: 0,
+            quadrature: None,
         }
     }
 }
@@ -396,15 +450,16 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
     let mut u = vec![0; Workspace::u32_len(n)];
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
     let ws = Workspace::new(&mut f, &mut u);
-    let mut objective = CvtObjective::new(
-        *domain,
-        density,
-        QuadratureRule::default(),
-        ws,
-        &mut scratch,
-        n,
-    )?;
-    if let Some(rule) = intermediate_quadrature_rule(&settings.config, D::UNIFORM) {
+    let rule = match settings.quadrature {
+        Some(choice) => choice
+            .rule()
+            .map_err(|_| Error::InvalidParameter { name: "quadrature" })?,
+        None => QuadratureRule::default(),
+    };
+    let mut objective = CvtObjective::new(*domain, density, rule, ws, &mut scratch, n)?;
+    if let Some(rule) = intermediate_quadrature_rule(&settings.config, D::UNIFORM)
+        .filter(|_| settings.quadrature.is_none())
+    {
         objective = objective.with_intermediate_rule(rule);
     }
     let objective = objective.with_executor(&*settings.threads);

@@ -427,6 +427,30 @@ struct GlobalCommon {
     /// Local search of every update: lbfgs (Lu's) or hybrid (L-BFGS, then Newton).
     #[arg(long, default_value = "lbfgs")]
     search: String,
+    /// Quadrature rule of every evaluation, ORDER[:REACH] (pieces up to REACH length scales of
+    /// the density; inf: never split, the rule once per fan triangle, as fixed-rule CVT codes
+    /// do). The tables then show energies in that rule, and the default rule's beside them.
+    /// Default: order 6, reach 1 (reach 2 for the updates of "Fast" runs).
+    #[arg(long)]
+    quadrature: Option<String>,
+}
+
+impl GlobalCommon {
+    /// Lu's settings for `density` with this experiment's local search and quadrature rule.
+    fn settings(
+        &self,
+        method: gersho::GlobalMethod,
+        density: DensityKind,
+    ) -> Result<gersho::GlobalSettings, String> {
+        let mut settings = gersho::GlobalSettings::lu(method, density, 0);
+        settings.search = gersho::global::Search::parse(&self.search)?;
+        settings.quadrature = self
+            .quadrature
+            .as_deref()
+            .map(gersho::global::RuleChoice::parse)
+            .transpose()?;
+        Ok(settings)
+    }
 }
 
 #[derive(Subcommand)]
@@ -1644,7 +1668,7 @@ fn lu_table3(
     progress: &Progress,
     stop: Option<&AtomicBool>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use gersho::experiment::{global_runs, summary, GlobalStart, Start, LU_TABLE3};
+    use gersho::experiment::{energy_summary, global_runs, summary, GlobalStart, Start, LU_TABLE3};
     let seeds = seeds(common)?;
     let chosen: Vec<usize> = if rows.is_empty() {
         (1..=7).collect()
@@ -1672,15 +1696,14 @@ fn lu_table3(
         "Lu t s",
         "Lu/ours"
     );
+    print_rule_note(common);
     let mut out = Vec::new();
     for &r in &chosen {
         if stopped(stop) {
             break;
         }
         let row = &LU_TABLE3[r - 1];
-        let mut settings =
-            gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, row.density.clone(), 0);
-        settings.search = gersho::global::Search::parse(&common.search)?;
+        let mut settings = common.settings(gersho::GlobalMethod::Mcm, row.density.clone())?;
         settings.config.h = row.h;
         if full {
             settings.config.intermediate = settings.config.polish;
@@ -1718,9 +1741,21 @@ fn lu_table3(
             lu_t,
             lu_t / t
         );
+        let in_default_rule = print_default_rule(&settings, &runs);
+        if settings.quadrature.is_some() {
+            let (local, _) = energy_summary(&runs, |x| x.start_energy);
+            println!(
+                "{:>20} | start minima mean {local:.4e} (Lu F_local {:.4e}, ratio {:.5})",
+                "",
+                row.f_local,
+                local / row.f_local
+            );
+        }
         out.push(serde_json::json!({
             "row": r, "n": row.n, "domain": row.domain, "density": row.density.name(), "h": row.h,
             "lu_f": lu_f, "lu_t": lu_t, "mean": mean, "best": best, "mean_wall_s": t,
+            "quadrature": settings.quadrature.map(|q| q.name()),
+            "mean_default_rule": in_default_rule,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
         }));
     }
@@ -1728,6 +1763,31 @@ fn lu_table3(
         json,
         serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
     )
+}
+
+/// With `--quadrature`, says that the tables' energies are in that rule.
+fn print_rule_note(common: &GlobalCommon) {
+    if let Some(q) = &common.quadrature {
+        println!(
+            "quadrature {q}: energies in that rule (the runs' own arithmetic); under each row the \
+             same sites in the default rule"
+        );
+    }
+}
+
+/// With a chosen quadrature rule, prints the runs' mean and best in the default rule (the same
+/// sites) and returns that mean.
+fn print_default_rule(
+    settings: &gersho::GlobalSettings,
+    runs: &[gersho::experiment::GlobalRun],
+) -> Option<f64> {
+    settings.quadrature?;
+    let (mean, best) = gersho::experiment::energy_summary(runs, |x| x.energy);
+    println!(
+        "{:>20} | default rule: mean {mean:.4e}, best {best:.4e}",
+        ""
+    );
+    Some(mean)
 }
 
 fn find_case(name: &str) -> Result<&'static gersho::experiment::LuCase, String> {
@@ -1768,6 +1828,7 @@ fn lu_table2(
         "{:>8} {:>5} | {:>11} {:>11} {:>8} {:>11} | {:>8}",
         "case", "K", "ours mean", "Lu", "ratio", "ours best", "ours t s"
     );
+    print_rule_note(common);
     let mut out = Vec::new();
     for name in &names {
         let case = find_case(name)?;
@@ -1778,9 +1839,7 @@ fn lu_table2(
             if stopped(stop) {
                 break;
             }
-            let mut settings =
-                gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, case.density.clone(), 0);
-            settings.search = gersho::global::Search::parse(&common.search)?;
+            let mut settings = common.settings(gersho::GlobalMethod::Mcm, case.density.clone())?;
             settings.config.h = case.h;
             settings.config.updates = k;
             let runs = global_runs(
@@ -1810,8 +1869,11 @@ fn lu_table2(
                 "{:>8} {:>5} | {:>11.4e} {:>11} {:>8} {:>11.4e} | {:>8.2}",
                 name, k, mean, lu_s, ratio_s, best, t
             );
+            let in_default_rule = print_default_rule(&settings, &runs);
             out.push(serde_json::json!({
                 "case": name, "k": k, "lu": lu, "mean": mean, "best": best, "mean_wall_s": t,
+                "quadrature": settings.quadrature.map(|q| q.name()),
+                "mean_default_rule": in_default_rule,
                 "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
             }));
         }
@@ -1899,8 +1961,7 @@ fn lu_fig11(
         if stopped(stop) {
             break;
         }
-        let mut settings = gersho::GlobalSettings::lu(method, case.density.clone(), 0);
-        settings.search = gersho::global::Search::parse(&common.search)?;
+        let mut settings = common.settings(method, case.density.clone())?;
         settings.config.h = case.h;
         settings.config.updates = k;
         let runs = global_runs(
@@ -2210,9 +2271,7 @@ fn hexpat(
     // Every hexagon has area 3√3/2, so the pattern's area gives the site count.
     let n = (area / (1.5 * 3f64.sqrt())).round() as usize;
     let optimum = n as f64 * 5.0 * 3f64.sqrt() / 8.0;
-    let mut settings =
-        gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, DensityKind::Uniform, 0);
-    settings.search = gersho::global::Search::parse(&common.search)?;
+    let mut settings = common.settings(gersho::GlobalMethod::Mcm, DensityKind::Uniform)?;
     settings.config.updates = k;
     let runs = global_runs(
         &name,
@@ -2292,8 +2351,7 @@ fn lu_fig1(
     });
     progress.clear();
     let local = local?;
-    let mut settings = gersho::GlobalSettings::lu(gersho::GlobalMethod::Mcm, density.clone(), 0);
-    settings.search = gersho::global::Search::parse(&common.search)?;
+    let mut settings = common.settings(gersho::GlobalMethod::Mcm, density.clone())?;
     settings.config.updates = k;
     let runs = global_runs(
         domain,

@@ -20,7 +20,7 @@ pub struct Preset {
 
 /// Every preset, in the order of the papers' sections; the first line of each subcommand is
 /// its default run, further lines of the same subcommand are the other cases it covers.
-pub const PRESETS: [Preset; 14] = [
+pub const PRESETS: [Preset; 15] = [
     Preset {
         name: "lu-local",
         reproduces: "Lu 2012 Table 3, column F_local: mean local-minimum energy of the 7 rows (L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-12)",
@@ -37,6 +37,12 @@ pub const PRESETS: [Preset; 14] = [
         name: "lu-table3",
         reproduces: "Lu 2012 Table 3, column F_MCM200: MCM, K = 200, every update fully minimised",
         command: "gersho experiment lu-table3 --runs 5 --threads 2 --search lbfgs --rows 1,2,3,4,5,6,7 --full --json lu-table3.json",
+        default: false,
+    },
+    Preset {
+        name: "lu-table3",
+        reproduces: "Lu 2012 Table 3, row 6 (256 sites, rho2) in a fixed-rule arithmetic: order 4 once per fan triangle, never split (--quadrature 4:inf); its start minima match Lu's F_local and its MCM Lu's F_MCM200Fast, 0.15 % below the same sites' accurate energies",
+        command: "gersho experiment lu-table3 --runs 4 --threads 2 --search hybrid --rows 6 --quadrature 4:inf --json lu-table3-fixed-rule.json",
         default: false,
     },
     Preset {

@@ -83,7 +83,7 @@ pub enum Method {
         seed: u64,
     },
     /// MCM, descent or multistart from the problem's sites.
-    Global(GlobalSettings),
+    Global(Box<GlobalSettings>),
 }
 
 impl Method {
@@ -103,7 +103,7 @@ impl Method {
     pub fn mcm(density: DensityKind, updates: usize, seed: u64) -> Self {
         let mut settings = GlobalSettings::lu(GlobalMethod::Mcm, density, seed);
         settings.config.updates = updates;
-        Method::Global(settings)
+        Method::Global(Box::new(settings))
     }
 }
 

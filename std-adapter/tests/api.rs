@@ -62,8 +62,8 @@ fn every_method_runs_from_the_same_problem_and_the_problem_is_unchanged() {
             tolerances,
             seed: 2,
         },
-        Method::Global(descent),
-        Method::Global(multistart),
+        Method::Global(Box::new(descent)),
+        Method::Global(Box::new(multistart)),
     ] {
         let s = problem.solve(&method, &mut ()).unwrap();
         assert_eq!(s.sites.len(), 60, "{method:?}");

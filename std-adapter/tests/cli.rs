@@ -403,6 +403,7 @@ fn every_command_has_complete_help() {
                 "--runs=",
                 "--threads=",
                 "--search=",
+                "--quadrature=",
                 "--rows=",
                 "--full",
                 "--json=",
@@ -414,6 +415,7 @@ fn every_command_has_complete_help() {
                 "--runs=",
                 "--threads=",
                 "--search=",
+                "--quadrature=",
                 "--cases=",
                 "--k=",
                 "--json=",
@@ -425,6 +427,7 @@ fn every_command_has_complete_help() {
                 "--runs=",
                 "--threads=",
                 "--search=",
+                "--quadrature=",
                 "--case=",
                 "--random-starts",
                 "--k=",
@@ -433,7 +436,14 @@ fn every_command_has_complete_help() {
         ),
         (
             vec!["experiment", "lu-fig1"],
-            vec!["--runs=", "--threads=", "--search=", "--k=", "--json="],
+            vec![
+                "--runs=",
+                "--threads=",
+                "--search=",
+                "--quadrature=",
+                "--k=",
+                "--json=",
+            ],
         ),
         (
             vec!["experiment", "ye-fig7"],
@@ -477,6 +487,7 @@ fn every_command_has_complete_help() {
                 "--runs=",
                 "--threads=",
                 "--search=",
+                "--quadrature=",
                 "--size=",
                 "--k=",
                 "--json=",
@@ -1371,4 +1382,34 @@ fn ye_fig7_counts_defects_after_the_repair_and_after_the_whole_hybrid() {
     let finest = &hybrid["report"]["finest_repair"];
     assert!(count(&finest["undone"]) <= 1);
     assert!(finest["energy_before"].as_f64().unwrap() >= energy * (1.0 - 1e-12));
+}
+
+#[test]
+fn experiments_reject_a_bad_quadrature_rule_with_a_message_and_no_output() {
+    let dir = temp("bad-quadrature");
+    let json = dir.join("table.json");
+    for (rule, says) in [
+        ("0", "order"),
+        ("17", "order"),
+        ("x", "whole number"),
+        ("4:0", "reach"),
+        ("4:-1", "reach"),
+        ("4:nan", "reach"),
+        ("4:y", "number or inf"),
+    ] {
+        let o = gersho()
+            .args(["experiment", "lu-table3", "--rows", "6", "--runs", "1"])
+            .args(["--quadrature", rule, "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "--quadrature {rule} was accepted");
+        assert!(err.contains(says), "--quadrature {rule}: {err}");
+        assert!(
+            !json.exists(),
+            "--quadrature {rule} wrote {}",
+            json.display()
+        );
+    }
 }
