@@ -307,23 +307,15 @@ impl QuadratureRule {
         let scale = density.length_scale();
         let v0 = vertices[0];
         let from_first = |k: usize| [v0, vertices[k + 1], vertices[k + 2]];
-        if self.reach == f64::INFINITY {
-            // Never split: the rule itself once on each triangle of the fan.
-            let whole = Split { pieces: 1, rule: 0 };
-            for k in 0..n - 2 {
-                self.triangle(density, origin, from_first(k), whole, &mut m)?;
-            }
-            return Some(m);
-        }
-        // The splits of the fan's first triangles, worked out once (for the count and for the
-        // integration); larger fans work the rest out twice.
-        let mut first_splits = [Split::default(); SPLIT_MEMO];
-        if scale.is_finite() && n > 3 {
+        // (An infinite reach never splits: the first fan, the rule once on each triangle.)
+        if scale.is_finite() && self.reach.is_finite() && n > 3 {
             // A fan from the first vertex has n − 2 triangles, but its diagonals are as long
             // as the cell: a cell a little wider than the length scale gets every triangle
             // split. A fan from the vertices' mean has n triangles no longer than the cell's
             // radius. Take the one with fewer density points (the same error bound per piece;
-            // the first fan on a tie).
+            // the first fan on a tie). The splits of the first `SPLIT_MEMO` triangles are
+            // worked out once, for the count and the integration.
+            let mut first_splits = [Split::default(); SPLIT_MEMO];
             let mut first_points = 0;
             for k in 0..n - 2 {
                 let split = self.split(from_first(k), scale);
@@ -347,31 +339,52 @@ impl QuadratureRule {
                 }
             }
             if centre_points < first_points {
-                for k in 0..n {
-                    let t = from_centre(k);
-                    let split = centre_splits
-                        .get(k)
-                        .copied()
-                        .unwrap_or_else(|| self.split(t, scale));
-                    self.triangle(density, origin, t, split, &mut m)?;
-                }
-                return Some(m);
-            }
-            for k in 0..n - 2 {
-                let t = from_first(k);
-                let split = first_splits
-                    .get(k)
-                    .copied()
-                    .unwrap_or_else(|| self.split(t, scale));
-                self.triangle(density, origin, t, split, &mut m)?;
+                self.fan(
+                    density,
+                    origin,
+                    n,
+                    from_centre,
+                    &centre_splits,
+                    scale,
+                    &mut m,
+                )?;
+            } else {
+                self.fan(
+                    density,
+                    origin,
+                    n - 2,
+                    from_first,
+                    &first_splits,
+                    scale,
+                    &mut m,
+                )?;
             }
             return Some(m);
         }
-        for k in 0..n - 2 {
-            let t = from_first(k);
-            self.triangle(density, origin, t, self.split(t, scale), &mut m)?;
-        }
+        self.fan(density, origin, n - 2, from_first, &[], scale, &mut m)?;
         Some(m)
+    }
+
+    /// Adds the moments of the fan of triangles `triangle(0..count)` to `m`, with the splits
+    /// in `memo` (worked out here beyond it).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn fan<D: Density>(
+        &self,
+        density: &D,
+        origin: DVec2,
+        count: usize,
+        triangle: impl Fn(usize) -> [DVec2; 3],
+        memo: &[Split],
+        scale: f64,
+        m: &mut Moments,
+    ) -> Option<()> {
+        for k in 0..count {
+            let t = triangle(k);
+            let split = memo.get(k).copied().unwrap_or_else(|| self.split(t, scale));
+            self.triangle(density, origin, t, split, m)?;
+        }
+        Some(())
     }
 
     /// Density points of a triangle split by `split`.
