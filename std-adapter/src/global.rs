@@ -190,8 +190,8 @@ pub struct GlobalSettings {
     pub chain: u64,
     /// The quadrature rule of every evaluation of the run (intermediate minimisations and
     /// polish alike), instead of the default rule and [`intermediate_quadrature_rule`]: for
-    /// comparisons with codes of another rule. `None` for ρ ≡ 1's exact moments, or the
-    /// default.
+    /// comparisons with codes of another rule. `None`: the default rule. (Under ρ ≡ 1 no rule
+    /// is used: the moments are exact.)
     pub quadrature: Option<RuleChoice>,
 }
 
@@ -420,7 +420,7 @@ pub const INTERMEDIATE_QUADRATURE_REACH: f64 = 2.0;
 /// The quadrature rule the intermediate minimisations of `config` use, if not the default:
 /// the default rule with [`INTERMEDIATE_QUADRATURE_REACH`] under a density other than ρ ≡ 1
 /// when they stop at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). On the minimisers of
-/// Lu's ρ1 and ρ2 rows (Table 3, rows 4–7) its gradient error is 6e-15 to 4.5e-12 of ‖X‖, far
+/// Lu's ρ1 and ρ2 rows (Table 3, rows 4–7) its gradient error is 2e-14 to 4.5e-12 of ‖X‖, far
 /// below that tolerance, and its energy error 2e-9 to 9e-8, for 0.34 to 0.86 times the
 /// density points of the default rule (row 4: 76 points a cell against 220); the final polish
 /// uses the default rule ([`gersho_core::CvtObjective::with_intermediate_rule`]).

@@ -430,7 +430,8 @@ struct GlobalCommon {
     /// Quadrature rule of every evaluation, ORDER[:REACH] (pieces up to REACH length scales of
     /// the density; inf: never split, the rule once per fan triangle, as fixed-rule CVT codes
     /// do). The tables then show energies in that rule, and the default rule's beside them.
-    /// Default: order 6, reach 1 (reach 2 for the updates of "Fast" runs).
+    /// Default: order 6, reach 1 (reach 2 for the updates of "Fast" runs). No effect under
+    /// ρ ≡ 1, whose moments are exact.
     #[arg(long)]
     quadrature: Option<String>,
 }
@@ -1949,6 +1950,7 @@ fn lu_fig11(
         "{:>10} | {:>11} {:>11} {:>8} {:>11} | {:>8}",
         "method", "ours mean", "Lu mean", "ratio", "ours best", "ours t s"
     );
+    print_rule_note(common);
     let mut out = Vec::new();
     for (i, method) in [
         gersho::GlobalMethod::Multistart,
@@ -1989,8 +1991,11 @@ fn lu_fig11(
             best,
             t
         );
+        let in_default_rule = print_default_rule(&settings, &runs);
         out.push(serde_json::json!({
             "method": method.name(), "lu": lu, "mean": mean, "best": best, "mean_wall_s": t,
+            "quadrature": settings.quadrature.map(|q| q.name()),
+            "mean_default_rule": in_default_rule,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
         }));
     }
