@@ -15,7 +15,8 @@
 //! `O(h^{d+1})` times the `d + 1`-st derivatives of `ρ·|x − x_i|²`. To keep `h` small against
 //! ρ's own length scale whatever the cell size, every fan triangle is split into `k²`
 //! congruent pieces no longer than [`Density::length_scale`] (see
-//! [`QuadratureRule::polygon_moments`]). Pieces much smaller than the length scale take a
+//! [`QuadratureRule::polygon_moments`]; a rule's reach, [`QuadratureRule::with_reach`], scales
+//! that limit). Pieces much smaller than the length scale take a
 //! coarser symmetric rule ([`COARSE_DEGREES`]) whose error bound `r^{d+1}/(d+1)!` (`r` = size
 //! / length scale) is no worse than the full rule's at `r = 1`, the largest piece the split
 //! leaves. The default rule meets the foundation target with a wide margin: energy and mass of
@@ -290,7 +291,8 @@ impl QuadratureRule {
     /// The fan is from the first vertex, or from the vertices' mean if that needs fewer
     /// density points. Each fan triangle is split regularly into `k²` congruent pieces, with
     /// the smallest `k` (at most [`MAX_SPLIT`]) that makes their longest edge no longer than
-    /// the density's [`Density::length_scale`].
+    /// the rule's reach ([`QuadratureRule::with_reach`]; 1 by default) times the density's
+    /// [`Density::length_scale`]. An infinite reach never splits, and keeps the first fan.
     ///
     /// Returns `None` if ρ is negative or not finite at a quadrature point.
     pub fn polygon_moments<D: Density>(
