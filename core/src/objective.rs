@@ -149,9 +149,10 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
     ///
     /// A coarser rule must still be accurate well past the intermediate tolerance: for Lu's
     /// "Fast" runs (updates to ‖∇F‖/‖X‖ ≤ 1e-7) the adapter uses the default rule on pieces
-    /// of two length scales ([`QuadratureRule::with_reach`]), whose gradient error on the
-    /// minimisers of Lu's ρ1 and ρ2 examples is at most 4.5e-12 of ‖X‖ and energy error at
-    /// most 9e-8, for 0.34 to 0.86 times the density points of the default rule.
+    /// of three length scales under ρ1 and two under ρ2 ([`QuadratureRule::with_reach`]),
+    /// whose gradient error on the minimisers of Lu's ρ1 and ρ2 examples is at most 1.5e-11
+    /// of ‖X‖ and energy error at most 1e-7, for 0.24 to 0.86 times the density points of
+    /// the default rule.
     pub fn with_intermediate_rule(mut self, rule: QuadratureRule) -> Self {
         self.intermediate_rule = Some(rule);
         self

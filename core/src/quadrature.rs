@@ -179,7 +179,7 @@ impl QuadratureRule {
     /// The same rule on pieces up to `reach` length scales long (1 for [`QuadratureRule::new`]).
     ///
     /// A reach above 1 trades accuracy for fewer density points: the error bound of each piece
-    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses reach 2 for the intermediate
+    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses reach 2 or 3 for the intermediate
     /// minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]). An infinite
     /// reach never splits: the rule itself is used once on each triangle of the fan from the
     /// cell's first vertex, as codes with a fixed rule per triangle do. That is for

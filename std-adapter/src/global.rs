@@ -417,19 +417,37 @@ impl<B: Observer, C: FnMut(&Snapshot<'_>)> WithDensity for Global<'_, '_, B, C> 
 /// two length scales of the density long instead of one ([`QuadratureRule::with_reach`]).
 pub const INTERMEDIATE_QUADRATURE_REACH: f64 = 2.0;
 
-/// The quadrature rule the intermediate minimisations of `config` use, if not the default:
-/// the default rule with [`INTERMEDIATE_QUADRATURE_REACH`] under a density other than ρ ≡ 1
-/// when they stop at ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). On the minimisers of
-/// Lu's ρ1 and ρ2 rows (Table 3, rows 4–7) its gradient error is 2e-14 to 4.5e-12 of ‖X‖, far
-/// below that tolerance, and its energy error 2e-9 to 9e-8, for 0.34 to 0.86 times the
-/// density points of the default rule (row 4: 76 points a cell against 220); the final polish
-/// uses the default rule ([`gersho_core::CvtObjective::with_intermediate_rule`]).
-pub fn intermediate_quadrature_rule(config: &McmConfig, uniform: bool) -> Option<QuadratureRule> {
+/// The reach of the intermediate rule under ρ1 ([`DensityKind::Rho1`]), whose cells far from
+/// its peak are several length scales wide: on the minimiser of Lu's row 4 (444 sites in
+/// `sq2`) it takes 53 points a cell against 76 at reach 2 (energy error 4.1e-8, gradient error
+/// 1.5e-11 of ‖X‖, against 2.2e-9 and 6.1e-13), and on row 5 (2000 sites in `hex`) 1.0e-7
+/// and 7.9e-13. Under ρ2 reach 3 saves little (row 6: 49 points against 54) and its energy
+/// error is 20 times reach 2's (2.0e-6), so ρ2 and pictures keep
+/// [`INTERMEDIATE_QUADRATURE_REACH`].
+pub const RHO1_INTERMEDIATE_QUADRATURE_REACH: f64 = 3.0;
+
+/// The quadrature rule the intermediate minimisations of `config` use under `density`, if
+/// not the default: the default rule with a longer reach ([`INTERMEDIATE_QUADRATURE_REACH`],
+/// [`RHO1_INTERMEDIATE_QUADRATURE_REACH`]) under a density other than ρ ≡ 1 when they stop at
+/// ‖∇F‖/‖X‖ or ε of 1e-9 or more (Lu's "Fast": 1e-7). On the minimisers of Lu's ρ1 and ρ2
+/// rows (Table 3, rows 4–7) its gradient error is 2e-14 to 1.5e-11 of ‖X‖, far below that
+/// tolerance, and its energy error 4e-9 to 1e-7, for 0.24 to 0.86 times the density points of
+/// the default rule (row 4: 53 points a cell against 220); the final polish uses the default
+/// rule ([`gersho_core::CvtObjective::with_intermediate_rule`]).
+pub fn intermediate_quadrature_rule(
+    config: &McmConfig,
+    density: &DensityKind,
+) -> Option<QuadratureRule> {
     let stage = &config.intermediate;
     let loose = stage.tol_grad_rel >= 1e-9 || stage.tol_eps >= 1e-9;
-    (!uniform && loose).then(|| {
+    let reach = match density {
+        DensityKind::Uniform => return None,
+        DensityKind::Rho1 => RHO1_INTERMEDIATE_QUADRATURE_REACH,
+        DensityKind::Rho2 | DensityKind::Image(_) => INTERMEDIATE_QUADRATURE_REACH,
+    };
+    loose.then(|| {
         QuadratureRule::default()
-            .with_reach(INTERMEDIATE_QUADRATURE_REACH)
+            .with_reach(reach)
             .unwrap_or_else(|_| unreachable!("the reach is finite and positive"))
     })
 }
@@ -457,7 +475,7 @@ fn run<D: Density, B: Observer, C: FnMut(&Snapshot<'_>)>(
         None => QuadratureRule::default(),
     };
     let mut objective = CvtObjective::new(*domain, density, rule, ws, &mut scratch, n)?;
-    if let Some(rule) = intermediate_quadrature_rule(&settings.config, D::UNIFORM)
+    if let Some(rule) = intermediate_quadrature_rule(&settings.config, kind)
         .filter(|_| settings.quadrature.is_none())
     {
         objective = objective.with_intermediate_rule(rule);
@@ -639,4 +657,31 @@ pub fn set_tolerances(config: &mut McmConfig, updates: (f64, f64), polish: (f64,
     }
     apply(&mut config.intermediate, updates);
     apply(&mut config.polish, polish);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intermediate_rule_lengthens_the_reach_by_density_only_for_loose_updates() {
+        let fast = McmConfig::new();
+        let reach = |density: &DensityKind| {
+            intermediate_quadrature_rule(&fast, density).map(|rule| (rule.order(), rule.reach()))
+        };
+        let order = QuadratureRule::default().order();
+        assert_eq!(reach(&DensityKind::Uniform), None);
+        assert_eq!(
+            reach(&DensityKind::Rho1),
+            Some((order, RHO1_INTERMEDIATE_QUADRATURE_REACH))
+        );
+        assert_eq!(
+            reach(&DensityKind::Rho2),
+            Some((order, INTERMEDIATE_QUADRATURE_REACH))
+        );
+        // Updates minimised to Lu's final tolerance ("Full") keep the default rule.
+        let mut full = fast;
+        full.intermediate = full.polish;
+        assert!(intermediate_quadrature_rule(&full, &DensityKind::Rho1).is_none());
+    }
 }
