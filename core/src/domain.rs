@@ -224,7 +224,9 @@ pub(crate) fn nearest_on_ring(ring: &[DVec2], p: DVec2) -> DVec2 {
 /// A convex polygon domain, counter-clockwise, at most [`CONVEX_CAPACITY`] vertices.
 #[derive(Clone, Copy, Debug)]
 pub struct ConvexDomain {
-    vertices: [DVec2; CONVEX_CAPACITY],
+    /// The vertices, counter-clockwise, then the first again (so that edge `k` runs
+    /// `vertices[k] → vertices[k + 1]` for every `k < len`, without a wrap).
+    vertices: [DVec2; CONVEX_CAPACITY + 1],
     /// How far outside edge `k` (`v_k → v_{k+1}`) a point may lie and count as inside, as a
     /// cross product: `1e-13` of the extent times the edge's length (kept, not recomputed,
     /// because every site's validation and projection asks, at every evaluation).
@@ -277,8 +279,11 @@ impl ConvexDomain {
             let e = vertices[(k + 1) % len] - vertices[k];
             *t = -1e-13 * scale * e.length();
         }
+        let mut closed = [DVec2::ZERO; CONVEX_CAPACITY + 1];
+        closed[..len].copy_from_slice(&vertices[..len]);
+        closed[len] = vertices[0];
         ConvexDomain {
-            vertices,
+            vertices: closed,
             edge_tolerance,
             len,
             area,
@@ -356,14 +361,17 @@ impl ConvexDomain {
         &self.vertices[..self.len]
     }
 
+    /// True if `p` lies inside every edge, within its tolerance. Every site's validation and
+    /// every projection asks, at every evaluation: the edges are all tested, without an early
+    /// exit (inside points, the usual answer, test them all anyway) or a wrap at the last.
     fn contains(&self, p: DVec2) -> bool {
-        let v = self.vertices();
-        let last = v.len() - 1;
-        (0..v.len()).all(|k| {
-            let a = v[k];
-            let b = if k == last { v[0] } else { v[k + 1] };
-            cross(b - a, p - a) >= self.edge_tolerance[k]
-        })
+        let n = self.len;
+        let (v, next) = (&self.vertices[..n], &self.vertices[1..=n]);
+        let mut inside = true;
+        for ((a, b), t) in v.iter().zip(next).zip(&self.edge_tolerance[..n]) {
+            inside &= cross(*b - *a, p - *a) >= *t;
+        }
+        inside
     }
 
     /// Writes the domain, relative to `origin`, into `out` with every edge labelled boundary.
