@@ -159,8 +159,12 @@ impl Cell<'_> {
     pub fn for_each_edge(&self, mut f: impl FnMut(DVec2, DVec2, u32)) {
         for k in 0..self.fragment_count() {
             let (v, l) = self.fragment(k);
+            // The next vertex without a division per edge (this runs for every edge of
+            // every cell at each Hessian assembly).
+            let last = v.len().saturating_sub(1);
             for e in 0..v.len() {
-                f(v[e], v[(e + 1) % v.len()], l[e]);
+                let next = if e == last { 0 } else { e + 1 };
+                f(v[e], v[next], l[e]);
             }
         }
     }

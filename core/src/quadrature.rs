@@ -327,7 +327,10 @@ impl QuadratureRule {
                 }
             }
             let centre = vertices.iter().fold(DVec2::ZERO, |s, &v| s + v) / n as f64;
-            let from_centre = |k: usize| [centre, vertices[k], vertices[(k + 1) % n]];
+            let from_centre = |k: usize| {
+                let next = if k + 1 == n { 0 } else { k + 1 };
+                [centre, vertices[k], vertices[next]]
+            };
             let mut centre_splits = [Split::default(); SPLIT_MEMO];
             let mut centre_points = 0;
             for k in 0..n {
