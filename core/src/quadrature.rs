@@ -179,10 +179,10 @@ impl QuadratureRule {
     /// The same rule on pieces up to `reach` length scales long (1 for [`QuadratureRule::new`]).
     ///
     /// A reach above 1 trades accuracy for fewer density points: the error bound of each piece
-    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses reach 2 or 3 for the intermediate
-    /// minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]). An infinite
-    /// reach never splits: the rule itself is used once on each triangle of the fan from the
-    /// cell's first vertex, as codes with a fixed rule per triangle do. That is for
+    /// grows as `reach^{d+1}` (`d` the degree). The adapter uses reach 2 or 3 for the
+    /// intermediate minimisations of MCM ([`crate::CvtObjective::with_intermediate_rule`]).
+    /// An infinite reach never splits: the rule itself is used once on each triangle of the
+    /// fan from the cell's first vertex, as codes with a fixed rule per triangle do. That is for
     /// comparisons with them: its error grows with the cells' size against the density's
     /// length scale (1e-3 of the energy of Lu's 256 sites under ρ2 with order 4), and it
     /// jumps where a cell's first vertex changes, which can stall a tight minimisation.

@@ -430,9 +430,8 @@ struct GlobalCommon {
     /// Quadrature rule of every evaluation, ORDER[:REACH] (pieces up to REACH length scales of
     /// the density; inf: never split, the rule once per fan triangle, as fixed-rule CVT codes
     /// do). The tables then show energies in that rule, and the default rule's beside them.
-    /// Default: order 6, reach 1 (for the updates of "Fast" runs reach 3 under
-    /// rho1, 2 under rho2). No effect under
-    /// ρ ≡ 1, whose moments are exact.
+    /// Default: order 6, reach 1 (for the updates of "Fast" runs reach 3 under rho1, 2 under
+    /// rho2). No effect under ρ ≡ 1, whose moments are exact.
     #[arg(long)]
     quadrature: Option<String>,
 }
