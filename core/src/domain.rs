@@ -274,14 +274,13 @@ impl ConvexDomain {
         }
         let area = crate::geometry::signed_area(&vertices[..len]);
         let scale = bbox.size().max_element();
-        let mut edge_tolerance = [0.0; CONVEX_CAPACITY];
-        for (k, t) in edge_tolerance[..len].iter_mut().enumerate() {
-            let e = vertices[(k + 1) % len] - vertices[k];
-            *t = -1e-13 * scale * e.length();
-        }
         let mut closed = [DVec2::ZERO; CONVEX_CAPACITY + 1];
         closed[..len].copy_from_slice(&vertices[..len]);
         closed[len] = vertices[0];
+        let mut edge_tolerance = [0.0; CONVEX_CAPACITY];
+        for (k, t) in edge_tolerance[..len].iter_mut().enumerate() {
+            *t = -1e-13 * scale * (closed[k + 1] - closed[k]).length();
+        }
         ConvexDomain {
             vertices: closed,
             edge_tolerance,
