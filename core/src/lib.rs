@@ -92,6 +92,7 @@ pub mod observer;
 pub mod polygon;
 pub mod quadrature;
 pub mod region;
+pub mod relocation;
 pub mod repair;
 pub mod sampling;
 pub mod surface;

@@ -16,6 +16,10 @@
 //!
 //! A perturbed site that would leave Ω is redrawn (up to [`MAX_REDRAWS`] times, then left
 //! where it was), so a proposal never stacks sites on the boundary by projection.
+//! Beyond Lu: with [`McmConfig::relocation`] `= p > 0`, each update is with probability `p`
+//! a relocation instead ([`mod@crate::relocation`]: one site moved from a cell of low energy to
+//! the largest hole by a cell of high energy), judged by the same minimisation and Metropolis
+//! rule.
 //! Every random number comes from the caller's RNG, in a fixed order: same seed, same bits.
 //!
 //! A run can be saved between two updates and resumed ([`mcm_checkpointed`],
@@ -37,6 +41,7 @@ use crate::newton::{minimize_hybrid, NewtonConfig, NewtonMemory};
 use crate::objective::HessianObjective;
 use crate::objective::{CvtObjective, Objective};
 use crate::observer::{Event, Observer};
+use crate::relocation::{choose_relocation, Relocation};
 use crate::sampling::unit_f64;
 
 /// Draws of `r_i` for one site before it is left unperturbed (its box mostly outside Ω).
@@ -103,6 +108,11 @@ pub struct McmConfig {
     pub intermediate: LbfgsConfig,
     /// Local search polishing the best minimiser at the end.
     pub polish: LbfgsConfig,
+    /// Probability that an update proposes a relocation ([`mod@crate::relocation`]: the
+    /// site of a low-energy cell moved to the largest hole by a high-energy cell) instead of
+    /// Lu's perturbation; 0 (the default) is Lu's MCM and draws nothing for it. The
+    /// calibration of `T_0` always uses Lu's perturbation.
+    pub relocation: f64,
 }
 
 impl Default for McmConfig {
@@ -131,6 +141,7 @@ impl McmConfig {
             initial_temperature: None,
             intermediate,
             polish,
+            relocation: 0.0,
         }
     }
 
@@ -141,6 +152,9 @@ impl McmConfig {
         }
         if !self.cooling.is_valid() {
             return bad("cooling");
+        }
+        if !(self.relocation >= 0.0 && self.relocation <= 1.0) {
+            return bad("relocation");
         }
         if !(self.p0 > 0.0 && self.p0 < 1.0) {
             return bad("p0");
@@ -166,6 +180,14 @@ pub trait Perturbable: Objective {
 
     /// True if a perturbed site may stand at `p` (inside Ω).
     fn admits(&self, p: &[f64]) -> bool;
+
+    /// The relocation ([`mod@crate::relocation`]) that `draws` choose for `x`, the last
+    /// evaluated point: which site moves and where to. `None` if there is none (then MCM
+    /// proposes Lu's perturbation); objectives that cannot relocate (sites on a surface, a
+    /// region) keep this default.
+    fn relocation(&self, _x: &[f64], _draws: [f64; 2]) -> Option<Relocation> {
+        None
+    }
 }
 
 impl<D: Density, E: Executor> Perturbable for crate::objective::CvtHessianObjective<'_, '_, D, E> {
@@ -175,6 +197,10 @@ impl<D: Density, E: Executor> Perturbable for crate::objective::CvtHessianObject
 
     fn admits(&self, p: &[f64]) -> bool {
         self.first_order().admits(p)
+    }
+
+    fn relocation(&self, x: &[f64], draws: [f64; 2]) -> Option<Relocation> {
+        self.first_order().relocation(x, draws)
     }
 }
 
@@ -189,6 +215,10 @@ impl<D: Density, E: Executor> Perturbable for CvtObjective<'_, '_, D, E> {
     /// Any point on a periodic domain (sites are wrapped), else a point of Ω.
     fn admits(&self, p: &[f64]) -> bool {
         self.domain().period().is_some() || self.domain().contains(DVec2::new(p[0], p[1]))
+    }
+
+    fn relocation(&self, x: &[f64], draws: [f64; 2]) -> Option<Relocation> {
+        choose_relocation(self.domain(), x, self.workspace(), draws)
     }
 }
 
@@ -343,6 +373,8 @@ pub struct McmState {
     pub evaluations: usize,
     /// Proposals that could not be evaluated so far.
     pub failed: usize,
+    /// Updates that proposed a relocation so far ([`McmConfig::relocation`]).
+    pub relocations: usize,
 }
 
 /// Saves a run between two updates (see [`mcm_checkpointed`]); returning
@@ -382,6 +414,8 @@ pub struct McmReport {
     pub initial_temperature: f64,
     /// Proposals whose minimisation could not be evaluated (two sites met) and were rejected.
     pub failed: usize,
+    /// Updates that proposed a relocation instead of Lu's perturbation.
+    pub relocations: usize,
     /// L-BFGS iterations in all.
     pub iterations: usize,
     /// Objective evaluations in all (calibration included).
@@ -390,6 +424,40 @@ pub struct McmReport {
     pub polish: Report,
     /// True if the observer stopped the run (the best so far was still polished).
     pub interrupted: bool,
+}
+
+/// How the drivers make proposals: `propose(objective, current, scales, rng, x)` writes one
+/// into `x` from the current minimiser; before it, `relocate(objective, current, rng, x,
+/// tally)` may write a relocation there instead (true if it did); `rescale` refreshes the
+/// scales of an accepted minimiser (the objective's last evaluation is at it).
+struct Proposals<P, Q, S> {
+    propose: P,
+    relocate: Q,
+    rescale: S,
+}
+
+/// Writes into `x` the relocation of `current` that two draws of `rng` choose, if there is
+/// one ([`Perturbable::relocation`]). The objective's last evaluation may be that of a
+/// rejected proposal, so `current` is evaluated first (one evaluation, `x` its gradient's
+/// scratch).
+fn relocate<O: Perturbable, R: Rng + ?Sized>(
+    objective: &mut O,
+    current: &[f64],
+    rng: &mut R,
+    x: &mut [f64],
+    tally: &mut Tally,
+) -> Result<bool, Error> {
+    objective.evaluate(current, x)?;
+    tally.evaluations += 1;
+    let draws = [unit_f64(rng), unit_f64(rng)];
+    let Some(r) = objective.relocation(current, draws) else {
+        return Ok(false);
+    };
+    let sd = objective.site_dim();
+    x.copy_from_slice(current);
+    x[sd * r.site] = r.to.x;
+    x[sd * r.site + 1] = r.to.y;
+    Ok(true)
 }
 
 /// Running totals shared by the drivers.
@@ -520,17 +588,28 @@ where
     B: Observer,
     C: Checkpoint<R>,
 {
-    let h = config.h;
+    let (h, p_relocation) = (config.h, config.relocation);
+    let proposals = Proposals {
+        propose: |o: &O, current: &[f64], scales: &[f64], rng: &mut R, x: &mut [f64]| {
+            perturb(o, current, scales, h, rng, x)
+        },
+        relocate: |o: &mut O, current: &[f64], rng: &mut R, x: &mut [f64], tally: &mut Tally| {
+            // Lu's MCM (probability 0) draws nothing here: its stream is unchanged.
+            if p_relocation > 0.0 && unit_f64(rng) < p_relocation {
+                relocate(o, current, rng, x, tally)
+            } else {
+                Ok(false)
+            }
+        },
+        rescale: |o: &O, scales: &mut [f64]| o.perturbation_scales(scales),
+    };
     drive(
         objective,
         x,
         config,
         config.acceptance,
         rng,
-        |o: &O, current: &[f64], scales: &[f64], rng: &mut R, x: &mut [f64]| {
-            perturb(o, current, scales, h, rng, x)
-        },
-        |o: &O, scales: &mut [f64]| o.perturbation_scales(scales),
+        proposals,
         search,
         memory,
         resume,
@@ -606,8 +685,11 @@ where
         config,
         Acceptance::Descent,
         rng,
-        |_: &O, _: &[f64], _: &[f64], rng: &mut R, x: &mut [f64]| sample(rng, x),
-        |_: &O, _: &mut [f64]| {},
+        Proposals {
+            propose: |_: &O, _: &[f64], _: &[f64], rng: &mut R, x: &mut [f64]| sample(rng, x),
+            relocate: |_: &mut O, _: &[f64], _: &mut R, _: &mut [f64], _: &mut Tally| Ok(false),
+            rescale: |_: &O, _: &mut [f64]| {},
+        },
         search,
         memory,
         resume,
@@ -707,26 +789,24 @@ where
         iterations: tally.iterations,
         evaluations: tally.evaluations,
         failed: tally.failed,
+        relocations: 0,
     };
     Ok((state, interrupted))
 }
 
-/// The update loop shared by MCM, descent and multistart: `propose(objective, current,
-/// scales, rng, x)` writes a proposal into `x`, `rescale` refreshes the scales of an accepted
-/// minimiser (the objective's last evaluation is at it). It starts with [`begin`], or from
-/// `resume`.
+/// The update loop shared by MCM, descent and multistart, with their [`Proposals`]. It
+/// starts with [`begin`], or from `resume`.
 ///
 /// The objective evaluates as for intermediate minimisations until the polish
 /// ([`Objective::set_intermediate`]), and as usual again afterwards, errors included.
 #[allow(clippy::too_many_arguments)]
-fn drive<O, L, R, P, S, B, C>(
+fn drive<O, L, R, P, Q, S, B, C>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
     acceptance: Acceptance,
     rng: &mut R,
-    propose: P,
-    rescale: S,
+    proposals: Proposals<P, Q, S>,
     search: &mut L,
     memory: &mut McmMemory<'_>,
     resume: Option<&McmState>,
@@ -738,13 +818,14 @@ where
     L: LocalSearch<O>,
     R: Rng + ?Sized,
     P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
+    Q: FnMut(&mut O, &[f64], &mut R, &mut [f64], &mut Tally) -> Result<bool, Error>,
     S: Fn(&O, &mut [f64]),
     B: Observer,
     C: Checkpoint<R>,
 {
     objective.set_intermediate(true);
     let report = drive_stages(
-        objective, x, config, acceptance, rng, propose, rescale, search, memory, resume, observer,
+        objective, x, config, acceptance, rng, proposals, search, memory, resume, observer,
         checkpoint,
     );
     objective.set_intermediate(false);
@@ -753,14 +834,13 @@ where
 
 /// [`drive`] itself.
 #[allow(clippy::too_many_arguments)]
-fn drive_stages<O, L, R, P, S, B, C>(
+fn drive_stages<O, L, R, P, Q, S, B, C>(
     objective: &mut O,
     x: &mut [f64],
     config: &McmConfig,
     acceptance: Acceptance,
     rng: &mut R,
-    mut propose: P,
-    rescale: S,
+    proposals: Proposals<P, Q, S>,
     search: &mut L,
     memory: &mut McmMemory<'_>,
     resume: Option<&McmState>,
@@ -772,10 +852,16 @@ where
     L: LocalSearch<O>,
     R: Rng + ?Sized,
     P: FnMut(&O, &[f64], &[f64], &mut R, &mut [f64]),
+    Q: FnMut(&mut O, &[f64], &mut R, &mut [f64], &mut Tally) -> Result<bool, Error>,
     S: Fn(&O, &mut [f64]),
     B: Observer,
     C: Checkpoint<R>,
 {
+    let Proposals {
+        mut propose,
+        mut relocate,
+        rescale,
+    } = proposals;
     config.validate()?;
     check_sizes(objective, x, memory)?;
     let (mut state, mut interrupted) = match resume {
@@ -816,7 +902,11 @@ where
         let temperature = config
             .cooling
             .temperature(t0, state.updates, config.updates);
-        propose(objective, current, scales, rng, x);
+        if relocate(objective, current, rng, x, &mut tally)? {
+            state.relocations += 1;
+        } else {
+            propose(objective, current, scales, rng, x);
+        }
         let outcome = local(
             objective,
             x,
@@ -922,6 +1012,7 @@ fn finish<O: Objective, L: LocalSearch<O>>(
         best_energy: state.best_energy,
         initial_temperature: state.initial_temperature,
         failed: tally.failed,
+        relocations: state.relocations,
         iterations: tally.iterations,
         evaluations: tally.evaluations,
         polish,

@@ -183,6 +183,7 @@ pub fn to_json(args: &[String], cwd: &Path, elapsed_s: f64, snapshot: &Snapshot<
             "iterations": s.iterations,
             "evaluations": s.evaluations,
             "failed": s.failed,
+            "relocations": s.relocations,
         },
         "current": bits(snapshot.current),
         "best": bits(snapshot.best),
@@ -260,6 +261,10 @@ pub fn from_json(text: &str) -> Result<Saved, String> {
         iterations: count(get("iterations")?, "iterations")?,
         evaluations: count(get("evaluations")?, "evaluations")?,
         failed: count(get("failed")?, "failed")?,
+        // Checkpoints from before relocations existed had none.
+        relocations: s
+            .get("relocations")
+            .map_or(Ok(0), |v| count(v, "relocations"))?,
     };
     let trace = field("trace")?
         .as_array()
@@ -496,6 +501,7 @@ mod tests {
             iterations: 40,
             evaluations: 52,
             failed: 1,
+            relocations: 1,
         };
         let trace = [
             UpdateRecord {

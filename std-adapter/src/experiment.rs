@@ -300,6 +300,8 @@ pub struct GlobalRun {
     pub grad_rel: f64,
     /// Accepted proposals.
     pub accepted: usize,
+    /// Updates that proposed a relocation ([`gersho_core::McmConfig::relocation`]).
+    pub relocations: usize,
     /// Update that found the best.
     pub best_update: usize,
     /// Initial temperature.
@@ -326,6 +328,7 @@ impl GlobalRun {
             "energy_in_rule": self.rule_energy,
             "grad_rel": self.grad_rel,
             "accepted": self.accepted,
+            "relocations": self.relocations,
             "best_update": self.best_update,
             "initial_temperature": self.initial_temperature,
             "evaluations": self.evaluations,
@@ -400,6 +403,7 @@ pub fn global_runs(
             rule_energy: run_settings.quadrature.map(|_| out.report.polish.energy),
             grad_rel: out.evaluation.grad_rel,
             accepted: out.report.accepted,
+            relocations: out.report.relocations,
             best_update: out.report.best_update,
             initial_temperature: out.report.initial_temperature,
             evaluations: out.report.evaluations,

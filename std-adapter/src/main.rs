@@ -95,6 +95,11 @@ enum Command {
         /// T0 is calibrated).
         #[arg(long)]
         t0: Option<f64>,
+        /// MCM: probability P that an update relocates one site (from a cell of low energy
+        /// to the largest hole by a cell of high energy, ELBG's shift) instead of Lu's
+        /// perturbation of all sites; 0 is Lu's MCM.
+        #[arg(long, default_value_t = 0.0)]
+        relocation: f64,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
         #[arg(long, default_value = "uniform")]
         start: String,
@@ -434,6 +439,11 @@ struct GlobalCommon {
     /// rho2). No effect under ρ ≡ 1, whose moments are exact.
     #[arg(long)]
     quadrature: Option<String>,
+    /// MCM: probability that an update relocates one site (ELBG's shift, from a cell of low
+    /// energy to the largest hole by a cell of high energy) instead of Lu's perturbation; 0
+    /// is Lu's MCM.
+    #[arg(long, default_value_t = 0.0)]
+    relocation: f64,
 }
 
 impl GlobalCommon {
@@ -450,6 +460,10 @@ impl GlobalCommon {
             .as_deref()
             .map(gersho::global::RuleChoice::parse)
             .transpose()?;
+        if !(0.0..=1.0).contains(&self.relocation) {
+            return Err("--relocation must be a probability, in [0, 1]".into());
+        }
+        settings.config.relocation = self.relocation;
         Ok(settings)
     }
 }
@@ -590,6 +604,7 @@ fn dispatch(
             search,
             calibration,
             t0,
+            relocation,
             start,
             init,
             out,
@@ -618,6 +633,7 @@ fn dispatch(
                 search,
                 calibration,
                 t0,
+                relocation,
             };
             run_method(
                 &domain,
@@ -1040,6 +1056,7 @@ struct GlobalArgs {
     search: String,
     calibration: usize,
     t0: Option<f64>,
+    relocation: f64,
 }
 
 /// The method `gersho run` was asked for.
@@ -1131,6 +1148,10 @@ fn run_method(
                 c.cooling = gersho::global::parse_cooling(&global.cooling)?;
                 c.calibration_samples = global.calibration;
                 c.initial_temperature = global.t0;
+                if !(0.0..=1.0).contains(&global.relocation) {
+                    return Err("--relocation must be a probability, in [0, 1]".into());
+                }
+                c.relocation = global.relocation;
                 let polish = (tol.unwrap_or(0.0), tol_grad.unwrap_or(1e-12));
                 let updates = if global.full {
                     polish
@@ -1371,6 +1392,8 @@ fn run_method(
                 "best_energy_before_polish": rep.best_energy,
                 "initial_temperature": rep.initial_temperature,
                 "calibration_samples": c.calibration_samples,
+                "relocation": c.relocation,
+                "relocations": rep.relocations,
                 "failed_proposals": rep.failed,
                 "interrupted": rep.interrupted,
                 "trace": "energy.csv",
@@ -1759,16 +1782,25 @@ fn lu_table3(
     }
     write_json(
         json,
-        serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "rows": out}),
+        serde_json::json!({"experiment": "lu-table3", "variant": variant, "k": 200, "relocation": common.relocation, "rows": out}),
     )
 }
 
 /// With `--quadrature`, says that the tables' energies are in that rule.
+/// Says under a global experiment's header how its settings differ from Lu's: the quadrature
+/// rule and the relocations.
 fn print_rule_note(common: &GlobalCommon) {
     if let Some(q) = &common.quadrature {
         println!(
             "quadrature {q}: energies in that rule (the runs' own arithmetic); under each row the \
              same sites in the default rule"
+        );
+    }
+    if common.relocation > 0.0 {
+        println!(
+            "relocation {}: MCM updates relocate one site with that probability (ELBG's shift) \
+             instead of Lu's perturbation; the counts are in the JSON file",
+            common.relocation
         );
     }
 }
@@ -1878,7 +1910,7 @@ fn lu_table2(
     }
     write_json(
         json,
-        serde_json::json!({"experiment": "lu-table2", "rows": out}),
+        serde_json::json!({"experiment": "lu-table2", "relocation": common.relocation, "rows": out}),
     )
 }
 
@@ -1998,7 +2030,7 @@ fn lu_fig11(
     }
     write_json(
         json,
-        serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "methods": out}),
+        serde_json::json!({"experiment": "lu-fig11", "case": case.name, "k": k, "random_starts": random_starts, "relocation": common.relocation, "methods": out}),
     )
 }
 
@@ -2288,6 +2320,7 @@ fn hexpat(
     )?;
     let (mean, best, t) = summary(&runs);
     println!("Lu 2012 Figs. 9–10: {name}, {n} sites, MCM K = {k}, {} random starts; F* = n·5√3/8 = {optimum:.6}", seeds.len());
+    print_rule_note(common);
     println!(
         "{:>5} | {:>12} {:>12} {:>10} {:>8} | {:>8}",
         "seed", "start F", "final F", "(F-F*)/F*", "at F*", "t s"
@@ -2307,6 +2340,7 @@ fn hexpat(
         json,
         serde_json::json!({
             "experiment": "hexpat", "domain": name, "n": n, "k": k, "optimum": optimum,
+            "relocation": common.relocation,
             "reached": reached, "mean": mean, "best": best,
             "runs": runs.iter().map(|x| x.json()).collect::<Vec<_>>(),
         }),
@@ -2396,6 +2430,7 @@ fn lu_fig1(
     progress.clear();
     let hybrid = hybrid?;
     println!("Lu 2012 Fig. 1: {n} sites in {domain}, regular = interior sites of valence 6 (Lu: 1631 after local search, 1767 after MCM, of 1849 interior)");
+    print_rule_note(common);
     println!(
         "{:>5} | {:>12} {:>9} {:>8} | {:>12} {:>9} {:>8} {:>7} | {:>12} {:>9} {:>8} {:>7}",
         "seed",
@@ -2471,6 +2506,6 @@ fn lu_fig1(
     );
     write_json(
         json,
-        serde_json::json!({"experiment": "lu-fig1", "k": k, "runs": out}),
+        serde_json::json!({"experiment": "lu-fig1", "k": k, "relocation": common.relocation, "runs": out}),
     )
 }

@@ -20,7 +20,7 @@ pub struct Preset {
 
 /// Every preset, in the order of the papers' sections; the first line of each subcommand is
 /// its default run, further lines of the same subcommand are the other cases it covers.
-pub const PRESETS: [Preset; 15] = [
+pub const PRESETS: [Preset; 18] = [
     Preset {
         name: "lu-local",
         reproduces: "Lu 2012 Table 3, column F_local: mean local-minimum energy of the 7 rows (L-BFGS to ‖∇F‖/‖X‖ ≤ 1e-12)",
@@ -43,6 +43,12 @@ pub const PRESETS: [Preset; 15] = [
         name: "lu-table3",
         reproduces: "Lu 2012 Table 3, row 6 (256 sites, rho2) in a fixed-rule arithmetic: order 4 once per fan triangle, never split (--quadrature 4:inf); its start minima match Lu's F_local and its MCM Lu's F_MCM200Fast, 0.15 % below the same sites' accurate energies",
         command: "gersho experiment lu-table3 --runs 4 --threads 2 --search hybrid --rows 6 --quadrature 4:inf --json lu-table3-fixed-rule.json",
+        default: false,
+    },
+    Preset {
+        name: "lu-table3",
+        reproduces: "Lu 2012 Table 3, rows 1–3 (ρ ≡ 1) beyond Lu: 80 % of the K = 200 updates relocate one site (ELBG's shift) instead of Lu's perturbation, hybrid local search; below Lu's F_MCM200Fast at about 20× Lu's speed",
+        command: "gersho experiment lu-table3 --runs 5 --threads 2 --search hybrid --relocation 0.8 --rows 1,2,3 --json lu-table3-relocation.json",
         default: false,
     },
     Preset {
@@ -80,6 +86,18 @@ pub const PRESETS: [Preset; 15] = [
         reproduces: "Lu 2012 Figs. 9–10: MCM on a pattern of 20×20 unit hexagons against the known optimum F* = n·5√3/8",
         command: "gersho experiment hexpat --runs 5 --threads 2 --search lbfgs --size 20x20 --k 200 --json hexpat.json",
         default: true,
+    },
+    Preset {
+        name: "hexpat",
+        reproduces: "Lu 2012 Figs. 9–10 beyond Lu: 30×30 hexagons, 20 % of the updates relocations (a site of a doubly occupied hexagon moved to a vacancy), which Lu's perturbation only reaches by a random walk",
+        command: "gersho experiment hexpat --runs 10 --threads 2 --search hybrid --relocation 0.2 --size 30x30 --k 200 --json hexpat-relocation.json",
+        default: false,
+    },
+    Preset {
+        name: "hexpat",
+        reproduces: "Lu 2012 Figs. 9–10 beyond Lu: 50×50 hexagons (Lu, K = 200: 2708.0 and K = 400: 2707.1 against F* = 2706.33), 20 % of the updates relocations",
+        command: "gersho experiment hexpat --runs 4 --threads 2 --search hybrid --relocation 0.2 --size 50x50 --k 200 --json hexpat-relocation.json",
+        default: false,
     },
     Preset {
         name: "lu-fig1",

@@ -8,6 +8,7 @@ use std::ops::ControlFlow;
 use gersho_core::mcm::{
     mcm, multistart, Acceptance, Cooling, McmConfig, McmMemory, McmReport, Perturbable,
 };
+use gersho_core::relocation::Relocation;
 use gersho_core::{
     CvtObjective, DVec2, Domain, Error, Evaluation, Event, HexPattern, LbfgsMemory, Objective,
     PeriodicDomain, QuadratureRule, Rho2, Uniform, Workspace,
@@ -54,6 +55,9 @@ impl<O: Perturbable> Perturbable for InDomain<O> {
     }
     fn admits(&self, p: &[f64]) -> bool {
         self.inner.admits(p)
+    }
+    fn relocation(&self, x: &[f64], draws: [f64; 2]) -> Option<Relocation> {
+        self.inner.relocation(x, draws)
     }
 }
 
@@ -298,6 +302,81 @@ fn mcm_finds_the_optimum_of_a_hexagon_pattern() {
     panic!("fewer than two of 20 random starts missed the optimum");
 }
 
+/// The optimum of a 10×10 hexagon pattern with the site of hexagon `from` moved into hexagon
+/// `to`, next to that one's own site: a vacancy and a doubly occupied hexagon.
+fn pattern_with_a_vacancy(pattern: HexPattern, from: (i64, i64), to: (i64, i64)) -> Vec<f64> {
+    let mut sites = Vec::new();
+    for row in 0..10 {
+        for col in 0..10 {
+            let mut c = pattern.centre(col, row);
+            if (col, row) == from {
+                c = pattern.centre(to.0, to.1) + DVec2::new(0.3, 0.1);
+            }
+            sites.extend([c.x, c.y]);
+        }
+    }
+    sites
+}
+
+#[test]
+fn a_relocation_moves_the_surplus_site_of_a_pair_into_the_vacancy() {
+    // Lu Figs. 9–10's failure mode: a vacancy and a doubly occupied hexagon five hexagons
+    // apart, a local minimum. Lu's perturbation moves every site by less than a cell; one
+    // relocation (ELBG's shift) takes a site of the pair to the vacancy.
+    let hexes = HexPattern::new(10, 10).unwrap();
+    let pattern = Domain::HexPattern(hexes);
+    let optimum = 100.0 * 5.0 * 3f64.sqrt() / 8.0;
+    let start = pattern_with_a_vacancy(hexes, (2, 2), (7, 5));
+    let mut config = small_config(0);
+    let local = run_with(pattern, &start, &config, 3, Driver::Mcm, None).unwrap();
+    assert!(
+        local.report.start_energy > optimum * (1.0 + 1e-4),
+        "the defect pair is a local minimum above F*"
+    );
+    // Descent (T = 0) with relocations only: the first one that finds the pair lands on F*.
+    config.updates = 4;
+    config.initial_temperature = Some(0.0);
+    config.relocation = 1.0;
+    let out = run_with(pattern, &start, &config, 3, Driver::Mcm, None).unwrap();
+    assert_eq!(out.report.relocations, 4);
+    let gap = (out.report.polish.energy - optimum) / optimum;
+    assert!(gap.abs() <= 1e-9, "gap {gap:e}");
+    assert!(out.report.best_update >= 1);
+}
+
+#[test]
+fn relocations_are_drawn_only_when_asked_for() {
+    // Probability 0 draws nothing: Lu's runs keep their bits. A probability in between
+    // mixes both proposals on one stream, the same bits run after run.
+    let domain = Domain::oct();
+    let start = random_sites(&domain, 40, 4);
+    let bits = |o: &Outcome| o.sites.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let lu = run_with(domain, &start, &small_config(10), 2, Driver::Mcm, None).unwrap();
+    assert_eq!(lu.report.relocations, 0);
+    let mut mixed = small_config(10);
+    mixed.relocation = 0.5;
+    let a = run_with(domain, &start, &mixed, 2, Driver::Mcm, None).unwrap();
+    let b = run_with(domain, &start, &mixed, 2, Driver::Mcm, None).unwrap();
+    assert!(a.report.relocations > 0 && a.report.relocations < 10);
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(a.report, b.report);
+    // Multistart ignores it.
+    let plain = run_with(
+        domain,
+        &start,
+        &small_config(5),
+        2,
+        Driver::Multistart,
+        None,
+    )
+    .unwrap();
+    let mut asked = small_config(5);
+    asked.relocation = 1.0;
+    let ignored = run_with(domain, &start, &asked, 2, Driver::Multistart, None).unwrap();
+    assert_eq!(bits(&plain), bits(&ignored));
+    assert_eq!(ignored.report.relocations, 0);
+}
+
 #[test]
 fn an_interrupted_run_returns_its_best_polished() {
     let domain = Domain::sq1();
@@ -326,6 +405,9 @@ fn bad_settings_and_buffers_are_typed_errors() {
         ("initial_temperature", |c| {
             c.initial_temperature = Some(-1.0)
         }),
+        ("relocation", |c| c.relocation = f64::NAN),
+        ("relocation", |c| c.relocation = 1.5),
+        ("relocation", |c| c.relocation = -0.1),
     ] {
         let mut c = small_config(3);
         change(&mut c);
@@ -567,16 +649,20 @@ fn checkpointed_run(
 #[test]
 fn a_run_stopped_at_an_update_and_resumed_ends_with_the_same_bits() {
     let torus = Domain::Periodic(PeriodicDomain::new(1.0, 1.0).unwrap());
+    // (domain, driver, stop, relocation probability)
     let cases = [
-        (Domain::sq1(), Driver::Mcm, 0),
-        (Domain::sq1(), Driver::Mcm, 7),
-        (torus, Driver::Mcm, 5),
-        (Domain::oct(), Driver::Multistart, 4),
+        (Domain::sq1(), Driver::Mcm, 0, 0.0),
+        (Domain::sq1(), Driver::Mcm, 7, 0.0),
+        (Domain::sq1(), Driver::Mcm, 6, 0.5),
+        (torus, Driver::Mcm, 5, 0.0),
+        (torus, Driver::Mcm, 3, 0.5),
+        (Domain::oct(), Driver::Multistart, 4, 0.0),
     ];
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    for (domain, driver, stop) in &cases {
+    for (domain, driver, stop, relocation) in &cases {
         let start = random_sites(domain, 30, 17);
-        let config = small_config(12);
+        let mut config = small_config(12);
+        config.relocation = *relocation;
         let (straight, none) = checkpointed_run(*domain, &start, &config, 5, driver, None, None);
         assert!(none.is_none());
         assert!(!straight.report.interrupted);
@@ -601,6 +687,7 @@ fn a_run_stopped_at_an_update_and_resumed_ends_with_the_same_bits() {
         assert_eq!(resumed.report, straight.report, "{stop}");
         assert_eq!(&straight.updates[..*stop], &stopped.updates[..]);
         assert_eq!(&straight.updates[*stop..], &resumed.updates[..]);
+        assert_eq!(straight.report.relocations > 0, *relocation > 0.0, "{stop}");
     }
 }
 
@@ -631,6 +718,7 @@ fn a_resumed_state_past_the_budget_is_a_typed_error() {
         iterations: 0,
         evaluations: 0,
         failed: 0,
+        relocations: 0,
     };
     let mut x = start;
     let r = mcm_checkpointed(
