@@ -95,9 +95,9 @@ enum Command {
         /// T0 is calibrated).
         #[arg(long)]
         t0: Option<f64>,
-        /// MCM: probability P that an update relocates one site (from a cell of low energy
-        /// to the largest hole by a cell of high energy, ELBG's shift) instead of Lu's
-        /// perturbation of all sites; 0 is Lu's MCM.
+        /// MCM and descent: probability P that an update relocates one site (from a cell of
+        /// low energy to the largest hole by a cell of high energy, ELBG's shift) instead of
+        /// Lu's perturbation of all sites; 0 is Lu's MCM.
         #[arg(long, default_value_t = 0.0)]
         relocation: f64,
         /// Random start: `uniform` in the domain, or `density` (sampled by ρ by rejection).
@@ -439,9 +439,9 @@ struct GlobalCommon {
     /// rho2). No effect under ρ ≡ 1, whose moments are exact.
     #[arg(long)]
     quadrature: Option<String>,
-    /// MCM: probability that an update relocates one site (ELBG's shift, from a cell of low
-    /// energy to the largest hole by a cell of high energy) instead of Lu's perturbation; 0
-    /// is Lu's MCM.
+    /// MCM and descent: probability that an update relocates one site (ELBG's shift, from a
+    /// cell of low energy to the largest hole by a cell of high energy) instead of Lu's
+    /// perturbation; 0 is Lu's MCM.
     #[arg(long, default_value_t = 0.0)]
     relocation: f64,
 }
@@ -1111,6 +1111,9 @@ fn run_method(
     }
     if global.chains > 1 && (global.checkpoint_every.is_some() || resume.is_some()) {
         return Err("--chains > 1 cannot be checkpointed (run the chains one by one)".into());
+    }
+    if global.relocation != 0.0 && !matches!(method, "mcm" | "descent") {
+        return Err("--relocation is a proposal of mcm and descent only".into());
     }
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),

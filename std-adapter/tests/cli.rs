@@ -111,6 +111,8 @@ fn mcm_run_reports_its_updates_and_never_ends_above_its_start() {
         assert!(report.get(key).is_some(), "report.json lacks {key}");
     }
     assert_eq!(report["k"], 6);
+    assert_eq!(report["relocation"], 0.0);
+    assert_eq!(report["relocations"], 0);
     assert_eq!(report["h"], 0.8);
     assert!(report["energy"].as_f64().unwrap() <= report["start_energy"].as_f64().unwrap());
     assert!(report["grad_rel"].as_f64().unwrap() <= 1e-11);
@@ -210,6 +212,18 @@ fn bad_arguments_fail_cleanly_without_output() {
                 "--checkpoint-every=-1".into(),
             ],
             "--checkpoint-every must be",
+        ),
+        (
+            vec!["--method".into(), "mcm".into(), "--relocation=1.5".into()],
+            "must be a probability",
+        ),
+        (
+            vec![
+                "--method".into(),
+                "multistart".into(),
+                "--relocation=0.5".into(),
+            ],
+            "mcm and descent only",
         ),
     ];
     for (k, (args, message)) in cases.iter().enumerate() {
