@@ -484,6 +484,12 @@ pub fn mcm_step(data: &[u8]) {
         } else {
             Acceptance::Metropolis
         };
+        c.relocation = match u.int_in_range(0u8..=3)? {
+            0 => f64::from_bits(u.arbitrary()?),
+            1 => 1.0,
+            2 => u.arbitrary::<u8>()? as f64 / 255.0,
+            _ => 0.0,
+        };
         for stage in [&mut c.intermediate, &mut c.polish] {
             stage.max_iterations = u.int_in_range(0usize..=15)?;
             stage.max_evaluations = u.int_in_range(1usize..=30)?;
@@ -512,7 +518,8 @@ pub fn mcm_step(data: &[u8]) {
         && config.p0 < 1.0
         && config
             .initial_temperature
-            .is_none_or(|t| t.is_finite() && t >= 0.0);
+            .is_none_or(|t| t.is_finite() && t >= 0.0)
+        && (0.0..=1.0).contains(&config.relocation);
     // Like `minimize`, the drivers first project the start into Ω (wrap it on the torus).
     let projected: Vec<f64> = s
         .chunks_exact(2)
@@ -607,6 +614,8 @@ pub fn mcm_step(data: &[u8]) {
             assert!(r.initial_temperature.is_finite() && r.initial_temperature >= 0.0);
             assert!(r.polish.energy <= r.best_energy * (1.0 + 1e-12), "{r:?}");
             assert!(r.updates <= config.updates && r.accepted <= r.updates);
+            assert!(r.relocations <= r.updates, "{r:?}");
+            assert!(driver || r.relocations == 0, "multistart relocated: {r:?}");
             gersho_core::validate_sites(&domain, &x).expect("final sites in the domain");
             let (stopped, _, save) = once(Some(stop), None);
             let save = save.expect("every update offers a checkpoint");
