@@ -9,8 +9,9 @@
 //! [`domain`] + sites → [`grid`] (spatial index) → [`cell`] (clipped polygon with the
 //! neighbour behind each edge, [`clip`]) → moments ([`geometry`] exact, [`quadrature`]) →
 //! [`energy`] (energy, gradient, residuals; [`hessian`] the exact sparse Hessian) →
-//! [`objective`] → [`lbfgs`] / [`newton`] (truncated Newton) / [`mod@lloyd`] → the global
-//! search [`mod@mcm`], all in
+//! [`objective`] → [`lbfgs`] / [`newton`] (truncated Newton) / [`mod@lloyd`] (checked for
+//! negative curvature by [`lanczos`], escaped by [`second_order`]) → the global search
+//! [`mod@mcm`], all in
 //! caller storage ([`workspace`]), watched through [`observer`].
 //!
 //! Every buffer comes from the caller, every random number from the caller's RNG
@@ -83,6 +84,7 @@ pub mod grid;
 pub mod hessian;
 pub mod hierarchy;
 pub mod hybrid_cvt;
+pub mod lanczos;
 pub mod lbfgs;
 pub mod lloyd;
 pub mod mcm;
@@ -95,6 +97,7 @@ pub mod region;
 pub mod relocation;
 pub mod repair;
 pub mod sampling;
+pub mod second_order;
 pub mod surface;
 pub mod topology;
 mod triangle_rules;
@@ -114,6 +117,9 @@ pub use hybrid_cvt::{
     border_mcm_on, border_updates_for, hybrid_cvt_on, hybrid_levels_on, HybridCvtBuffers,
     HybridCvtConfig, HybridCvtReport, LevelsReport,
 };
+pub use lanczos::{
+    lowest_curvature, lowest_curvature_direction, LanczosConfig, LanczosMemory, LowestCurvature,
+};
 pub use lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 pub use lloyd::{lloyd, LloydConfig};
 pub use mcm::{
@@ -132,6 +138,9 @@ pub use region::{
 pub use repair::{
     repair_defects, repair_defects_on, repair_in_passes_on, RepairBuffers, RepairConfig,
     RepairReport,
+};
+pub use second_order::{
+    minimize_second_order, SecondOrderBuffers, SecondOrderConfig, SecondOrderReport,
 };
 pub use topology::{quality, Quality};
 pub use workspace::Workspace;

@@ -4,9 +4,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use gersho_core::{
-    lloyd, minimize, minimize_hybrid, minimize_newton, CvtHessianObjective, CvtObjective, Density,
-    Domain, Error, Evaluation, Hessian, LbfgsConfig, LbfgsMemory, LloydConfig, NewtonConfig,
-    NewtonMemory, Observer, QuadratureRule, Report, Workspace,
+    lloyd, minimize, minimize_hybrid, minimize_newton, minimize_second_order, CvtHessianObjective,
+    CvtObjective, Density, Domain, Error, Evaluation, Hessian, LanczosMemory, LbfgsConfig,
+    LbfgsMemory, LloydConfig, NewtonConfig, NewtonMemory, Observer, QuadratureRule, Report,
+    SecondOrderBuffers, SecondOrderConfig, SecondOrderReport, Workspace,
 };
 
 use crate::problem::{DensityKind, WithDensity};
@@ -468,4 +469,115 @@ fn multilevel<D: Density + Copy, B: Observer>(
             wall_s,
         },
     ))
+}
+
+/// What [`second_order_sites_on`] did.
+#[derive(Debug, Clone, Copy)]
+pub struct SecondOrderOutcome {
+    /// The L-BFGS searches and curvature checks (summed), and the final sites' figures.
+    pub local: LocalOutcome,
+    /// The core's report: escapes, the last curvature check.
+    pub second_order: SecondOrderReport,
+}
+
+/// Minimises from `sites` by L-BFGS to `tolerances`, then escapes every direction of negative
+/// curvature and minimises again ([`gersho_core::second_order`]), the first escape step moving
+/// no site by more than a quarter of the mean spacing `√(|Ω|/n)`; cells on `threads`.
+///
+/// # Errors
+/// The core's [`Error`].
+pub fn second_order_sites_on<B: Observer + Send>(
+    threads: &Arc<Threads>,
+    domain: &Domain<'_>,
+    density: DensityKind,
+    tolerances: Tolerances,
+    sites: &mut [f64],
+    observer: &mut B,
+) -> Result<SecondOrderOutcome, Error> {
+    gersho_core::validate_sites(domain, sites)?;
+    let work = SecondOrder {
+        threads,
+        domain,
+        kind: &density,
+        tol: tolerances,
+        sites,
+        observer,
+    };
+    threads.install(|| density.with_density(domain, work))
+}
+
+/// A second-order minimisation waiting for its density ([`WithDensity`]).
+struct SecondOrder<'a, 'd, B> {
+    threads: &'a Arc<Threads>,
+    domain: &'a Domain<'d>,
+    kind: &'a DensityKind,
+    tol: Tolerances,
+    sites: &'a mut [f64],
+    observer: &'a mut B,
+}
+
+impl<B: Observer> WithDensity for SecondOrder<'_, '_, B> {
+    type Output = Result<SecondOrderOutcome, Error>;
+
+    fn run<D: Density + Copy>(self, density: D) -> Self::Output {
+        let SecondOrder {
+            threads,
+            domain,
+            kind,
+            tol,
+            sites,
+            observer,
+        } = self;
+        let n = sites.len() / 2;
+        let dim = 2 * n;
+        let mut f = vec![0.0; Workspace::f64_len(n)];
+        let mut u = vec![0; Workspace::u32_len(n)];
+        let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
+        let ws = Workspace::new(&mut f, &mut u);
+        let objective = CvtObjective::new(
+            *domain,
+            density,
+            QuadratureRule::default(),
+            ws,
+            &mut scratch,
+            n,
+        )?
+        .with_executor(&**threads);
+        let (mut hf, mut hu) = (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
+        let mut objective = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
+        let spacing = (domain.area() / n as f64).sqrt();
+        let mut config = SecondOrderConfig::new(0.25 * spacing);
+        config.lbfgs.tol_eps = tol.eps;
+        config.lbfgs.tol_grad_rel = tol.grad_rel;
+        config.lbfgs.max_iterations = tol.max_iterations;
+        config.lbfgs.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+        let steps = config.lanczos.max_steps;
+        let mut lbuf = vec![0.0; LbfgsMemory::f64_len(dim, config.lbfgs.memory)];
+        let mut kbuf = vec![0.0; LanczosMemory::f64_len(dim, steps)];
+        let (mut direction, mut trial, mut grad) = (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+        let buffers = SecondOrderBuffers {
+            lbfgs: LbfgsMemory::new(&mut lbuf, dim, config.lbfgs.memory)?,
+            lanczos: LanczosMemory::new(&mut kbuf, dim, steps)?,
+            direction: &mut direction,
+            trial: &mut trial,
+            grad: &mut grad,
+        };
+        let start = Instant::now();
+        let second_order =
+            minimize_second_order(&mut objective, sites, &config, buffers, observer)?;
+        let wall_s = start.elapsed().as_secs_f64();
+        objective.canonical(sites);
+        let (evaluation, quality) = crate::problem::Evaluator::new(n)
+            .with_threads(Arc::clone(threads))
+            .evaluate_quality(domain, kind.clone(), sites)?;
+        Ok(SecondOrderOutcome {
+            local: LocalOutcome {
+                report: second_order.report,
+                evaluation,
+                quality,
+                wall_s,
+            },
+            second_order,
+        })
+    }
 }

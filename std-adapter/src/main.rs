@@ -114,6 +114,18 @@ enum Command {
         /// the same bits for every thread count.
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Lanczos steps of the curvature check of the result: report.json's
+        /// `min_curvature` is the lowest eigenvalue of the Hessian relative to the cells'
+        /// masses, negative where the sites are not at a local minimum whatever their ε (1 is
+        /// a site's curvature in its own fixed cell); 0 skips the check.
+        #[arg(long, default_value_t = gersho::core::LanczosConfig::new().max_steps)]
+        curvature_steps: usize,
+        /// Local methods: after the method, escape every direction of negative curvature (a
+        /// step along it, found by Lanczos) and minimise again by L-BFGS to the same
+        /// tolerances, until none is left (report.json's second_order). A small ε alone does not
+        /// make a minimum: stopped at ε ≤ 1e-4, L-BFGS can end on the slope of a saddle.
+        #[arg(long)]
+        second_order: bool,
         /// Skip the SVG pictures (cells.svg, angles.svg, energy.svg), e.g. for big runs;
         /// dual.obj is still written.
         #[arg(long)]
@@ -169,6 +181,11 @@ enum Command {
         /// Site file: `x,y` a line, optional header.
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
+        /// Lanczos steps of the curvature check of the result: `min_curvature` is the lowest eigenvalue of the Hessian relative to the cells'
+        /// masses, negative where the sites are not at a local minimum whatever their ε (1 is
+        /// a site's curvature in its own fixed cell); 0 skips the check.
+        #[arg(long, default_value_t = gersho::core::LanczosConfig::new().max_steps)]
+        curvature_steps: usize,
         /// Also write the dual mesh and the pictures (dual.obj, cells.svg, angles.svg) into
         /// this directory (default: none, only the JSON line).
         #[arg(long, value_name = "DIR")]
@@ -609,6 +626,8 @@ fn dispatch(
             init,
             out,
             threads,
+            curvature_steps,
+            second_order,
             no_pictures,
             checkpoint_every,
             chains,
@@ -649,6 +668,8 @@ fn dispatch(
                 init,
                 &out,
                 threads,
+                curvature_steps,
+                second_order,
                 !no_pictures,
                 progress,
                 resume,
@@ -660,6 +681,7 @@ fn dispatch(
             random,
             seed,
             sites,
+            curvature_steps,
             out,
             no_pictures,
         } => {
@@ -680,12 +702,14 @@ fn dispatch(
             let n = sites.len() / 2;
             let mut ev = Evaluator::new(n);
             let (e, quality) = ev.evaluate_quality(&spec.domain(), density.clone(), &sites)?;
+            let curvature =
+                curvature_check(&mut ev, &spec.domain(), &density, &sites, curvature_steps)?;
             let ratio = if density == DensityKind::Uniform {
                 serde_json::json!(e.ratio())
             } else {
                 serde_json::Value::Null
             };
-            let line = serde_json::json!({
+            let mut line = serde_json::json!({
                 "domain": spec.name(),
                 "density": density.name(),
                 "n": e.n,
@@ -700,6 +724,9 @@ fn dispatch(
                 "boundary_sites": e.boundary_sites,
                 "quality": gersho::output::quality_json(&quality),
             });
+            if let serde_json::Value::Object(m) = &mut line {
+                m.extend(gersho::output::curvature_json(curvature.as_ref()));
+            }
             if let Some(dir) = &out {
                 std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
                 let t = gersho::tessellation::Tessellation::capture(
@@ -1091,6 +1118,8 @@ fn run_method(
     init: Option<PathBuf>,
     out: &std::path::Path,
     threads: usize,
+    curvature_steps: usize,
+    second_order: bool,
     pictures: bool,
     progress: &Progress,
     resume: Option<gersho::checkpoint::Saved>,
@@ -1114,6 +1143,11 @@ fn run_method(
     }
     if global.relocation != 0.0 && !matches!(method, "mcm" | "descent") {
         return Err("--relocation is a proposal of mcm and descent only".into());
+    }
+    if second_order && matches!(method, "mcm" | "descent" | "multistart") {
+        return Err(
+            "--second-order follows a local method (lbfgs, lloyd, hierarchical, hybrid)".into(),
+        );
     }
     let method = match method {
         "lbfgs" => Method::Local(gersho::LocalMethod::Lbfgs),
@@ -1273,7 +1307,15 @@ fn run_method(
     };
     let mut energy_plot = None;
     let mut chains_json: Option<serde_json::Value> = None;
-    let (method_name, e, quality, iterations, evaluations, termination, wall_s) = match &method {
+    let (
+        method_name,
+        mut e,
+        mut quality,
+        mut iterations,
+        mut evaluations,
+        mut termination,
+        mut wall_s,
+    ) = match &method {
         Method::Local(m) => {
             let r = gersho::local::minimize_sites_on(
                 &pool,
@@ -1430,6 +1472,34 @@ fn run_method(
             )
         }
     };
+    if second_order {
+        let s = gersho::local::second_order_sites_on(
+            &pool,
+            &spec.domain(),
+            density.clone(),
+            tolerances,
+            &mut sites,
+            &mut observe,
+        )?;
+        let (local, so) = (s.local, s.second_order);
+        extra.insert(
+            "second_order".into(),
+            serde_json::json!({
+                "escapes": so.escapes,
+                "escape_failed": so.escape_failed,
+                "iterations": local.report.iterations,
+                "evaluations": local.report.evaluations,
+                "termination": local.report.termination.name(),
+                "wall_s": local.wall_s,
+                "method_energy": e.energy,
+            }),
+        );
+        (e, quality) = (local.evaluation, local.quality);
+        iterations += local.report.iterations;
+        evaluations += local.report.evaluations;
+        termination = local.report.termination.name();
+        wall_s += local.wall_s;
+    }
     progress.clear();
     let ratio = if density == DensityKind::Uniform {
         serde_json::json!(e.ratio())
@@ -1462,6 +1532,14 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
+    let curvature = curvature_check(
+        &mut Evaluator::new(n),
+        &spec.domain(),
+        &density,
+        &sites,
+        curvature_steps,
+    )?;
+    extra.extend(gersho::output::curvature_json(curvature.as_ref()));
     if let DensityKind::Image(h) = &density {
         extra.insert(
             "density_image".into(),
@@ -1525,8 +1603,15 @@ fn run_method(
     } else {
         String::new()
     };
+    let curvature = match curvature {
+        Some(c) if c.value < 0.0 => {
+            format!(", min curvature {:.2e} (not a local minimum)", c.value)
+        }
+        Some(c) => format!(", min curvature {:.2e}", c.value),
+        None => String::new(),
+    };
     println!(
-        "{} on {} ({}), n = {n}: F = {:.10e}{r}, eps = {:.2e}, {} iterations, {} evaluations, {} in {:.3} s -> {}",
+        "{} on {} ({}), n = {n}: F = {:.10e}{r}, eps = {:.2e}{curvature}, {} iterations, {} evaluations, {} in {:.3} s -> {}",
         method_name,
         spec.name(),
         density.name(),
@@ -1539,6 +1624,24 @@ fn run_method(
         out.display()
     );
     Ok(())
+}
+
+/// The curvature check of `sites` with `steps` Lanczos steps (`None` for 0 steps).
+fn curvature_check(
+    evaluator: &mut Evaluator,
+    domain: &gersho::core::Domain<'_>,
+    density: &DensityKind,
+    sites: &[f64],
+    steps: usize,
+) -> Result<Option<gersho::core::LowestCurvature>, gersho::core::Error> {
+    if steps == 0 {
+        return Ok(None);
+    }
+    let mut config = gersho::core::LanczosConfig::new();
+    config.max_steps = steps;
+    evaluator
+        .lowest_curvature(domain, density.clone(), sites, &config)
+        .map(Some)
 }
 
 /// The caption of the pictures: what was run and its energy.

@@ -30,6 +30,28 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// The curvature check ([`gersho_core::lanczos`]) as JSON fields: `min_curvature` (the lowest
+/// Ritz value, an upper bound on the lowest curvature; negative: not a local minimum),
+/// `min_curvature_converged` and `curvature_steps` (all `null` when the check was skipped).
+pub fn curvature_json(
+    c: Option<&gersho_core::LowestCurvature>,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut m = serde_json::Map::new();
+    m.insert(
+        "min_curvature".into(),
+        serde_json::json!(c.map(|c| c.value)),
+    );
+    m.insert(
+        "min_curvature_converged".into(),
+        serde_json::json!(c.map(|c| c.converged)),
+    );
+    m.insert(
+        "curvature_steps".into(),
+        serde_json::json!(c.map(|c| c.steps)),
+    );
+    m
+}
+
 /// The topology and quality figures as JSON (SPEC §5).
 pub fn quality_json(q: &gersho_core::Quality) -> serde_json::Value {
     serde_json::json!({

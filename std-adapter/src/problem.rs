@@ -5,9 +5,10 @@ use std::sync::Arc;
 
 use gersho_core::energy::MIN_CELLS_PER_JOB;
 use gersho_core::{
-    evaluate_on, evaluate_with, Cell, DVec2, Density, Domain, Error, Evaluation, HexPattern,
-    PeriodicDomain, PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1, Rho2, Uniform,
-    Workspace,
+    evaluate_on, evaluate_with, lowest_curvature, Cell, CvtHessianObjective, CvtObjective, DVec2,
+    Density, Domain, Error, Evaluation, Hessian, HexPattern, LanczosConfig, LanczosMemory,
+    LowestCurvature, PeriodicDomain, PolygonDomain, PolygonParts, QuadratureRule, Quality, Rho1,
+    Rho2, Uniform, Workspace,
 };
 use rand_core::SeedableRng;
 
@@ -512,6 +513,67 @@ impl Evaluator {
     /// The gradient of the last evaluation (`2n` values).
     pub fn gradient(&self, n: usize) -> &[f64] {
         &self.grad[..2 * n]
+    }
+
+    /// The lowest curvature of the energy at `sites` relative to the cells' masses
+    /// ([`gersho_core::lanczos`]): negative where the sites are not at a local minimum,
+    /// whatever their ε. The Hessian and Lanczos storage are allocated for the call.
+    ///
+    /// # Errors
+    /// The core's [`Error`] (of the evaluation, or a setting out of range).
+    pub fn lowest_curvature(
+        &mut self,
+        domain: &Domain<'_>,
+        density: DensityKind,
+        sites: &[f64],
+        config: &LanczosConfig,
+    ) -> Result<LowestCurvature, Error> {
+        self.reserve(sites.len() / 2);
+        density.with_density(
+            domain,
+            Curvature {
+                evaluator: self,
+                domain,
+                sites,
+                config,
+            },
+        )
+    }
+}
+
+/// A curvature computation waiting for its density ([`WithDensity`]).
+struct Curvature<'a, 'd> {
+    evaluator: &'a mut Evaluator,
+    domain: &'a Domain<'d>,
+    sites: &'a [f64],
+    config: &'a LanczosConfig,
+}
+
+impl WithDensity for Curvature<'_, '_> {
+    type Output = Result<LowestCurvature, Error>;
+
+    fn run<D: Density + Copy>(self, d: D) -> Self::Output {
+        let Curvature {
+            evaluator: s,
+            domain,
+            sites,
+            config,
+        } = self;
+        let n = sites.len() / 2;
+        let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
+        let ws = Workspace::new(&mut s.f, &mut s.u);
+        let objective = CvtObjective::new(*domain, d, s.rule.clone(), ws, &mut scratch, n)?;
+        let (mut hf, mut hu) = (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
+        let mut objective = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
+        let mut buf = vec![0.0; LanczosMemory::f64_len(2 * n, config.max_steps)];
+        let mut memory = LanczosMemory::new(&mut buf, 2 * n, config.max_steps)?;
+        lowest_curvature(
+            &mut objective,
+            sites,
+            &mut s.grad[..2 * n],
+            config,
+            &mut memory,
+        )
     }
 }
 

@@ -47,11 +47,17 @@ fn run_writes_sites_and_a_report_that_a_fresh_evaluation_confirms() {
         "termination",
         "wall_s",
         "threads",
+        "min_curvature",
+        "min_curvature_converged",
+        "curvature_steps",
     ] {
         assert!(report.get(key).is_some(), "report.json lacks {key}");
     }
     assert_eq!(report["termination"], "eps_tolerance");
     assert!(report["eps"].as_f64().unwrap() <= 1e-5);
+    // A local minimum: no direction of negative curvature.
+    assert!(report["min_curvature"].as_f64().unwrap() > 0.0, "{report}");
+    assert_eq!(report["min_curvature_converged"], true);
     let e = gersho()
         .args(["eval", "--domain", "oct"])
         .arg(out.join("sites.csv"))
@@ -64,6 +70,10 @@ fn run_writes_sites_and_a_report_that_a_fresh_evaluation_confirms() {
         report["energy"].as_f64().unwrap().to_bits()
     );
     assert_eq!(fresh["n"], 300);
+    assert_eq!(
+        fresh["min_curvature"].as_f64().unwrap().to_bits(),
+        report["min_curvature"].as_f64().unwrap().to_bits()
+    );
     // Same seed, same bytes.
     let out2 = dir.join("out2");
     let o = gersho()
@@ -266,6 +276,100 @@ fn eval_names_the_malformed_line() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("sites 1 and 2 coincide"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `gersho eval` tells a centroidal saddle from a minimum: the square lattice in `unit` has
+/// ε at rounding level and negative curvature; `--curvature-steps 0` skips the check.
+#[test]
+fn eval_reports_the_lowest_curvature() {
+    let dir = temp("curvature");
+    let f = dir.join("square.csv");
+    let k = 8;
+    let text: String = (0..k * k)
+        .map(|i| {
+            format!(
+                "{},{}\n",
+                ((i / k) as f64 + 0.5) / k as f64,
+                ((i % k) as f64 + 0.5) / k as f64
+            )
+        })
+        .collect();
+    std::fs::write(&f, text).unwrap();
+    let eval = |extra: &[&str]| {
+        let o = gersho()
+            .args(["eval", "--domain", "unit"])
+            .args(extra)
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json_of(&String::from_utf8_lossy(&o.stdout))
+    };
+    let line = eval(&[]);
+    assert!(line["eps"].as_f64().unwrap() < 1e-12, "{line}");
+    assert!(line["min_curvature"].as_f64().unwrap() < -0.1, "{line}");
+    assert_eq!(line["min_curvature_converged"], true);
+    assert!(line["curvature_steps"].as_u64().unwrap() > 0);
+    let skipped = eval(&["--curvature-steps", "0"]);
+    assert!(skipped["min_curvature"].is_null() && skipped["curvature_steps"].is_null());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `gersho run --second-order` leaves the square lattice, where L-BFGS stops at once, for a
+/// lower minimum with no negative curvature; the global methods refuse it.
+#[test]
+fn run_second_order_escapes_a_saddle() {
+    let dir = temp("second-order");
+    let f = dir.join("square.csv");
+    let k = 8;
+    let text: String = (0..k * k)
+        .map(|i| {
+            format!(
+                "{},{}\n",
+                ((i / k) as f64 + 0.5) / k as f64,
+                ((i % k) as f64 + 0.5) / k as f64
+            )
+        })
+        .collect();
+    std::fs::write(&f, text).unwrap();
+    let run = |extra: &[&str], out: &str| {
+        gersho()
+            .args(["run", "--domain", "unit", "--init"])
+            .arg(&f)
+            .args(["--no-pictures", "--out"])
+            .arg(dir.join(out))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[], "plain");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plain = json_of(&std::fs::read_to_string(dir.join("plain/report.json")).unwrap());
+    assert!(plain["min_curvature"].as_f64().unwrap() < -0.1, "{plain}");
+    assert!(plain.get("second_order").is_none());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("not a local minimum"));
+    let o = run(&["--second-order"], "escaped");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let escaped = json_of(&std::fs::read_to_string(dir.join("escaped/report.json")).unwrap());
+    assert!(
+        escaped["second_order"]["escapes"].as_u64().unwrap() >= 1,
+        "{escaped}"
+    );
+    assert_eq!(escaped["second_order"]["escape_failed"], false);
+    assert!(
+        escaped["min_curvature"].as_f64().unwrap() > 0.0,
+        "{escaped}"
+    );
+    assert!(
+        escaped["energy"].as_f64() < plain["energy"].as_f64(),
+        "{escaped}"
+    );
+    assert!(escaped["eps"].as_f64().unwrap() <= 1e-6);
+    let o = run(&["--second-order", "--method", "mcm", "--k", "2"], "mcm");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--second-order"));
+    assert!(!dir.join("mcm").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -8,8 +8,9 @@ use std::ops::ControlFlow;
 
 use arbitrary::{Result as ArbResult, Unstructured};
 use gersho_core::{
-    evaluate_with, minimize, CvtObjective, DVec2, DVec3, Density, Domain, Error, Event, HexPattern,
-    LbfgsConfig, LbfgsMemory, PeriodicDomain, PolygonDomain, QuadratureRule, Uniform, Workspace,
+    evaluate_with, minimize, CvtHessianObjective, CvtObjective, DVec2, DVec3, Density, Domain,
+    Error, Event, Hessian, HexPattern, LanczosConfig, LanczosMemory, LbfgsConfig, LbfgsMemory,
+    PeriodicDomain, PolygonDomain, QuadratureRule, Uniform, Workspace,
 };
 
 use crate::{compare_with_reference, named_domains, NeighbourCheck};
@@ -365,7 +366,8 @@ pub fn quadrature(data: &[u8]) {
 }
 
 /// Fuzz target `lbfgs`: arbitrary starts and tiny budgets; the energy never rises (beyond its
-/// own rounding), never becomes NaN, sites stay in Ω, and a termination reason is returned.
+/// own rounding), never becomes NaN, sites stay in Ω, and a termination reason is returned;
+/// the curvature check of the result is finite and repeats its bits.
 pub fn lbfgs(data: &[u8]) {
     let mut u = Unstructured::new(data);
     let Ok(which) = u.int_in_range(0usize..=2) else {
@@ -431,6 +433,47 @@ pub fn lbfgs(data: &[u8]) {
                 "{report:?} vs {}",
                 fresh.e.energy
             );
+            // The curvature check of the result: a finite value within its steps, the same
+            // bits twice.
+            let curvature = || {
+                let mut f = vec![0.0; Workspace::f64_len(n)];
+                let mut uu = vec![0; Workspace::u32_len(n)];
+                let mut scratch = vec![0.0; 2 * n];
+                let ws = Workspace::new(&mut f, &mut uu);
+                let inner = CvtObjective::new(
+                    domain,
+                    Uniform,
+                    QuadratureRule::default(),
+                    ws,
+                    &mut scratch,
+                    n,
+                )
+                .expect("sized");
+                let (mut hf, mut hu) =
+                    (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
+                let mut objective =
+                    CvtHessianObjective::new(inner, Hessian::new(&mut hf, &mut hu)).expect("sized");
+                let mut config = LanczosConfig::new();
+                config.max_steps = 30;
+                let mut buf = vec![0.0; LanczosMemory::f64_len(2 * n, 30)];
+                let mut memory = LanczosMemory::new(&mut buf, 2 * n, 30).expect("sized");
+                let (mut grad, mut v) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+                gersho_core::lowest_curvature_direction(
+                    &mut objective,
+                    &s,
+                    &mut grad,
+                    &config,
+                    &mut memory,
+                    &mut v,
+                )
+                .map(|c| (c, v))
+            };
+            let (c, v) = curvature().expect("the final sites evaluate");
+            assert!(c.value.is_finite() && c.steps <= 30, "{c:?}");
+            assert!(v.iter().all(|x| x.is_finite()), "{c:?}");
+            let (again, w) = curvature().expect("the final sites evaluate");
+            assert_eq!(again, c);
+            assert!(v.iter().zip(&w).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
         // Duplicates (also after projection onto one boundary point) and overflowing cells
         // are typed errors.
