@@ -275,6 +275,10 @@ pub enum Error {
     /// torus: a frame cell reaches the rectangle the region is unwrapped into, so its sites
     /// have no one image that all its cells agree on (use smaller radii, or more sites).
     RegionSpansPeriod,
+    /// The energy's curvature along the first Lanczos vector ([`crate::lanczos`]) is beyond
+    /// f64's range: some sites are so close against their spacing (1e-150 of it and less)
+    /// that the Hessian's entries, which grow as the inverse distances, overflow.
+    CurvatureOverflow,
 }
 
 impl fmt::Display for Error {
@@ -320,6 +324,10 @@ impl fmt::Display for Error {
             Self::RegionFrameBreached { site } => write!(
                 f,
                 "free site {site} of the region reached beyond its frame (make the frame thicker)"
+            ),
+            Self::CurvatureOverflow => write!(
+                f,
+                "the curvature overflows f64 (sites nearly coincident against their spacing)"
             ),
             Self::RegionSpansPeriod => {
                 write!(f, "the region wraps around the torus (use smaller radii)")

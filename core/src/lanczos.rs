@@ -113,7 +113,9 @@ impl<'a> LanczosMemory<'a> {
 /// [`Error::InvalidParameter`] (`"max_steps"`, `"tol"`) for zero steps, more steps than
 /// `memory` holds, or a tolerance that is not finite and non-negative;
 /// [`Error::BufferTooSmall`] if `x`, `grad` or `memory` do not match the objective's
-/// dimension; [`Error::NoSites`] for a zero-dimensional objective; the evaluation's errors.
+/// dimension; [`Error::NoSites`] for a zero-dimensional objective;
+/// [`Error::CurvatureOverflow`] if the first curvature is beyond f64 (a later overflow ends
+/// the run, unconverged, with what the steps before it found); the evaluation's errors.
 pub fn lowest_curvature<O: HessianObjective>(
     objective: &mut O,
     x: &[f64],
@@ -254,7 +256,12 @@ fn pass<O: HessianObjective>(
         objective.hessian_product(q, y);
         let a = dot(q, y);
         if !a.is_finite() {
-            return Err(Error::InvalidParameter { name: "hessian" });
+            // Curvatures beyond f64 (sites nearly coincident against their spacing): what
+            // the finite steps found still bounds the lowest one; with none, nothing does.
+            if steps == 0 {
+                return Err(Error::CurvatureOverflow);
+            }
+            break;
         }
         alpha[steps] = a;
         steps += 1;
@@ -267,14 +274,16 @@ fn pass<O: HessianObjective>(
         objective.precondition(y);
         q_prev.copy_from_slice(y);
         let b2 = dot(q_prev, u_prev);
+        // The next vector's norm overflowed (or is NaN): T so far is all there is.
+        let overflow = !b2.is_finite();
         // The Krylov space is exhausted (or the rest is rounding): T's eigenvalues are exact.
-        let exhausted = b2.is_nan() || b2 <= 1e-28 * (a * a + b * b);
-        if exhausted || steps % CHECK_EVERY == 0 || steps == config.max_steps {
+        let exhausted = !overflow && (b2 <= 0.0 || libm::sqrt(b2) <= 1e-14 * libm::fabs(a).max(b));
+        if exhausted || overflow || steps % CHECK_EVERY == 0 || steps == config.max_steps {
             let (low, high) = extreme_eigenvalues(&alpha[..steps], &beta[..steps - 1]);
             let settled = libm::fabs(low - lowest) <= config.tol * (high - low);
             lowest = low;
-            if exhausted || settled {
-                converged = true;
+            if exhausted || overflow || settled {
+                converged = (exhausted || settled) && !overflow;
                 break;
             }
         }
@@ -285,6 +294,10 @@ fn pass<O: HessianObjective>(
         // q_prev, u_prev now hold the next vector: swap, so that q, u are the current pair.
         q.swap_with_slice(q_prev);
         u.swap_with_slice(u_prev);
+    }
+    if !converged {
+        // Stopped between checks (an overflow of the next α): the Ritz value of every step.
+        lowest = extreme_eigenvalues(&alpha[..steps], &beta[..steps - 1]).0;
     }
     Ok(LowestCurvature {
         value: lowest,

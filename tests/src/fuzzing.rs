@@ -468,12 +468,19 @@ pub fn lbfgs(data: &[u8]) {
                 )
                 .map(|c| (c, v))
             };
-            let (c, v) = curvature().expect("the final sites evaluate");
-            assert!(c.value.is_finite() && c.steps <= 30, "{c:?}");
-            assert!(v.iter().all(|x| x.is_finite()), "{c:?}");
-            let (again, w) = curvature().expect("the final sites evaluate");
-            assert_eq!(again, c);
-            assert!(v.iter().zip(&w).all(|(a, b)| a.to_bits() == b.to_bits()));
+            match curvature() {
+                Ok((c, v)) => {
+                    // (Sites 1e-150 of their spacing apart have curvatures near 1e150, whose
+                    // squares end the run unconverged: still a finite bound.)
+                    assert!(c.value.is_finite() && c.steps <= 30, "{c:?}");
+                    assert!(v.iter().all(|x| x.is_finite()), "{c:?}");
+                    let (again, w) = curvature().expect("the same sites again");
+                    assert_eq!(again, c);
+                    assert!(v.iter().zip(&w).all(|(a, b)| a.to_bits() == b.to_bits()));
+                }
+                Err(Error::CurvatureOverflow) => {}
+                Err(e) => panic!("curvature check of evaluated sites: {e:?}"),
+            }
         }
         // Duplicates (also after projection onto one boundary point) and overflowing cells
         // are typed errors.

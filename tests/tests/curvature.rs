@@ -441,3 +441,60 @@ fn second_order_errors_are_typed() {
         Err(Error::BufferTooSmall { .. })
     ));
 }
+
+/// A quadratic `½ xᵀ diag(d) x` with the identity preconditioner: Lanczos on a diagonal.
+struct Diagonal(Vec<f64>);
+
+impl gersho_core::Objective for Diagonal {
+    fn dim(&self) -> usize {
+        self.0.len()
+    }
+    fn project(&self, _x: &mut [f64]) {}
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        for ((g, d), x) in grad.iter_mut().zip(&self.0).zip(x) {
+            *g = d * x;
+        }
+        Ok(0.5 * x.iter().zip(&self.0).map(|(x, d)| d * x * x).sum::<f64>())
+    }
+    fn last(&self) -> gersho_core::Evaluation {
+        gersho_core::Evaluation::default()
+    }
+}
+
+impl HessianObjective for Diagonal {
+    fn evaluate_hessian(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        gersho_core::Objective::evaluate(self, x, grad)
+    }
+    fn hessian_product(&self, v: &[f64], out: &mut [f64]) {
+        for ((o, d), v) in out.iter_mut().zip(&self.0).zip(v) {
+            *o = d * v;
+        }
+    }
+}
+
+fn diagonal_curvature(d: Vec<f64>) -> Result<LowestCurvature, Error> {
+    let dim = d.len();
+    let mut objective = Diagonal(d);
+    let config = LanczosConfig::new();
+    let mut buf = vec![0.0; LanczosMemory::f64_len(dim, config.max_steps)];
+    let mut memory = LanczosMemory::new(&mut buf, dim, config.max_steps).unwrap();
+    let (x, mut grad) = (vec![0.0; dim], vec![0.0; dim]);
+    lowest_curvature(&mut objective, &x, &mut grad, &config, &mut memory)
+}
+
+/// Curvatures beyond f64: an overflow after the first step ends the run unconverged with the
+/// bound found so far; an overflow at the first is [`Error::CurvatureOverflow`]. A diagonal
+/// of distinct values is found exactly (the Krylov space is exhausted).
+#[test]
+fn curvature_overflow_is_reported() {
+    let c = diagonal_curvature(vec![3.0, -2.0, 0.5, 7.0]).unwrap();
+    assert!(c.converged && (c.value + 2.0).abs() < 1e-12, "{c:?}");
+    // The first Rayleigh quotient is finite, the next vector's norm is not.
+    let c = diagonal_curvature(vec![1e200, -1e200, 1.0, 2.0]).unwrap();
+    assert!(!c.converged && c.value.is_finite(), "{c:?}");
+    assert_eq!(
+        diagonal_curvature(vec![f64::INFINITY, 1.0]),
+        Err(Error::CurvatureOverflow)
+    );
+    assert_eq!(diagonal_curvature(vec![]), Err(Error::NoSites));
+}
