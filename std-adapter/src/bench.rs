@@ -185,9 +185,41 @@ pub struct LocalBench {
     pub eps: f64,
     /// Termination name.
     pub termination: &'static str,
+    /// The result's lowest curvature ([`gersho_core::lanczos`], not timed): negative where
+    /// the method stopped on the slope of a saddle rather than at a minimum.
+    pub min_curvature: f64,
 }
 
 impl LocalBench {
+    /// The row of `method` for its outcome `out` at `sites`, with the curvature check of the
+    /// result (outside the timing).
+    fn of(
+        method: &'static str,
+        n: usize,
+        tol: f64,
+        out: &crate::local::LocalOutcome,
+        sites: &[f64],
+    ) -> Result<Self, gersho_core::Error> {
+        let curvature = crate::problem::Evaluator::new(n).lowest_curvature(
+            &Domain::unit(),
+            DensityKind::Uniform,
+            sites,
+            &gersho_core::LanczosConfig::new(),
+        )?;
+        Ok(LocalBench {
+            method,
+            n,
+            tol,
+            iterations: out.report.iterations,
+            evaluations: out.report.evaluations,
+            wall_s: out.wall_s,
+            ratio: out.evaluation.ratio(),
+            eps: out.evaluation.eps,
+            termination: out.report.termination.name(),
+            min_curvature: curvature.value,
+        })
+    }
+
     /// The JSON line.
     pub fn json(&self) -> String {
         serde_json::json!({
@@ -201,6 +233,7 @@ impl LocalBench {
             "ratio": self.ratio,
             "eps": self.eps,
             "termination": self.termination,
+            "min_curvature": self.min_curvature,
             "threads": 1,
         })
         .to_string()
@@ -224,33 +257,62 @@ pub fn bench_local(
         grad_rel: 0.0,
         max_iterations,
     };
-    let out = match method {
+    let (sites, out) = match method {
         Some(method) => {
             let mut sites = random_sites(&domain, n, 1);
-            crate::local::minimize_sites(
+            let out = crate::local::minimize_sites(
                 &domain,
                 DensityKind::Uniform,
                 method,
                 tol_s,
                 &mut sites,
                 &mut (),
-            )?
+            )?;
+            (sites, out)
         }
         None => {
-            crate::local::multilevel_sites(&domain, DensityKind::Uniform, n, 1, tol_s, &mut ())?.1
+            crate::local::multilevel_sites(&domain, DensityKind::Uniform, n, 1, tol_s, &mut ())?
         }
     };
-    Ok(LocalBench {
-        method: method.map_or("multilevel", |m| m.name()),
+    LocalBench::of(
+        method.map_or("multilevel", |m| m.name()),
         n,
         tol,
-        iterations: out.report.iterations,
-        evaluations: out.report.evaluations,
-        wall_s: out.wall_s,
-        ratio: out.evaluation.ratio(),
-        eps: out.evaluation.eps,
-        termination: out.report.termination.name(),
-    })
+        &out,
+        &sites,
+    )
+}
+
+/// The multilevel method of [`bench_local`], then the escape from every direction of negative
+/// curvature and L-BFGS again ([`crate::local::second_order_sites_on`]): the cost of a
+/// minimum that the curvature check certifies. Iterations, evaluations and time are both
+/// stages'.
+///
+/// # Errors
+/// The core's error.
+pub fn bench_second_order(n: usize, tol: f64) -> Result<LocalBench, gersho_core::Error> {
+    let domain = Domain::unit();
+    let tol_s = crate::local::Tolerances {
+        eps: tol,
+        grad_rel: 0.0,
+        max_iterations: 100_000,
+    };
+    let (mut sites, first) =
+        crate::local::multilevel_sites(&domain, DensityKind::Uniform, n, 1, tol_s, &mut ())?;
+    let single = std::sync::Arc::new(crate::threads::Threads::single());
+    let second = crate::local::second_order_sites_on(
+        &single,
+        &domain,
+        DensityKind::Uniform,
+        tol_s,
+        &mut sites,
+        &mut (),
+    )?;
+    let mut out = second.local;
+    out.report.iterations += first.report.iterations;
+    out.report.evaluations += first.report.evaluations;
+    out.wall_s += first.wall_s;
+    LocalBench::of("multilevel+second-order", n, tol, &out, &sites)
 }
 
 /// Truncated Newton on the same problem as [`bench_local`]: from the uniform random sites
@@ -271,7 +333,7 @@ pub fn bench_newton(
         grad_rel: 0.0,
         max_iterations,
     };
-    let (method, out) = match switch_eps {
+    let (method, sites, out) = match switch_eps {
         None => {
             let mut sites = random_sites(&domain, n, 1);
             let out = crate::local::minimize_sites(
@@ -282,10 +344,10 @@ pub fn bench_newton(
                 &mut sites,
                 &mut (),
             )?;
-            ("newton", out)
+            ("newton", sites, out)
         }
         Some(switch) => {
-            let out = crate::local::multilevel_newton_sites(
+            let (sites, out) = crate::local::multilevel_newton_sites(
                 &domain,
                 DensityKind::Uniform,
                 n,
@@ -293,22 +355,11 @@ pub fn bench_newton(
                 tol_s,
                 switch,
                 &mut (),
-            )?
-            .1;
-            ("multilevel+newton", out)
+            )?;
+            ("multilevel+newton", sites, out)
         }
     };
-    Ok(LocalBench {
-        method,
-        n,
-        tol,
-        iterations: out.report.iterations,
-        evaluations: out.report.evaluations,
-        wall_s: out.wall_s,
-        ratio: out.evaluation.ratio(),
-        eps: out.evaluation.eps,
-        termination: out.report.termination.name(),
-    })
+    LocalBench::of(method, n, tol, &out, &sites)
 }
 
 /// Which rows `bench lbfgs --method` asks for: (first-order rows, Newton rows, MCM-style

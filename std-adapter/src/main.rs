@@ -487,9 +487,10 @@ impl GlobalCommon {
 
 #[derive(Subcommand)]
 enum BenchCommand {
-    /// L-BFGS and Lloyd from uniform random sites in `unit`, and the multilevel method, to
-    /// ε ≤ 1e-4 and 1e-6: iterations, evaluations, wall time and R (Lloyd is capped at
-    /// --lloyd-max-iter iterations).
+    /// L-BFGS and Lloyd from uniform random sites in `unit`, and the multilevel method (also
+    /// followed by the escape from negative curvature, multilevel+second-order), to ε ≤ 1e-4
+    /// and 1e-6: iterations, evaluations, wall time, R and the result's lowest curvature
+    /// (untimed; negative: not a minimum) (Lloyd is capped at --lloyd-max-iter iterations).
     Lbfgs {
         /// Site counts (default 1000, 4000, 16000).
         #[arg(long, value_delimiter = ',')]
@@ -503,7 +504,7 @@ enum BenchCommand {
         /// Skip Lloyd.
         #[arg(long)]
         no_lloyd: bool,
-        /// lbfgs (L-BFGS, multilevel, Lloyd), newton (truncated Newton and the hybrid, from
+        /// lbfgs (L-BFGS, multilevel, multilevel+second-order, Lloyd), newton (truncated Newton and the hybrid, from
         /// the random and the multilevel start), all, or mcm (Lu's re-minimisations).
         #[arg(long, default_value = "lbfgs")]
         method: String,
@@ -837,6 +838,7 @@ fn dispatch(
                                 .json()
                         );
                         println!("{}", bench::bench_local(None, n, t, 100_000)?.json());
+                        println!("{}", bench::bench_second_order(n, t)?.json());
                         if !no_lloyd {
                             println!(
                                 "{}",
