@@ -1474,7 +1474,7 @@ fn run_method(
             )
         }
     };
-    if second_order {
+    if second_order && !gersho::progress::interrupted() {
         let s = gersho::local::second_order_sites_on(
             &pool,
             &spec.domain(),
@@ -1534,12 +1534,14 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
+    // (Not after Ctrl-C: the best so far is written at once.)
+    let interrupted = gersho::progress::interrupted();
     let curvature = curvature_check(
         &mut Evaluator::new(n),
         &spec.domain(),
         &density,
         &sites,
-        curvature_steps,
+        if interrupted { 0 } else { curvature_steps },
     )?;
     extra.extend(gersho::output::curvature_json(curvature.as_ref()));
     if let DensityKind::Image(h) = &density {
