@@ -3,10 +3,10 @@
 //!
 //! A local method stops where the gradient is small (ε ≤ tol, SPEC §5); that alone does not
 //! make the point a local minimum. A CVT stopped at ε ≤ 1e-4 can sit on the slope of a saddle:
-//! 16,000 sites in `unit` stopped there by L-BFGS (seed 1, `gersho run --method multilevel
-//! --tol 1e-4`) still have three directions of negative curvature, each on about ten sites (the
-//! Hessian's three lowest eigenvalues, relative to the masses, are −0.026, −0.017 and −0.007;
-//! the next are the lattice's long waves, from +5.6e-5). Their minimum to ε ≤ 1e-6 has none.
+//! 16,000 sites in `unit` (the multilevel method of seed 1 to ε ≤ 1e-3, then L-BFGS to 1e-4)
+//! still have three directions of negative curvature, each on about ten sites (the Hessian's
+//! three lowest eigenvalues, relative to the masses, are −0.026, −0.017 and −0.007; the next
+//! are the lattice's long waves, from +5.6e-5). Their minimum to ε ≤ 1e-6 has none.
 //!
 //! With `P` the objective's [`Objective::precondition`](crate::objective::Objective::precondition) (for the CVT energy the Lloyd scaling
 //! `diag(1/(2 m_i))`), the curvatures are the eigenvalues `λ` of `H v = λ P⁻¹ v`: for the CVT
@@ -128,11 +128,12 @@ pub fn lowest_curvature<O: HessianObjective>(
     pass(objective, config, memory, None)
 }
 
-/// [`lowest_curvature`] and its direction: writes into `direction` the Ritz vector `v` of the
-/// lowest value, with `‖v‖² = vᵀP⁻¹v = 1` (for the CVT energy `Σ 2 m_i |v_i|² = 1`) and
-/// `vᵀHv` the value. A second Lanczos pass, the same bits as the first, sums the basis
-/// vectors with the weights of the tridiagonal matrix's eigenvector (found by inverse
-/// iteration), so no basis is stored: the cost is twice the products.
+/// [`lowest_curvature`] and, if the value is below `only_below`, its direction: writes into
+/// `direction` the Ritz vector `v` of the lowest value, with `‖v‖² = vᵀP⁻¹v = 1` (for the
+/// CVT energy `Σ 2 m_i |v_i|² = 1`) and `vᵀHv` the value (else zeros). A second Lanczos pass,
+/// the same bits as the first, sums the basis vectors with the weights of the tridiagonal
+/// matrix's eigenvector (found by inverse iteration), so no basis is stored: a direction
+/// costs the products twice.
 ///
 /// # Errors
 /// As [`lowest_curvature`]; [`Error::BufferTooSmall`] if `direction` is not the objective's
@@ -144,10 +145,15 @@ pub fn lowest_curvature_direction<O: HessianObjective>(
     config: &LanczosConfig,
     memory: &mut LanczosMemory<'_>,
     direction: &mut [f64],
+    only_below: f64,
 ) -> Result<LowestCurvature, Error> {
     check(objective, x, grad, config, memory, Some(direction.len()))?;
     objective.evaluate_hessian(x, grad)?;
     let found = pass(objective, config, memory, None)?;
+    direction.fill(0.0);
+    if found.value.is_nan() || found.value >= only_below {
+        return Ok(found);
+    }
     let k = found.steps;
     let (_, tail) = memory.buf.split_at_mut(5 * memory.dim);
     let (t, scratch) = tail.split_at_mut(2 * memory.max_steps);
@@ -160,7 +166,6 @@ pub fn lowest_curvature_direction<O: HessianObjective>(
         &mut weights[..k],
         work,
     );
-    direction.fill(0.0);
     // The second pass stops after the same k steps (the same bits take the same branches).
     let mut again = *config;
     again.max_steps = k;

@@ -2,10 +2,11 @@
 //! Lanczos finds a direction of negative curvature ([`crate::lanczos`]), a step along it and
 //! L-BFGS again.
 //!
-//! A small gradient does not make a minimum: L-BFGS stopped at ε ≤ 1e-4 left 16,000 sites in
-//! `unit` on the slope of a saddle in two runs of three at 4,000 sites (`gersho run --domain
-//! unit --n 4000 --tol 1e-4`, seeds 1 and 3: lowest curvatures −8.5e-3 and −4.2e-2 relative
-//! to the masses; seed 2: +2.2e-4). Near a saddle the gradient is small in every direction, so
+//! A small gradient does not make a minimum: L-BFGS stopped at ε ≤ 1e-4 left 4,000 sites in
+//! `unit` on the slope of a saddle in two runs of three (`gersho run --domain unit --n 4000
+//! --tol 1e-4`, seeds 1 and 3: lowest curvatures −8.5e-3 and −4.2e-2 relative to the masses;
+//! seed 2: +2.2e-4), and 16,000 sites by the multilevel method too (−1.9e-2; `gersho bench
+//! lbfgs --n 16000`). Near a saddle the gradient is small in every direction, so
 //! a first-order method leaves it slowly, and a loose tolerance stops it there. Along the
 //! direction `v` of negative curvature `λ < 0` the quadratic model `F + t gᵀv + ½λt²` falls on
 //! both sides; the escape takes the side on which `gᵀv ≤ 0` and backtracks from a step whose
@@ -129,6 +130,7 @@ pub fn minimize_second_order<O: HessianObjective, B: Observer>(
             &config.lanczos,
             &mut lanczos,
             direction,
+            -config.threshold,
         )?;
         evaluations += 1;
         let converged = matches!(

@@ -465,6 +465,7 @@ pub fn lbfgs(data: &[u8]) {
                     &config,
                     &mut memory,
                     &mut v,
+                    f64::INFINITY,
                 )
                 .map(|c| (c, v))
             };

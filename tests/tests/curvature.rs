@@ -313,8 +313,23 @@ fn the_direction_has_the_lowest_curvature() {
             &config,
             &mut memory,
             &mut v,
+            f64::INFINITY,
         )
         .unwrap();
+        // Not below the bound asked for: no second pass, no direction.
+        let mut none = vec![1.0; 2 * n];
+        let same = lowest_curvature_direction(
+            &mut objective,
+            &sites,
+            &mut grad,
+            &config,
+            &mut memory,
+            &mut none,
+            c.value,
+        )
+        .unwrap();
+        assert_eq!(same, c);
+        assert!(none.iter().all(|&x| x == 0.0));
         let plain = lowest_curvature(&mut objective, &sites, &mut grad, &config, &mut memory);
         assert_eq!(plain.unwrap().value.to_bits(), c.value.to_bits());
         let masses = objective.workspace().masses().to_vec();
@@ -334,7 +349,8 @@ fn the_direction_has_the_lowest_curvature() {
                 &mut grad,
                 &config,
                 &mut memory,
-                &mut v[1..]
+                &mut v[1..],
+                f64::INFINITY
             ),
             Err(Error::BufferTooSmall { .. })
         ));
