@@ -279,23 +279,24 @@ fn eval_names_the_malformed_line() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Writes the 8 × 8 square lattice of `unit` (a centroidal saddle) into `dir/square.csv`.
+fn square_lattice_file(dir: &std::path::Path) -> PathBuf {
+    let f = dir.join("square.csv");
+    let k = 8;
+    let at = |j: usize| (j as f64 + 0.5) / k as f64;
+    let text: String = (0..k * k)
+        .map(|i| format!("{},{}\n", at(i / k), at(i % k)))
+        .collect();
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
 /// `gersho eval` tells a centroidal saddle from a minimum: the square lattice in `unit` has
 /// ε at rounding level and negative curvature; `--curvature-steps 0` skips the check.
 #[test]
 fn eval_reports_the_lowest_curvature() {
     let dir = temp("curvature");
-    let f = dir.join("square.csv");
-    let k = 8;
-    let text: String = (0..k * k)
-        .map(|i| {
-            format!(
-                "{},{}\n",
-                ((i / k) as f64 + 0.5) / k as f64,
-                ((i % k) as f64 + 0.5) / k as f64
-            )
-        })
-        .collect();
-    std::fs::write(&f, text).unwrap();
+    let f = square_lattice_file(&dir);
     let eval = |extra: &[&str]| {
         let o = gersho()
             .args(["eval", "--domain", "unit"])
@@ -321,18 +322,7 @@ fn eval_reports_the_lowest_curvature() {
 #[test]
 fn run_second_order_escapes_a_saddle() {
     let dir = temp("second-order");
-    let f = dir.join("square.csv");
-    let k = 8;
-    let text: String = (0..k * k)
-        .map(|i| {
-            format!(
-                "{},{}\n",
-                ((i / k) as f64 + 0.5) / k as f64,
-                ((i % k) as f64 + 0.5) / k as f64
-            )
-        })
-        .collect();
-    std::fs::write(&f, text).unwrap();
+    let f = square_lattice_file(&dir);
     let run = |extra: &[&str], out: &str| {
         gersho()
             .args(["run", "--domain", "unit", "--init"])
