@@ -1534,7 +1534,9 @@ fn run_method(
         "tol_grad": tol_grad,
         "quality": gersho::output::quality_json(&quality),
     });
-    // (Not after Ctrl-C: the best so far is written at once.)
+    // Of the written sites afresh, like the other figures, so that `gersho eval` of sites.csv
+    // repeats its bits (--second-order's last check saw the sites before their wrapping on a
+    // torus). Not after Ctrl-C: the best so far is written at once.
     let interrupted = gersho::progress::interrupted();
     let curvature = curvature_check(
         &mut Evaluator::new(n),
