@@ -39,6 +39,11 @@ pub struct LanczosConfig {
     pub tol: f64,
 }
 
+/// Curvatures below `−NEGATIVE_CURVATURE` count as negative: far above the rounding of a zero
+/// mode (the translations of a lattice on a torus read below 1e-9) and far below the
+/// curvatures that stop a local search on a saddle (1e-3 to 1e-1).
+pub const NEGATIVE_CURVATURE: f64 = 1e-6;
+
 /// Steps between two convergence checks of [`lowest_curvature`].
 pub const CHECK_EVERY: usize = 10;
 

@@ -17,7 +17,9 @@
 //! curvature is above `−threshold`, by the escape limit, or by a failed escape.
 
 use crate::error::Error;
-use crate::lanczos::{lowest_curvature_direction, LanczosConfig, LanczosMemory, LowestCurvature};
+use crate::lanczos::{
+    lowest_curvature_direction, LanczosConfig, LanczosMemory, LowestCurvature, NEGATIVE_CURVATURE,
+};
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination};
 use crate::objective::HessianObjective;
 use crate::observer::Observer;
@@ -42,13 +44,13 @@ pub struct SecondOrderConfig {
 }
 
 impl SecondOrderConfig {
-    /// The default L-BFGS and Lanczos settings, threshold 1e-6, 20 escapes of first step
-    /// `max_step`, 20 halvings each.
+    /// The default L-BFGS and Lanczos settings, threshold [`NEGATIVE_CURVATURE`], 20 escapes of
+    /// first step `max_step`, 20 halvings each.
     pub const fn new(max_step: f64) -> Self {
         SecondOrderConfig {
             lbfgs: LbfgsConfig::new(),
             lanczos: LanczosConfig::new(),
-            threshold: 1e-6,
+            threshold: NEGATIVE_CURVATURE,
             max_escapes: 20,
             max_step,
             max_halvings: 20,

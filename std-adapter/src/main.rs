@@ -181,9 +181,10 @@ enum Command {
         /// Site file: `x,y` a line, optional header.
         #[arg(required_unless_present = "random")]
         sites: Option<PathBuf>,
-        /// Lanczos steps of the curvature check of the result: `min_curvature` is the lowest eigenvalue of the Hessian relative to the cells'
-        /// masses, negative where the sites are not at a local minimum whatever their ε (1 is
-        /// a site's curvature in its own fixed cell); 0 skips the check.
+        /// Lanczos steps of the curvature check of the sites: `min_curvature` is the lowest
+        /// eigenvalue of the Hessian relative to the cells' masses, negative where the sites
+        /// are not at a local minimum whatever their ε (1 is a site's curvature in its own
+        /// fixed cell); 0 skips the check.
         #[arg(long, default_value_t = gersho::core::LanczosConfig::new().max_steps)]
         curvature_steps: usize,
         /// Also write the dual mesh and the pictures (dual.obj, cells.svg, angles.svg) into
@@ -504,8 +505,9 @@ enum BenchCommand {
         /// Skip Lloyd.
         #[arg(long)]
         no_lloyd: bool,
-        /// lbfgs (L-BFGS, multilevel, multilevel+second-order, Lloyd), newton (truncated Newton and the hybrid, from
-        /// the random and the multilevel start), all, or mcm (Lu's re-minimisations).
+        /// lbfgs (L-BFGS, multilevel, multilevel+second-order, Lloyd), newton (truncated
+        /// Newton and the hybrid, from the random and the multilevel start), all, or mcm (Lu's
+        /// re-minimisations).
         #[arg(long, default_value = "lbfgs")]
         method: String,
     },
@@ -1610,7 +1612,7 @@ fn run_method(
         String::new()
     };
     let curvature = match curvature {
-        Some(c) if c.value < 0.0 => {
+        Some(c) if c.value < -gersho::core::lanczos::NEGATIVE_CURVATURE => {
             format!(", min curvature {:.2e} (not a local minimum)", c.value)
         }
         Some(c) => format!(", min curvature {:.2e}", c.value),
