@@ -435,28 +435,14 @@ pub fn lbfgs(data: &[u8]) {
             );
             // The curvature check of the result: a finite value within its steps, the same
             // bits twice.
-            let curvature = || {
-                let mut f = vec![0.0; Workspace::f64_len(n)];
-                let mut uu = vec![0; Workspace::u32_len(n)];
-                let mut scratch = vec![0.0; 2 * n];
-                let ws = Workspace::new(&mut f, &mut uu);
-                let inner = CvtObjective::new(
-                    domain,
-                    Uniform,
-                    QuadratureRule::default(),
-                    ws,
-                    &mut scratch,
-                    n,
-                )
-                .expect("sized");
-                let (mut hf, mut hu) =
-                    (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
-                let mut objective =
-                    CvtHessianObjective::new(inner, Hessian::new(&mut hf, &mut hu)).expect("sized");
-                let mut config = LanczosConfig::new();
-                config.max_steps = 30;
-                let mut buf = vec![0.0; LanczosMemory::f64_len(2 * n, 30)];
-                let mut memory = LanczosMemory::new(&mut buf, 2 * n, 30).expect("sized");
+            let (mut hf, mut hu) = (vec![0.0; Hessian::f64_len(n)], vec![0; Hessian::u32_len(n)]);
+            let mut objective =
+                CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu)).expect("sized");
+            let mut config = LanczosConfig::new();
+            config.max_steps = 30;
+            let mut buf = vec![0.0; LanczosMemory::f64_len(2 * n, 30)];
+            let mut memory = LanczosMemory::new(&mut buf, 2 * n, 30).expect("sized");
+            let mut curvature = || {
                 let (mut grad, mut v) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
                 gersho_core::lowest_curvature_direction(
                     &mut objective,
