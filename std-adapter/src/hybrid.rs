@@ -123,12 +123,8 @@ fn hybrid<D: Density + Copy, B: Observer + Send>(
         return Err(Error::NoSites);
     }
     let mut config = *config;
-    let finest = &mut config.hierarchy.finest;
-    finest.tol_eps = tol.eps;
-    finest.tol_grad_rel = tol.grad_rel;
-    finest.max_iterations = tol.max_iterations;
-    finest.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
-    let m = finest.memory;
+    tol.apply_to(&mut config.hierarchy.finest);
+    let m = config.hierarchy.finest.memory;
     let mut f = vec![0.0; Workspace::f64_len(n)];
     let mut u = vec![0; Workspace::u32_len(n)];
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];

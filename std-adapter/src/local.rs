@@ -52,6 +52,17 @@ pub struct Tolerances {
     pub max_iterations: usize,
 }
 
+impl Tolerances {
+    /// Sets the stopping rules of `config` to these (the evaluation budget at four per
+    /// iteration, at least 16); its other settings stay.
+    pub fn apply_to(&self, config: &mut LbfgsConfig) {
+        config.tol_eps = self.eps;
+        config.tol_grad_rel = self.grad_rel;
+        config.max_iterations = self.max_iterations;
+        config.max_evaluations = self.max_iterations.saturating_mul(4).max(16);
+    }
+}
+
 impl Default for Tolerances {
     fn default() -> Self {
         Tolerances {
@@ -188,10 +199,7 @@ fn local<D: Density, B: Observer>(
     let report = match method {
         LocalMethod::Lbfgs => {
             let mut config = LbfgsConfig::new();
-            config.tol_eps = tol.eps;
-            config.tol_grad_rel = tol.grad_rel;
-            config.max_iterations = tol.max_iterations;
-            config.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+            tol.apply_to(&mut config);
             let mut buf = vec![0.0; LbfgsMemory::f64_len(2 * n, config.memory)];
             let mut memory = LbfgsMemory::new(&mut buf, 2 * n, config.memory)?;
             minimize(&mut objective, sites, &config, &mut memory, observer)?
@@ -400,14 +408,11 @@ fn multilevel<D: Density + Copy, B: Observer>(
     use gersho_core::hierarchy::{hierarchical_on, HierarchyBuffers, HierarchyConfig};
     use rand_core::SeedableRng;
     let mut config = HierarchyConfig::new();
-    config.finest.tol_eps = tol.eps;
-    config.finest.tol_grad_rel = tol.grad_rel;
+    tol.apply_to(&mut config.finest);
     if let Some(switch) = newton_from {
         config.finest.tol_eps = switch.max(tol.eps);
         config.finest.tol_grad_rel = 0.0;
     }
-    config.finest.max_iterations = tol.max_iterations;
-    config.finest.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
     let mut f = vec![0.0; Workspace::f64_len(n)];
     let mut u = vec![0; Workspace::u32_len(n)];
     let mut scratch = vec![0.0; CvtObjective::<D>::scratch_len(n)];
@@ -547,10 +552,7 @@ impl<B: Observer> WithDensity for SecondOrder<'_, '_, B> {
         let mut objective = CvtHessianObjective::new(objective, Hessian::new(&mut hf, &mut hu))?;
         let spacing = (domain.area() / n as f64).sqrt();
         let mut config = SecondOrderConfig::new(0.25 * spacing);
-        config.lbfgs.tol_eps = tol.eps;
-        config.lbfgs.tol_grad_rel = tol.grad_rel;
-        config.lbfgs.max_iterations = tol.max_iterations;
-        config.lbfgs.max_evaluations = tol.max_iterations.saturating_mul(4).max(16);
+        tol.apply_to(&mut config.lbfgs);
         let steps = config.lanczos.max_steps;
         let mut lbuf = vec![0.0; LbfgsMemory::f64_len(dim, config.lbfgs.memory)];
         let mut kbuf = vec![0.0; LanczosMemory::f64_len(dim, steps)];
