@@ -185,6 +185,9 @@ pub struct CellBuilder<'g, 'd> {
     near: Near,
     /// The domain's extent (its bounding box's longer side), once rather than per cell.
     extent: f64,
+    /// Whether cells of convex and periodic domains get their outline (neighbours, boundary
+    /// flag, mean spoke).
+    topology: bool,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -201,7 +204,16 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             outline: Outline::new(),
             near: Near::new(),
             extent: domain.extent(),
+            topology: true,
         }
+    }
+
+    /// The same builder, making the outline of cells in convex and periodic domains only if
+    /// `topology` (without it their neighbour lists are empty, their boundary flag false and
+    /// their mean spoke 0; for [`crate::energy::evaluate_moments_on`]).
+    pub(crate) fn with_topology(mut self, topology: bool) -> Self {
+        self.topology = topology;
+        self
     }
 
     /// The site in grid slot `slot`.
@@ -265,9 +277,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 _ => polygon_moments(density, rule, p, cell.vertices()),
             }
             .ok_or(Error::BadDensity { site })?;
-            self.outline.absorb(cell).map_err(too_complex)?;
-            self.outline.finish(grid);
-            slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
+            if self.topology {
+                self.outline.absorb(cell).map_err(too_complex)?;
+                self.outline.finish(grid);
+                slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
+            }
             return Ok(Cell {
                 site,
                 position: p,

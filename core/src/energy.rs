@@ -220,6 +220,40 @@ pub fn evaluate_on<D: Density, E: Executor>(
     )
 }
 
+/// [`evaluate_on`] without the topology: the energy, gradient, masses and moments (with the
+/// same bits), but no neighbour lists, boundary flags or spokes, and no
+/// [`Evaluation::boundary_sites`] or [`Evaluation::interior_irregular`] counts (both 0).
+/// [`Workspace::has_topology`] is then false.
+///
+/// Under ρ ≡ 1 the topology is about a fifth of an evaluation (the outline of every cell and
+/// the symmetrisation of the neighbour relation), so a line search evaluates its trial points
+/// this way ([`crate::objective::Objective::evaluate_trial`]).
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn evaluate_moments_on<D: Density, E: Executor>(
+    executor: &E,
+    domain: &Domain<'_>,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+) -> Result<Evaluation, Error> {
+    let scope = Scope {
+        topology: false,
+        ..Scope::whole(domain)
+    };
+    if cell_jobs(executor, sites.len() / 2) <= 1 {
+        return evaluate_cells(&Sequential, domain, scope, sites, ws, grad, |cells| {
+            cells.build_sequential(density, rule, &mut |_| {})
+        });
+    }
+    evaluate_cells(executor, domain, scope, sites, ws, grad, |cells| {
+        cells.build_parallel(executor, density, rule)
+    })
+}
+
 /// [`evaluate`] of sites that all lie in `grid_box`, a part of the domain: the spatial grid
 /// covers that box only, so a few hundred sites of a region (the `region` module) are indexed
 /// as finely as if they filled the domain, and its buckets are sized to `site_area` per site
@@ -246,6 +280,7 @@ pub(crate) fn evaluate_in_box<D: Density, E: Executor>(
         grid_box,
         site_area: Some(site_area),
         cells_for,
+        topology: true,
     };
     evaluate_cells(executor, domain, scope, sites, ws, grad, |cells| {
         cells.build_parallel(executor, density, rule)
@@ -259,6 +294,8 @@ struct Scope {
     grid_box: Aabb,
     site_area: Option<f64>,
     cells_for: usize,
+    /// Whether the cells' neighbour lists, boundary flags and spokes are computed too.
+    topology: bool,
 }
 
 impl Scope {
@@ -268,6 +305,7 @@ impl Scope {
             grid_box: domain.bounding_box(),
             site_area: None,
             cells_for: usize::MAX,
+            topology: true,
         }
     }
 }
@@ -301,6 +339,8 @@ struct CellRun<'a> {
     outcome: Result<usize, Error>,
     /// Only sites of lower index get a cell (the others are geometry: no moments, no list).
     cells_for: usize,
+    /// Whether neighbour lists, boundary flags and spokes are recorded (else: empty, 0).
+    topology: bool,
 }
 
 impl CellRun<'_> {
@@ -338,11 +378,13 @@ impl CellRun<'_> {
             self.energy[k] = m.second;
             self.flags[k] = cell.touches_boundary as u32;
             self.nbr_start[k] = used as u32;
-            match record_neighbours(&cell, self.pool, used) {
-                Ok(end) => used = end,
-                Err(e) => {
-                    self.outcome = Err(e);
-                    return;
+            if self.topology {
+                match record_neighbours(&cell, self.pool, used) {
+                    Ok(end) => used = end,
+                    Err(e) => {
+                        self.outcome = Err(e);
+                        return;
+                    }
                 }
             }
             self.spoke[k] = cell.mean_spoke;
@@ -370,7 +412,7 @@ impl CellOutputs<'_, '_, '_> {
             &mut self.all.nbr_start[..n],
         );
         let mut pool = &mut *self.all.pool;
-        let cells_for = self.all.cells_for;
+        let (cells_for, topology) = (self.all.cells_for, self.all.topology);
         let mut start = 0;
         for j in 0..jobs {
             let end = n * (j + 1) / jobs;
@@ -400,6 +442,7 @@ impl CellOutputs<'_, '_, '_> {
                 pool: p,
                 outcome: Ok(0),
                 cells_for,
+                topology,
             };
             if runs.push(run).is_err() {
                 unreachable!("jobs ≤ MAX_JOBS");
@@ -416,7 +459,7 @@ impl CellOutputs<'_, '_, '_> {
         rule: &QuadratureRule,
         visit: &mut impl FnMut(&Cell<'_>),
     ) -> Result<usize, Error> {
-        let mut builder = CellBuilder::new(self.domain, self.grid);
+        let mut builder = CellBuilder::new(self.domain, self.grid).with_topology(self.all.topology);
         let mut runs = self.split(1);
         runs[0].build(&mut builder, density, rule, visit);
         runs[0].outcome
@@ -434,13 +477,13 @@ impl CellOutputs<'_, '_, '_> {
         if jobs <= 1 {
             return self.build_sequential(density, rule, &mut |_| {});
         }
-        let (domain, grid) = (self.domain, self.grid);
+        let (domain, grid, topology) = (self.domain, self.grid, self.all.topology);
         // (first slot, pool offset, entries used) of each run, once the runs are dropped.
         let mut extents: heapless::Vec<(usize, usize, usize), MAX_JOBS> = heapless::Vec::new();
         {
             let mut runs = self.split(jobs);
             executor.for_each(&mut runs, |run| {
-                let mut builder = CellBuilder::new(domain, grid);
+                let mut builder = CellBuilder::new(domain, grid).with_topology(topology);
                 run.build(&mut builder, density, rule, &mut |_| {});
             });
             let mut offset = 0;
@@ -504,7 +547,7 @@ fn evaluate_cells<E: Executor>(
             got: grad.len(),
         });
     }
-    ws.n = 0;
+    (ws.n, ws.topology) = (0, false);
     let layout = ws.layout();
     let (f, u) = (&mut *ws.f, &mut *ws.u);
     let (positions, rest) = f[layout.positions().0..].split_at_mut(layout.positions().1);
@@ -553,6 +596,7 @@ fn evaluate_cells<E: Executor>(
                 pool: &mut *pool,
                 outcome: Ok(0),
                 cells_for: scope.cells_for,
+                topology: scope.topology,
             },
         };
         used = build_cells(&mut outputs)?;
@@ -562,8 +606,10 @@ fn evaluate_cells<E: Executor>(
     // the mutual-edge masks.
     let masks = &mut slot_of_site[..n];
     let geometry_only = |slot: usize| order[slot] as usize >= scope.cells_for;
-    mark_mutual_neighbours(executor, nbr_start, pool, masks, &geometry_only);
-    symmetrize_neighbours(nbr_start, pool, masks, &geometry_only);
+    if scope.topology {
+        mark_mutual_neighbours(executor, nbr_start, pool, masks, &geometry_only);
+        symmetrize_neighbours(nbr_start, pool, masks, &geometry_only);
+    }
     // Slot order to site order: independent passes (each one tight scatter loop, whose misses
     // overlap), and the sums over what each round has put in site order, run as jobs of the
     // executor, in two rounds because the passes share the scratch. Every sum is the same loop
@@ -634,6 +680,10 @@ fn evaluate_cells<E: Executor>(
         ],
         |job| job.run(order),
     );
+    if !scope.topology {
+        // The lists are empty and the flags zero: these counts would say nothing.
+        (boundary_sites, interior_irregular) = (0, 0);
+    }
     let mut e = Evaluation {
         n,
         energy,
@@ -655,6 +705,7 @@ fn evaluate_cells<E: Executor>(
         e.grad_norm
     };
     ws.n = n;
+    ws.topology = scope.topology;
     Ok(e)
 }
 

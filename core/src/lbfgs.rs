@@ -180,6 +180,12 @@ struct Sample {
 
 /// Minimises `objective` from `x` (overwritten with the result).
 ///
+/// Trial points of the line search are evaluated by [`Objective::evaluate_trial`]; the
+/// objective's last evaluation on return is a complete one ([`Objective::evaluate`]) at the
+/// returned `x`, so its state (a [`crate::CvtObjective`]'s workspace) describes the result.
+/// That costs one more evaluation where the accepted trial was not complete, counted in
+/// [`Report::evaluations`].
+///
 /// # Errors
 /// A buffer too small, or an error of the objective at an accepted point (at a trial point a
 /// [`Error::DuplicateSites`], from two sites projected onto one boundary point, only shortens
@@ -401,13 +407,15 @@ pub fn minimize<O: Objective, B: Observer>(
             (config.tol_eps, config.tol_grad_rel, config.max_evaluations),
         );
         if let Some(t) = stop {
+            settle(objective, x, g, true, &mut evaluations)?;
             return Ok(report(t, iterations, evaluations, objective));
         }
     }
 }
 
-/// Re-evaluates `x` unless the objective's last evaluation is already at it, so that a
-/// report's figures are those of the point returned; counts the evaluation.
+/// Re-evaluates `x` unless the objective's last evaluation is already at it and complete
+/// (not a trial's, [`Objective::last_is_complete`]), so that a report's figures and the
+/// objective's state are those of the point returned; counts the evaluation.
 fn settle<O: Objective>(
     objective: &mut O,
     x: &[f64],
@@ -415,7 +423,7 @@ fn settle<O: Objective>(
     last_at_x: bool,
     evaluations: &mut usize,
 ) -> Result<(), Error> {
-    if !last_at_x {
+    if !last_at_x || !objective.last_is_complete() {
         objective.evaluate(x, g)?;
         *evaluations += 1;
     }
@@ -562,7 +570,7 @@ fn trial<O: Objective>(
         xt[k] = x[k] + alpha * d[k];
     }
     o.project(xt);
-    match o.evaluate(xt, gt) {
+    match o.evaluate_trial(xt, gt) {
         Ok(f) if f.is_finite() => Ok(Sample {
             alpha,
             f,

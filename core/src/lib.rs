@@ -107,7 +107,8 @@ pub use cell::{Cell, CellBuilder};
 pub use density::{Density, Rho1, Rho2, Uniform};
 pub use domain::{ConvexDomain, Domain, HexPattern, PeriodicDomain};
 pub use energy::{
-    evaluate, evaluate_on, evaluate_with, hexagonal_ratio, validate_sites, Evaluation, TWO_G,
+    evaluate, evaluate_moments_on, evaluate_on, evaluate_with, hexagonal_ratio, validate_sites,
+    Evaluation, TWO_G,
 };
 pub use error::{DomainError, Error, MeshError};
 pub use executor::{Executor, Sequential};

@@ -11,7 +11,7 @@ use glam::DVec2;
 
 use crate::density::Density;
 use crate::domain::Domain;
-use crate::energy::{evaluate_on, Evaluation};
+use crate::energy::{evaluate_moments_on, evaluate_on, Evaluation};
 use crate::error::Error;
 use crate::executor::{Executor, Sequential};
 use crate::hessian::{evaluate_hessian, Hessian};
@@ -40,6 +40,24 @@ pub trait Objective {
     /// # Errors
     /// Whatever the evaluation reports; the optimisers stop with it.
     fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error>;
+
+    /// [`Objective::evaluate`] at a trial point of a line search, where only `f`, `∇f` and
+    /// [`Objective::last`]'s residuals are needed: an objective may skip whatever else it
+    /// computes for the point returned ([`CvtObjective`]: the topology of its workspace) and
+    /// then reports [`Objective::last_is_complete`] false. By default `evaluate`.
+    ///
+    /// # Errors
+    /// As [`Objective::evaluate`].
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.evaluate(x, grad)
+    }
+
+    /// False if the last evaluation was an [`Objective::evaluate_trial`] that skipped
+    /// something: an optimiser evaluates the point it returns again with
+    /// [`Objective::evaluate`] (the same value and gradient, and the rest). True by default.
+    fn last_is_complete(&self) -> bool {
+        true
+    }
 
     /// Figures of the last evaluation (the optimisers test convergence on them).
     fn last(&self) -> Evaluation;
@@ -180,6 +198,7 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
         x: &[f64],
         grad: &mut [f64],
         hessian: Option<&mut Hessian<'_>>,
+        topology: bool,
     ) -> Result<f64, Error> {
         let sites = if self.domain.period().is_some() {
             let s = &mut self.scratch[..x.len()];
@@ -202,6 +221,15 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
             Some(h) => {
                 evaluate_hessian(domain, density, rule, sites, &mut self.workspace, grad, h)?
             }
+            None if !topology => evaluate_moments_on(
+                &self.executor,
+                domain,
+                density,
+                rule,
+                sites,
+                &mut self.workspace,
+                grad,
+            )?,
             None => evaluate_on(
                 &self.executor,
                 domain,
@@ -230,7 +258,19 @@ impl<D: Density, E: Executor> Objective for CvtObjective<'_, '_, D, E> {
     }
 
     fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
-        self.evaluate_into(x, grad, None)
+        self.evaluate_into(x, grad, None, true)
+    }
+
+    /// Without the topology under ρ ≡ 1, where it is about a fifth of an evaluation (the
+    /// returned point's evaluation again costs a short local search one more, about 14
+    /// evaluations for Lu's MCM updates). Under a quadrature density it is about 5 %, less
+    /// than that extra evaluation, so trials are evaluated in full.
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.evaluate_into(x, grad, None, !D::UNIFORM)
+    }
+
+    fn last_is_complete(&self) -> bool {
+        self.workspace.has_topology()
     }
 
     fn last(&self) -> Evaluation {
@@ -357,6 +397,14 @@ impl<D: Density, E: Executor> Objective for CvtHessianObjective<'_, '_, D, E> {
         self.inner.evaluate(x, grad)
     }
 
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.inner.evaluate_trial(x, grad)
+    }
+
+    fn last_is_complete(&self) -> bool {
+        self.inner.last_is_complete()
+    }
+
     fn last(&self) -> Evaluation {
         self.inner.last()
     }
@@ -376,7 +424,8 @@ impl<D: Density, E: Executor> Objective for CvtHessianObjective<'_, '_, D, E> {
 
 impl<D: Density, E: Executor> HessianObjective for CvtHessianObjective<'_, '_, D, E> {
     fn evaluate_hessian(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
-        self.inner.evaluate_into(x, grad, Some(&mut self.hessian))
+        self.inner
+            .evaluate_into(x, grad, Some(&mut self.hessian), true)
     }
 
     fn hessian_product(&self, v: &[f64], out: &mut [f64]) {

@@ -31,6 +31,9 @@ pub struct Workspace<'a> {
     capacity: usize,
     /// Number of sites of the last successful evaluation (0 before any).
     pub(crate) n: usize,
+    /// False after an evaluation that skipped the neighbour lists, boundary flags and spokes
+    /// ([`crate::energy::evaluate_moments_on`]).
+    pub(crate) topology: bool,
 }
 
 /// Where each array lives in the two buffers, for `cap` sites.
@@ -108,6 +111,7 @@ impl<'a> Workspace<'a> {
             u,
             capacity: cap,
             n: 0,
+            topology: false,
         }
     }
 
@@ -128,6 +132,14 @@ impl<'a> Workspace<'a> {
     /// True before the first evaluation.
     pub fn is_empty(&self) -> bool {
         self.n == 0
+    }
+
+    /// True if the last evaluation computed the topology ([`Workspace::neighbours`],
+    /// [`Workspace::touches_boundary`], [`Workspace::mean_spoke`]): every evaluation does
+    /// except [`crate::energy::evaluate_moments_on`]'s, after which those are empty, false
+    /// and zero.
+    pub fn has_topology(&self) -> bool {
+        self.topology
     }
 
     fn f_range(&self, r: (usize, usize)) -> &[f64] {
@@ -156,11 +168,19 @@ impl<'a> Workspace<'a> {
 
     /// Mean distance from site `i` to the vertices of its cell (Lu 2012 §4's `w_i`).
     pub fn mean_spoke(&self, i: usize) -> f64 {
+        debug_assert!(
+            self.topology,
+            "mean_spoke after an evaluation without topology"
+        );
         self.f_range(self.layout().spoke())[i]
     }
 
     /// The neighbours of site `i` (sites sharing an edge with its cell), in edge order.
     pub fn neighbours(&self, i: usize) -> &[u32] {
+        debug_assert!(
+            self.topology,
+            "neighbours after an evaluation without topology"
+        );
         let slot = self.u_range(self.layout().slot_of_site())[i] as usize;
         let start = self.u_range(self.layout().neighbour_start());
         let pool = self.u_range(self.layout().neighbour_pool());
@@ -169,6 +189,10 @@ impl<'a> Workspace<'a> {
 
     /// True if the cell of site `i` has an edge on the domain boundary.
     pub fn touches_boundary(&self, i: usize) -> bool {
+        debug_assert!(
+            self.topology,
+            "touches_boundary after an evaluation without topology"
+        );
         self.u_range(self.layout().flags())[i] & 1 != 0
     }
 }

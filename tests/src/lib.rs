@@ -71,6 +71,8 @@ pub struct Eval {
     pub neighbours: Vec<Vec<u32>>,
     /// Boundary flags.
     pub boundary: Vec<bool>,
+    /// Mean spokes (Lu's `w_i`).
+    pub spokes: Vec<f64>,
 }
 
 /// Evaluates `sites` with `rule` in a fresh, exactly sized workspace.
@@ -102,6 +104,7 @@ pub fn try_eval_rule<D: Density>(
             .collect(),
         neighbours: (0..n).map(|i| ws.neighbours(i).to_vec()).collect(),
         boundary: (0..n).map(|i| ws.touches_boundary(i)).collect(),
+        spokes: (0..n).map(|i| ws.mean_spoke(i)).collect(),
     })
 }
 

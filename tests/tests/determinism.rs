@@ -4,8 +4,8 @@
 
 use gersho::Threads;
 use gersho_core::{
-    evaluate, evaluate_on, evaluate_with, Density, Domain, Error, Executor, QuadratureRule, Rho1,
-    Rho2, Uniform, Workspace,
+    evaluate, evaluate_moments_on, evaluate_on, evaluate_with, Density, Domain, Error, Executor,
+    QuadratureRule, Rho1, Rho2, Sequential, Uniform, Workspace,
 };
 use gersho_tests::{clustered_sites, named_domains, random_sites};
 
@@ -192,6 +192,70 @@ fn threads_give_the_same_bits() {
     }
 }
 
+/// The energy, gradient and per-cell moments of an evaluation, as bits (no topology).
+fn moment_bits(e: &gersho_core::Evaluation, grad: &[f64], ws: &Workspace<'_>) -> Vec<u64> {
+    let mut out = vec![
+        e.energy.to_bits(),
+        e.mass.to_bits(),
+        e.area.to_bits(),
+        e.eps.to_bits(),
+        e.grad_norm.to_bits(),
+        e.grad_rel.to_bits(),
+        e.n as u64,
+    ];
+    out.extend(grad.iter().map(|g| g.to_bits()));
+    out.extend(ws.masses().iter().map(|g| g.to_bits()));
+    out.extend(ws.cell_energies().iter().map(|g| g.to_bits()));
+    for i in 0..e.n {
+        let (x, y) = ws.first_moment(i);
+        out.extend([x.to_bits(), y.to_bits()]);
+    }
+    out
+}
+
+/// `evaluate_moments_on` (the line search's trial evaluation) has the bits of a full
+/// evaluation's energy, gradient and moments, on one thread or two, in every named domain and
+/// under every density; it says it has no topology, counts nothing, and the next full
+/// evaluation in the same workspace is as if it had not happened.
+#[test]
+fn moments_only_evaluation_has_the_bits_of_the_full_one() {
+    let pool = Threads::new(2).expect("threads");
+    for (name, domain, _) in named_domains() {
+        let n = 1100; // two jobs of cells on two threads
+        let sites = random_sites(&domain, n, 91);
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut f, &mut u);
+        for (dname, density) in [
+            ("uniform", &Uniform as &dyn DensityBits),
+            ("rho1", &Rho1),
+            ("rho2", &Rho2),
+        ] {
+            let full_bits = density.plain(&domain, &sites, &mut ws);
+            assert!(
+                ws.has_topology(),
+                "{name} {dname}: a full evaluation has it"
+            );
+            for threaded in [false, true] {
+                let lean = density.moments(threaded.then_some(&pool), &domain, &sites, &mut ws);
+                assert!(!ws.has_topology(), "{name} {dname}: no topology after it");
+                let full = density.full_moments(&domain, &sites, &mut ws);
+                assert!(ws.has_topology(), "{name} {dname}: topology again");
+                assert!(
+                    lean == full,
+                    "{name} {dname} (threaded: {threaded}): moments-only bits differ"
+                );
+                assert!(
+                    density.plain(&domain, &sites, &mut ws) == full_bits,
+                    "{name} {dname}: a full evaluation after it differs"
+                );
+            }
+        }
+    }
+}
+
 /// Object-safe access to the fingerprints of one density (the executor methods are generic).
 trait DensityBits {
     fn plain(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64>;
@@ -203,6 +267,17 @@ trait DensityBits {
         ws: &mut Workspace<'_>,
     ) -> Vec<u64>;
     fn on_reversed(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64>;
+    /// [`moment_bits`] of `evaluate_moments_on` (on `pool`, or on this thread), with the
+    /// boundary and irregular counts it reports, which must be 0.
+    fn moments(
+        &self,
+        pool: Option<&Threads>,
+        domain: &Domain<'_>,
+        sites: &[f64],
+        ws: &mut Workspace<'_>,
+    ) -> Vec<u64>;
+    /// [`moment_bits`] of a full evaluation.
+    fn full_moments(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64>;
 }
 
 impl<D: Density> DensityBits for D {
@@ -220,6 +295,36 @@ impl<D: Density> DensityBits for D {
     }
     fn on_reversed(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64> {
         fingerprint_on(&Reversed, domain, self, sites, ws)
+    }
+    fn moments(
+        &self,
+        pool: Option<&Threads>,
+        domain: &Domain<'_>,
+        sites: &[f64],
+        ws: &mut Workspace<'_>,
+    ) -> Vec<u64> {
+        let mut grad = vec![0.0; sites.len()];
+        let rule = QuadratureRule::default();
+        let e = match pool {
+            Some(t) => evaluate_moments_on(t, domain, self, &rule, sites, ws, &mut grad),
+            None => evaluate_moments_on(&Sequential, domain, self, &rule, sites, ws, &mut grad),
+        }
+        .expect("evaluation");
+        assert_eq!((e.boundary_sites, e.interior_irregular), (0, 0));
+        moment_bits(&e, &grad, ws)
+    }
+    fn full_moments(&self, domain: &Domain<'_>, sites: &[f64], ws: &mut Workspace<'_>) -> Vec<u64> {
+        let mut grad = vec![0.0; sites.len()];
+        let e = evaluate(
+            domain,
+            self,
+            &QuadratureRule::default(),
+            sites,
+            ws,
+            &mut grad,
+        )
+        .expect("evaluation");
+        moment_bits(&e, &grad, ws)
     }
 }
 

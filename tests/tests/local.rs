@@ -17,14 +17,9 @@ struct InDomain<'a, O> {
     evaluations: usize,
 }
 
-impl<O: Objective> Objective for InDomain<'_, O> {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-    fn project(&self, x: &mut [f64]) {
-        self.inner.project(x)
-    }
-    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+impl<O> InDomain<'_, O> {
+    /// Asserts that every site of `x` is in Ω, and counts the evaluation.
+    fn check(&mut self, x: &[f64]) {
         if self.domain.period().is_none() {
             for (i, p) in x.chunks_exact(2).enumerate() {
                 assert!(
@@ -34,7 +29,26 @@ impl<O: Objective> Objective for InDomain<'_, O> {
             }
         }
         self.evaluations += 1;
+    }
+}
+
+impl<O: Objective> Objective for InDomain<'_, O> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn project(&self, x: &mut [f64]) {
+        self.inner.project(x)
+    }
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.check(x);
         self.inner.evaluate(x, grad)
+    }
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.check(x);
+        self.inner.evaluate_trial(x, grad)
+    }
+    fn last_is_complete(&self) -> bool {
+        self.inner.last_is_complete()
     }
     fn last(&self) -> Evaluation {
         self.inner.last()
@@ -436,4 +450,132 @@ fn bad_buffers_are_typed_errors() {
         ),
         Err(Error::TooManySites { .. })
     ));
+}
+
+/// Trial points are evaluated without the topology under ρ ≡ 1, yet L-BFGS returns with the
+/// objective's workspace describing the result in full, as a fresh evaluation of it does
+/// (neighbour lists, boundary flags, spokes, the counts), whatever the termination. Under ρ1
+/// trials are evaluated in full and the count has no extra evaluation.
+#[test]
+fn lbfgs_returns_with_the_topology_of_its_result() {
+    let hexpat = Domain::HexPattern(HexPattern::new(6, 5).unwrap());
+    let torus = Domain::Periodic(PeriodicDomain::new(1.0, 0.8).unwrap());
+    let cases = [
+        ("unit eps", Domain::unit(), LbfgsConfig::new()),
+        ("hexpat eps", hexpat, LbfgsConfig::new()),
+        ("torus eps", torus, LbfgsConfig::new()),
+        ("oct max_iterations", Domain::oct(), {
+            let mut c = LbfgsConfig::new();
+            c.max_iterations = 7;
+            c
+        }),
+        ("oct max_evaluations", Domain::oct(), {
+            let mut c = LbfgsConfig::new();
+            c.max_evaluations = 9;
+            c
+        }),
+    ];
+    for (name, domain, config) in cases {
+        check_final_topology(name, domain, Uniform, config);
+    }
+    check_final_topology("oct rho1", Domain::oct(), Rho1, LbfgsConfig::new());
+}
+
+fn check_final_topology<D: Density + Copy>(
+    name: &str,
+    domain: Domain<'_>,
+    density: D,
+    config: LbfgsConfig,
+) {
+    let n = 150;
+    let mut sites = random_sites(&domain, n, 12);
+    let mut b = Buffers::new(n);
+    let ws = Workspace::new(&mut b.f, &mut b.u);
+    let mut objective = CvtObjective::new(
+        domain,
+        density,
+        QuadratureRule::default(),
+        ws,
+        &mut b.scratch,
+        n,
+    )
+    .unwrap();
+    let mut memory = LbfgsMemory::new(&mut b.memory, 2 * n, 7).unwrap();
+    let mut trials = 0usize;
+    let mut counting = Counting {
+        inner: &mut objective,
+        trials: &mut trials,
+    };
+    let report = minimize(&mut counting, &mut sites, &config, &mut memory, &mut ()).unwrap();
+    assert!(objective.last_is_complete(), "{name}: {report:?}");
+    let ws = objective.workspace();
+    assert!(ws.has_topology(), "{name}");
+    let mut wrapped = sites.clone();
+    objective.canonical(&mut wrapped);
+    let fresh = gersho_tests::eval(&domain, &density, &wrapped);
+    let last = objective.last();
+    assert_eq!(last.energy.to_bits(), fresh.e.energy.to_bits(), "{name}");
+    assert_eq!(report.energy.to_bits(), fresh.e.energy.to_bits(), "{name}");
+    assert_eq!(
+        (last.boundary_sites, last.interior_irregular),
+        (fresh.e.boundary_sites, fresh.e.interior_irregular),
+        "{name}"
+    );
+    assert!(
+        last.boundary_sites + last.interior_irregular > 0,
+        "{name}: counted"
+    );
+    for i in 0..n {
+        assert_eq!(
+            ws.neighbours(i),
+            &fresh.neighbours[i][..],
+            "{name}: site {i}"
+        );
+        assert_eq!(ws.touches_boundary(i), fresh.boundary[i], "{name}");
+        assert_eq!(
+            ws.mean_spoke(i).to_bits(),
+            fresh.spokes[i].to_bits(),
+            "{name}"
+        );
+    }
+    if D::UNIFORM {
+        assert!(trials > 0, "{name}: trials were evaluated");
+    } else {
+        assert_eq!(trials, 0, "{name}: every trial evaluated in full");
+    }
+}
+
+/// Counts the trial evaluations that skipped something (`last_is_complete` false after them).
+struct Counting<'a, O> {
+    inner: &'a mut O,
+    trials: &'a mut usize,
+}
+
+impl<O: Objective> Objective for Counting<'_, O> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn project(&self, x: &mut [f64]) {
+        self.inner.project(x)
+    }
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.inner.evaluate(x, grad)
+    }
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        let f = self.inner.evaluate_trial(x, grad);
+        *self.trials += usize::from(!self.inner.last_is_complete());
+        f
+    }
+    fn last_is_complete(&self) -> bool {
+        self.inner.last_is_complete()
+    }
+    fn last(&self) -> Evaluation {
+        self.inner.last()
+    }
+    fn initial_step(&self) -> f64 {
+        self.inner.initial_step()
+    }
+    fn precondition(&self, v: &mut [f64]) {
+        self.inner.precondition(v)
+    }
 }

@@ -23,14 +23,8 @@ struct InDomain<O> {
     domain: Domain<'static>,
 }
 
-impl<O: Objective> Objective for InDomain<O> {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-    fn project(&self, x: &mut [f64]) {
-        self.inner.project(x)
-    }
-    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+impl<O> InDomain<O> {
+    fn check(&self, x: &[f64]) {
         if self.domain.period().is_none() {
             for (i, p) in x.chunks_exact(2).enumerate() {
                 assert!(
@@ -39,7 +33,26 @@ impl<O: Objective> Objective for InDomain<O> {
                 );
             }
         }
+    }
+}
+
+impl<O: Objective> Objective for InDomain<O> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn project(&self, x: &mut [f64]) {
+        self.inner.project(x)
+    }
+    fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.check(x);
         self.inner.evaluate(x, grad)
+    }
+    fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
+        self.check(x);
+        self.inner.evaluate_trial(x, grad)
+    }
+    fn last_is_complete(&self) -> bool {
+        self.inner.last_is_complete()
     }
     fn last(&self) -> Evaluation {
         self.inner.last()
