@@ -44,6 +44,10 @@ impl LloydConfig {
 
 /// Runs Lloyd's method from `x` (overwritten); `grad` is scratch of `2n` values.
 ///
+/// Iterates after the first are evaluated by [`Objective::evaluate_trial`]; on return the
+/// objective's last evaluation is a complete one at `x`, as after [`crate::lbfgs::minimize`]
+/// (one more evaluation, counted, where the last iterate's was not).
+///
 /// # Errors
 /// An error of the evaluation, or `grad` too short.
 pub fn lloyd<D: Density, E: Executor, B: Observer>(
@@ -75,23 +79,31 @@ pub fn lloyd<D: Density, E: Executor, B: Observer>(
             None
         }
     };
-    let report = |t, it, o: &CvtObjective<'_, '_, D, E>| {
+    // Iterates after the first are evaluated as trials (a Lloyd step needs the masses and
+    // moments only); the one returned again in full if that skipped the topology, so that the
+    // objective's workspace describes it.
+    let report = |t, it, o: &mut CvtObjective<'_, '_, D, E>, x: &[f64], grad: &mut [f64]| {
+        let mut evaluations = it + 1;
+        if !o.last_is_complete() {
+            o.evaluate(x, grad)?;
+            evaluations += 1;
+        }
         let e = o.last();
-        Report {
+        Ok(Report {
             termination: t,
             iterations: it,
-            evaluations: it + 1,
+            evaluations,
             energy: e.energy,
             eps: e.eps,
             grad_rel: e.grad_rel,
-        }
+        })
     };
     loop {
         if let Some(t) = done(objective) {
-            return Ok(report(t, iterations, objective));
+            return report(t, iterations, objective, x, grad);
         }
         if iterations >= config.max_iterations {
-            return Ok(report(Termination::MaxIterations, iterations, objective));
+            return report(Termination::MaxIterations, iterations, objective, x, grad);
         }
         let masses = objective.workspace().masses();
         let mut moved = 0.0f64;
@@ -109,7 +121,7 @@ pub fn lloyd<D: Density, E: Executor, B: Observer>(
         }
         objective.project(x);
         let previous = f;
-        f = objective.evaluate(x, grad)?;
+        f = objective.evaluate_trial(x, grad)?;
         iterations += 1;
         let e = objective.last();
         let event = Event::Iteration {
@@ -121,7 +133,7 @@ pub fn lloyd<D: Density, E: Executor, B: Observer>(
             step: moved,
         };
         if let ControlFlow::Break(()) = observer.observe(&event) {
-            return Ok(report(Termination::Interrupted, iterations, objective));
+            return report(Termination::Interrupted, iterations, objective, x, grad);
         }
         stalled = if previous - f <= 1e-15 * libm::fabs(f) {
             stalled + 1
@@ -129,7 +141,7 @@ pub fn lloyd<D: Density, E: Executor, B: Observer>(
             0
         };
         if moved == 0.0 || stalled >= 10 {
-            return Ok(report(Termination::Stalled, iterations, objective));
+            return report(Termination::Stalled, iterations, objective, x, grad);
         }
     }
 }

@@ -3,18 +3,21 @@
 //! the same run on the same uniform random sites in [0,1]², one thread.
 //!
 //! `cargo bench -p gersho-tests --bench peers [-- N ...]` prints one JSON line per n with the
-//! medians (ns per site or cell) and the ratios the foundation issue sets targets on.
+//! medians (ns per site or cell) and the ratios the foundation issue sets targets on. The
+//! targets are on the full evaluation (cells, moments, neighbour lists, everything); beside it
+//! is the evaluation a line search pays for its trial points under ρ ≡ 1
+//! (`evaluate_moments_on`: the same cells and moments, no topology), informative only.
 //!
-//! The three are timed in interleaved rounds (gersho, delaunator, voronoice, then again), and
-//! each ratio is the median of the per-round ratios: this machine's speed drifts by up to 2×
-//! within a minute, and timing each program's repetitions in a block of their own gave
-//! delaunator ratios from 0.56 to 1.01 in three runs of the same binary.
+//! All are timed in interleaved rounds (gersho, its moments only, delaunator, voronoice, then
+//! again), and each ratio is the median of the per-round ratios: this machine's speed drifts
+//! by up to 2× within a minute, and timing each program's repetitions in a block of their own
+//! gave delaunator ratios from 0.56 to 1.01 in three runs of the same binary.
 
 use std::time::Instant;
 
 use gersho::bench::median;
 use gersho::{random_sites, DensityKind, Evaluator};
-use gersho_core::Domain;
+use gersho_core::{evaluate_moments_on, Domain, QuadratureRule, Sequential, Uniform, Workspace};
 
 /// Seconds one call of `f` takes.
 fn time_once(f: &mut impl FnMut()) -> f64 {
@@ -43,6 +46,24 @@ fn main() {
             ev.evaluate(&domain, DensityKind::Uniform, &sites)
                 .expect("valid sites");
         };
+        let (mut wf, mut wu) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        );
+        let mut ws = Workspace::new(&mut wf, &mut wu);
+        let (rule, mut grad) = (QuadratureRule::default(), vec![0.0; 2 * n]);
+        let mut moments = || {
+            evaluate_moments_on(
+                &Sequential,
+                &domain,
+                &Uniform,
+                &rule,
+                &sites,
+                &mut ws,
+                &mut grad,
+            )
+            .expect("valid sites");
+        };
         let dpts: Vec<delaunator::Point> = sites
             .chunks_exact(2)
             .map(|p| delaunator::Point { x: p[0], y: p[1] })
@@ -66,17 +87,23 @@ fn main() {
         };
         // One warm-up round, then `reps` timed ones.
         gersho();
+        moments();
         delaunay();
         voronoi();
-        let (mut g, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut g, mut m, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for _ in 0..reps {
             g.push(time_once(&mut gersho));
+            m.push(time_once(&mut moments));
             d.push(time_once(&mut delaunay));
             v.push(time_once(&mut voronoi));
         }
-        let ratio = |peer: &[f64]| median(peer.iter().zip(&g).map(|(p, g)| p / g).collect());
-        let (delaunator_ratio, voronoice_ratio) = (ratio(&d), ratio(&v));
-        let (gersho_s, delaunator_s, voronoice_s) = (median(g), median(d), median(v));
+        let ratio = |peer: &[f64], ours: &[f64]| {
+            median(peer.iter().zip(ours).map(|(p, g)| p / g).collect())
+        };
+        let (delaunator_ratio, voronoice_ratio) = (ratio(&d, &g), ratio(&v, &g));
+        let delaunator_moments_ratio = ratio(&d, &m);
+        let (gersho_s, moments_s) = (median(g), median(m));
+        let (delaunator_s, voronoice_s) = (median(d), median(v));
 
         let per = |s: f64| s * 1e9 / n as f64;
         println!(
@@ -87,10 +114,12 @@ fn main() {
                 "threads": 1,
                 "reps": reps,
                 "gersho_eval_ns_per_cell": per(gersho_s),
+                "gersho_moments_ns_per_cell": per(moments_s),
                 "delaunator_ns_per_site": per(delaunator_s),
                 "voronoice_ns_per_cell": per(voronoice_s),
                 "delaunator_over_gersho": delaunator_ratio,
                 "voronoice_over_gersho": voronoice_ratio,
+                "delaunator_over_gersho_moments": delaunator_moments_ratio,
                 "target_delaunator_over_gersho": 1.0,
                 "target_voronoice_over_gersho": 1.8,
             })

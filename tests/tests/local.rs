@@ -282,6 +282,7 @@ fn lloyd_never_increases_the_energy_and_converges() {
         )
         .unwrap();
         assert_eq!(report.termination, Termination::EpsTolerance, "{report:?}");
+        assert_describes("lloyd", &objective, &domain, &Uniform, &sites);
         // Lloyd is monotone up to the rounding of the energy's sum.
         let mut prev = f0;
         for &e in &energies {
@@ -452,7 +453,8 @@ fn bad_buffers_are_typed_errors() {
     ));
 }
 
-/// Trial points are evaluated without the topology under ρ ≡ 1, yet L-BFGS returns with the
+/// Trial points are evaluated without the topology under ρ ≡ 1, yet L-BFGS (and Lloyd, in
+/// `lloyd_never_increases_the_energy_and_converges`) returns with the
 /// objective's workspace describing the result in full, as a fresh evaluation of it does
 /// (neighbour lists, boundary flags, spokes, the counts), whatever the termination. Under ρ1
 /// trials are evaluated in full and the count has no extra evaluation.
@@ -507,25 +509,41 @@ fn check_final_topology<D: Density + Copy>(
         trials: &mut trials,
     };
     let report = minimize(&mut counting, &mut sites, &config, &mut memory, &mut ()).unwrap();
-    assert!(objective.last_is_complete(), "{name}: {report:?}");
+    let last = objective.last();
+    assert_eq!(report.energy.to_bits(), last.energy.to_bits(), "{name}");
+    assert_describes(name, &objective, &domain, &density, &sites);
+    // The counts are compared with a fresh evaluation's: these are not all zero.
+    assert!(last.boundary_sites + last.interior_irregular > 0, "{name}");
+    if D::UNIFORM {
+        assert!(trials > 0, "{name}: trials were evaluated");
+    } else {
+        assert_eq!(trials, 0, "{name}: every trial evaluated in full");
+    }
+}
+
+/// The objective's last evaluation is complete, and its figures and workspace are those of a
+/// fresh evaluation of `sites`.
+fn assert_describes<D: Density>(
+    name: &str,
+    objective: &CvtObjective<'_, '_, D>,
+    domain: &Domain<'_>,
+    density: &D,
+    sites: &[f64],
+) {
+    assert!(objective.last_is_complete(), "{name}");
     let ws = objective.workspace();
     assert!(ws.has_topology(), "{name}");
-    let mut wrapped = sites.clone();
+    let mut wrapped = sites.to_vec();
     objective.canonical(&mut wrapped);
-    let fresh = gersho_tests::eval(&domain, &density, &wrapped);
+    let fresh = gersho_tests::eval(domain, density, &wrapped);
     let last = objective.last();
     assert_eq!(last.energy.to_bits(), fresh.e.energy.to_bits(), "{name}");
-    assert_eq!(report.energy.to_bits(), fresh.e.energy.to_bits(), "{name}");
     assert_eq!(
         (last.boundary_sites, last.interior_irregular),
         (fresh.e.boundary_sites, fresh.e.interior_irregular),
         "{name}"
     );
-    assert!(
-        last.boundary_sites + last.interior_irregular > 0,
-        "{name}: counted"
-    );
-    for i in 0..n {
+    for i in 0..sites.len() / 2 {
         assert_eq!(
             ws.neighbours(i),
             &fresh.neighbours[i][..],
@@ -537,11 +555,6 @@ fn check_final_topology<D: Density + Copy>(
             fresh.spokes[i].to_bits(),
             "{name}"
         );
-    }
-    if D::UNIFORM {
-        assert!(trials > 0, "{name}: trials were evaluated");
-    } else {
-        assert_eq!(trials, 0, "{name}: every trial evaluated in full");
     }
 }
 
