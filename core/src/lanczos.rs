@@ -27,6 +27,7 @@
 
 use crate::error::Error;
 use crate::objective::HessianObjective;
+use crate::vector::dot;
 
 /// Settings of [`lowest_curvature`].
 #[non_exhaustive]
@@ -360,10 +361,6 @@ fn start_entry(i: usize) -> f64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^= z >> 31;
     (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y)
 }
 
 fn scale(v: &mut [f64], s: f64) {

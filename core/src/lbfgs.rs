@@ -20,6 +20,7 @@ use core::ops::ControlFlow;
 use crate::error::Error;
 use crate::objective::Objective;
 use crate::observer::{Event, Observer};
+use crate::vector::dot;
 
 /// Why a local minimisation stopped.
 #[non_exhaustive]
@@ -152,14 +153,6 @@ impl<'a> LbfgsMemory<'a> {
         }
         Ok(LbfgsMemory { buf, dim, m })
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for k in 0..a.len() {
-        s += a[k] * b[k];
-    }
-    s
 }
 
 /// How far an accepted step may raise the energy: its own rounding (a few ulps of a sum of

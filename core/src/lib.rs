@@ -101,6 +101,7 @@ pub mod second_order;
 pub mod surface;
 pub mod topology;
 mod triangle_rules;
+mod vector;
 pub mod workspace;
 
 pub use cell::{Cell, CellBuilder};

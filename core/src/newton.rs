@@ -40,6 +40,7 @@ use crate::error::Error;
 use crate::lbfgs::{minimize, LbfgsConfig, LbfgsMemory, Report, Termination, ROUNDING};
 use crate::objective::HessianObjective;
 use crate::observer::{Event, Observer};
+use crate::vector::dot;
 
 /// Settings of [`minimize_newton`].
 #[non_exhaustive]
@@ -149,14 +150,6 @@ impl<'a> NewtonMemory<'a> {
 /// Iterations without progress after which a run is [`Termination::Stalled`]: Newton steps
 /// either make progress or fail the line search, so the window is short.
 pub const NEWTON_STALL_WINDOW: usize = 5;
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for k in 0..a.len() {
-        s += a[k] * b[k];
-    }
-    s
-}
 
 /// Minimises `objective` from `x` (overwritten with the result) by truncated Newton.
 ///

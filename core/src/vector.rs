@@ -1,0 +1,47 @@
+//! The dot product of the optimisers' long vectors (L-BFGS, Newton's CG, Lanczos), in a
+//! fixed order.
+//!
+//! A single running sum `s += a_k·b_k` waits at every element for the previous addition (its
+//! latency, three or four cycles), which made the dot products of L-BFGS about 5 % of a
+//! 16,000-site minimisation. Eight partial sums, one per residue of `k` mod 8, are
+//! independent; they are then added pairwise. The order is fixed by this source alone (Rust
+//! does not contract `a·b + c` into a fused multiply-add), so the bits are the same on every
+//! machine, whether the compiler vectorises the lanes or not.
+
+/// `Σ a_k b_k` over the common length.
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            lanes[k] += x[k] * y[k];
+        }
+    }
+    for (k, (x, y)) in ra.iter().zip(rb).enumerate() {
+        lanes[k] += x * y;
+    }
+    let l = [
+        lanes[0] + lanes[4],
+        lanes[1] + lanes[5],
+        lanes[2] + lanes[6],
+        lanes[3] + lanes[7],
+    ];
+    (l[0] + l[2]) + (l[1] + l[3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dot;
+
+    #[test]
+    fn dot_is_exact_on_small_integers_and_handles_every_remainder() {
+        for n in 0..40 {
+            let a: [f64; 40] = core::array::from_fn(|k| k as f64 - 7.0);
+            let b: [f64; 40] = core::array::from_fn(|k| (3 * k % 11) as f64);
+            let expected: f64 = (0..n).map(|k| a[k] * b[k]).sum();
+            assert_eq!(dot(&a[..n], &b[..n]), expected, "n = {n}");
+        }
+    }
+}
