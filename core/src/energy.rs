@@ -34,9 +34,10 @@ pub struct Evaluation {
     pub grad_norm: f64,
     /// Lu's ‖∇F‖ / ‖X‖.
     pub grad_rel: f64,
-    /// Sites whose cell touches the domain boundary.
+    /// Sites whose cell touches the domain boundary (0 from [`evaluate_moments_on`]).
     pub boundary_sites: usize,
-    /// Interior sites (cell off the boundary) whose valence is not 6.
+    /// Interior sites (cell off the boundary) whose valence is not 6 (0 from
+    /// [`evaluate_moments_on`]).
     pub interior_irregular: usize,
 }
 
@@ -196,28 +197,8 @@ pub fn evaluate_on<D: Density, E: Executor>(
     ws: &mut Workspace<'_>,
     grad: &mut [f64],
 ) -> Result<Evaluation, Error> {
-    // Each job handed over costs a thread wake-up: below two runs of cells the passes after
-    // them cost less than that, too.
-    if cell_jobs(executor, sites.len() / 2) <= 1 {
-        return evaluate_cells(
-            &Sequential,
-            domain,
-            Scope::whole(domain),
-            sites,
-            ws,
-            grad,
-            |cells| cells.build_sequential(density, rule, &mut |_| {}),
-        );
-    }
-    evaluate_cells(
-        executor,
-        domain,
-        Scope::whole(domain),
-        sites,
-        ws,
-        grad,
-        |cells| cells.build_parallel(executor, density, rule),
-    )
+    let scope = Scope::whole(domain);
+    evaluate_scoped(executor, domain, scope, density, rule, sites, ws, grad)
 }
 
 /// [`evaluate_on`] without the topology: the energy, gradient, masses and moments (with the
@@ -244,6 +225,23 @@ pub fn evaluate_moments_on<D: Density, E: Executor>(
         topology: false,
         ..Scope::whole(domain)
     };
+    evaluate_scoped(executor, domain, scope, density, rule, sites, ws, grad)
+}
+
+/// [`evaluate_on`] and [`evaluate_moments_on`]: the cells of `scope` as jobs of `executor`.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_scoped<D: Density, E: Executor>(
+    executor: &E,
+    domain: &Domain<'_>,
+    scope: Scope,
+    density: &D,
+    rule: &QuadratureRule,
+    sites: &[f64],
+    ws: &mut Workspace<'_>,
+    grad: &mut [f64],
+) -> Result<Evaluation, Error> {
+    // Each job handed over costs a thread wake-up: below two runs of cells the passes after
+    // them cost less than that, too.
     if cell_jobs(executor, sites.len() / 2) <= 1 {
         return evaluate_cells(&Sequential, domain, scope, sites, ws, grad, |cells| {
             cells.build_sequential(density, rule, &mut |_| {})

@@ -79,9 +79,8 @@ pub fn lloyd<D: Density, E: Executor, B: Observer>(
             None
         }
     };
-    // Iterates after the first are evaluated as trials (a Lloyd step needs the masses and
-    // moments only); the one returned again in full if that skipped the topology, so that the
-    // objective's workspace describes it.
+    // A Lloyd step needs the masses and moments only: iterates are evaluated as trials, and
+    // the one returned again in full if that skipped the topology.
     let report = |t, it, o: &mut CvtObjective<'_, '_, D, E>, x: &[f64], grad: &mut [f64]| {
         let mut evaluations = it + 1;
         if !o.last_is_complete() {
