@@ -70,24 +70,10 @@ fn fingerprint_on<D: Density, E: Executor>(
 }
 
 fn bits(e: &gersho_core::Evaluation, grad: &[f64], ws: &Workspace<'_>) -> Vec<u64> {
-    let n = e.n;
-    let mut out = vec![
-        e.energy.to_bits(),
-        e.mass.to_bits(),
-        e.area.to_bits(),
-        e.eps.to_bits(),
-        e.grad_norm.to_bits(),
-        e.grad_rel.to_bits(),
-        e.boundary_sites as u64,
-        e.interior_irregular as u64,
-        e.n as u64,
-    ];
-    out.extend(grad.iter().map(|g| g.to_bits()));
-    out.extend(ws.masses().iter().map(|g| g.to_bits()));
-    out.extend(ws.cell_energies().iter().map(|g| g.to_bits()));
-    for i in 0..n {
-        let (x, y) = ws.first_moment(i);
-        out.extend([x.to_bits(), y.to_bits(), ws.mean_spoke(i).to_bits()]);
+    let mut out = moment_bits(e, grad, ws);
+    out.extend([e.boundary_sites as u64, e.interior_irregular as u64]);
+    for i in 0..e.n {
+        out.push(ws.mean_spoke(i).to_bits());
         out.push(ws.touches_boundary(i) as u64);
         out.push(u64::MAX); // separator between neighbour lists
         out.extend(ws.neighbours(i).iter().map(|&j| j as u64));
