@@ -261,10 +261,11 @@ impl<D: Density, E: Executor> Objective for CvtObjective<'_, '_, D, E> {
         self.evaluate_into(x, grad, None, true)
     }
 
-    /// Without the topology under ρ ≡ 1, where it is about a fifth of an evaluation (the
-    /// returned point's evaluation again costs a short local search one more, about 14
-    /// evaluations for Lu's MCM updates). Under a quadrature density it is about 5 %, less
-    /// than that extra evaluation, so trials are evaluated in full.
+    /// Without the topology under ρ ≡ 1, where it is about a fifth of an evaluation; the
+    /// optimiser then evaluates the point it returns once more in full, one evaluation more
+    /// per local search (Lu's MCM updates take about 14). Under a quadrature density the
+    /// topology is about 5 % of an evaluation, less than that extra one costs such a search,
+    /// so trials are evaluated in full.
     fn evaluate_trial(&mut self, x: &[f64], grad: &mut [f64]) -> Result<f64, Error> {
         self.evaluate_into(x, grad, None, !D::UNIFORM)
     }

@@ -136,8 +136,8 @@ impl<'a> Workspace<'a> {
 
     /// True if the last evaluation computed the topology ([`Workspace::neighbours`],
     /// [`Workspace::touches_boundary`], [`Workspace::mean_spoke`]): every evaluation does
-    /// except [`crate::energy::evaluate_moments_on`]'s, after which those are empty, false
-    /// and zero.
+    /// except [`crate::energy::evaluate_moments_on`]'s, after which they mean nothing (the
+    /// neighbour lists are empty).
     pub fn has_topology(&self) -> bool {
         self.topology
     }
