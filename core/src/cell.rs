@@ -17,6 +17,7 @@
 
 use glam::DVec2;
 
+use crate::canonical::{margin_squared, rebuild, Sides, MAX_SIDES};
 use crate::clip::{clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, SNAP_TOLERANCE};
 use crate::density::Density;
 use crate::domain::{wrap, Domain};
@@ -122,6 +123,8 @@ pub struct Cell<'b> {
     fragments: Option<&'b Fragments>,
     neighbours: &'b [u32],
     neighbour_slots: &'b [u32],
+    /// Whether the cell was built from hinted neighbours rather than clipped.
+    pub(crate) from_hint: bool,
 }
 
 impl Cell<'_> {
@@ -188,6 +191,11 @@ pub struct CellBuilder<'g, 'd> {
     /// Whether cells of convex and periodic domains get their outline (neighbours, boundary
     /// flag, mean spoke).
     topology: bool,
+    /// Whether the current cell was rebuilt from its neighbours ([`crate::canonical`]).
+    rebuilt: bool,
+    /// The neighbours (slots) of the last cell, if rebuilt: see [`CellBuilder::hint`].
+    hint: [u32; MAX_SIDES],
+    hint_len: usize,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -205,6 +213,9 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             near: Near::new(),
             extent: domain.extent(),
             topology: true,
+            rebuilt: false,
+            hint: [0; MAX_SIDES],
+            hint_len: 0,
         }
     }
 
@@ -221,23 +232,16 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         self.grid.site_of_slot(slot)
     }
 
-    /// The cell of the site in grid slot `slot`, with its moments under `density`.
-    ///
-    /// # Errors
-    /// [`Error::DuplicateSites`], [`Error::CellTooComplex`], [`Error::BadDensity`].
-    pub fn build<D: Density>(
-        &mut self,
-        slot: usize,
-        density: &D,
-        rule: &QuadratureRule,
-    ) -> Result<Cell<'_>, Error> {
+    /// The start polygon of the cell of `slot` in `bufs[0]`; true if the domain is convex
+    /// (or periodic), so the clipped cell is the cell.
+    fn start(&mut self, slot: usize) -> Result<bool, Error> {
         let grid = self.grid;
         let site = grid.site_of_slot(slot);
         let p = grid.position(slot);
         let too_complex = |_: Overflow| Error::CellTooComplex { site };
         self.cur = 0;
         let start = &mut self.bufs[0];
-        let convex_domain = match &self.domain {
+        Ok(match &self.domain {
             Domain::Convex(c) => {
                 c.start_polygon(p, start).map_err(too_complex)?;
                 true
@@ -252,10 +256,147 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 push_box(start, b, BOUNDARY).map_err(too_complex)?;
                 false
             }
-        };
+        })
+    }
+
+    /// The neighbours (grid slots, in edge order) of the last cell built, if it was rebuilt
+    /// from them (see [`crate::canonical`]); else empty. A hint for the next evaluation.
+    pub(crate) fn hint(&self) -> &[u32] {
+        &self.hint[..self.hint_len]
+    }
+
+    /// The cell of the site in grid slot `slot`, with its moments under `density`.
+    ///
+    /// # Errors
+    /// [`Error::DuplicateSites`], [`Error::CellTooComplex`], [`Error::BadDensity`].
+    ///
+    /// Interior cells of convex domains are rebuilt from their neighbours where that is well
+    /// conditioned ([`crate::canonical`]), so that their bits do not depend on the order of
+    /// the cuts.
+    pub fn build<D: Density>(
+        &mut self,
+        slot: usize,
+        density: &D,
+        rule: &QuadratureRule,
+    ) -> Result<Cell<'_>, Error> {
+        let convex_domain = self.start(slot)?;
+        let grid = self.grid;
+        let (site, p) = (grid.site_of_slot(slot), grid.position(slot));
         match grid.tree {
             Some(root) => self.clip_by_tree(slot, site, p, root)?,
             None => self.clip_by_neighbours(slot, site, p)?,
+        }
+        self.rebuilt = false;
+        if let Domain::Convex(_) = self.domain {
+            let sides = Sides::new(self.bufs[self.cur].labels(), |l| {
+                grid.position(l as usize) - p
+            });
+            if let Some(sides) = sides {
+                let [a, b] = &mut self.bufs;
+                let out = if self.cur == 0 { b } else { a };
+                if rebuild(&sides, coordinate_scale(p), out) {
+                    self.cur ^= 1;
+                    self.rebuilt = true;
+                }
+            }
+        }
+        self.finish(slot, convex_domain, density, rule)
+    }
+
+    /// The cell of `slot`, built from `hint` (its neighbours' slots in edge order, from an
+    /// earlier evaluation) if they make it, else clipped as [`CellBuilder::build`] does: the
+    /// same cell, with the same bits, either way (see [`crate::canonical`]).
+    ///
+    /// They make it if they bound a well-conditioned interior cell of a convex domain (the
+    /// rebuild's conditions), that cell lies inside the domain by the margin, and every other
+    /// site within twice its radius (and the margin) clears it by the margin too. That
+    /// certificate needs no clipping and no sorting: a pass over the 3×3 block (and the rings
+    /// beyond, as far as the radius reaches) counting the sites within reach, which must be
+    /// the hinted ones alone, and an exact test of each other one only where there are more.
+    pub(crate) fn build_hinted<D: Density>(
+        &mut self,
+        slot: usize,
+        hint: &[u32],
+        density: &D,
+        rule: &QuadratureRule,
+    ) -> Result<Cell<'_>, Error> {
+        if self.certify_hint(slot, hint) {
+            self.cur = 0;
+            self.rebuilt = true;
+            let mut cell = self.finish(slot, true, density, rule)?;
+            cell.from_hint = true;
+            return Ok(cell);
+        }
+        self.build(slot, density, rule)
+    }
+
+    /// Builds the cell of `slot` from `hint` into `bufs[0]` and certifies it (see
+    /// [`CellBuilder::build_hinted`]).
+    fn certify_hint(&mut self, slot: usize, hint: &[u32]) -> bool {
+        let grid = self.grid;
+        let Domain::Convex(domain) = &self.domain else {
+            return false;
+        };
+        if grid.tree.is_some() || grid.period.is_some() {
+            return false;
+        }
+        let p = grid.position(slot);
+        let Some(sides) = Sides::new(hint, |l| grid.position(l as usize) - p) else {
+            return false;
+        };
+        let scale = coordinate_scale(p);
+        let cell = &mut self.bufs[0];
+        if !rebuild(&sides, scale, cell) {
+            return false;
+        }
+        let r2 = cell.max_norm_squared();
+        let margin = libm::sqrt(margin_squared(r2, scale));
+        if !domain.holds_inside(p, cell.vertices(), margin) {
+            return false;
+        }
+        // Every site at more than 2(R + margin) clears every vertex by the margin.
+        let reach = 2.0 * (libm::sqrt(r2) + margin);
+        let mut count = Reaching {
+            reach2: reach * reach,
+            count: 0,
+        };
+        let bucket = grid.bucket_coords(p);
+        count.count = within_block(grid, p, bucket, count.reach2) - 1; // less the site itself
+                                                                       // (Counting never fails.)
+        let _ = visit_rings(grid, slot, p, bucket, &mut count);
+        // Each hinted neighbour is within reach (its edge is at |u|/2 ≤ R from the site),
+        // so as many as there are hints means none other is.
+        if count.count == sides.len {
+            return true;
+        }
+        let mut clear = Clearing {
+            sides: &sides,
+            cell,
+            margin,
+            reach2: count.reach2,
+        };
+        visit_block(grid, slot, p, bucket, &mut clear).is_ok()
+            && visit_rings(grid, slot, p, bucket, &mut clear).is_ok()
+    }
+
+    /// The cell of `slot` from its clipped (or rebuilt) polygon: moments, and (as configured)
+    /// outline.
+    fn finish<D: Density>(
+        &mut self,
+        slot: usize,
+        convex_domain: bool,
+        density: &D,
+        rule: &QuadratureRule,
+    ) -> Result<Cell<'_>, Error> {
+        let grid = self.grid;
+        let site = grid.site_of_slot(slot);
+        let p = grid.position(slot);
+        let too_complex = |_: Overflow| Error::CellTooComplex { site };
+        self.hint_len = 0;
+        if self.rebuilt {
+            let labels = self.bufs[self.cur].labels();
+            self.hint[..labels.len()].copy_from_slice(labels);
+            self.hint_len = labels.len();
         }
         let cell = &self.bufs[self.cur];
 
@@ -278,7 +419,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             }
             .ok_or(Error::BadDensity { site })?;
             if self.topology {
-                self.outline.absorb(cell).map_err(too_complex)?;
+                if self.rebuilt {
+                    self.outline.absorb_rebuilt(cell);
+                } else {
+                    self.outline.absorb(cell).map_err(too_complex)?;
+                }
                 self.outline.finish(grid);
                 slots_to_sites(self.bufs[self.cur].labels_mut(), grid);
             }
@@ -293,6 +438,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 fragments: None,
                 neighbours: self.outline.neighbours(),
                 neighbour_slots: self.outline.neighbour_slots(),
+                from_hint: false,
             });
         }
         // Non-convex domain, cell near the boundary: intersect with each convex piece it meets.
@@ -372,6 +518,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             fragments: Some(&self.fragments),
             neighbours: self.outline.neighbours(),
             neighbour_slots: self.outline.neighbour_slots(),
+            from_hint: false,
         })
     }
 
@@ -449,38 +596,159 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             clipper.clip_reaching(c)?;
         }
 
-        let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
-        // Distances from the site to the four sides of its own bucket.
-        let (left, right) = (p.x - lo.x, lo.x + grid.cell.x - p.x);
-        let (below, above) = (p.y - lo.y, lo.y + grid.cell.y - p.y);
-        let mut k = 2;
-        loop {
-            let (reach_x, reach_y) = ((k - 1) as f64 * grid.cell.x, (k - 1) as f64 * grid.cell.y);
-            let ring_distance = (left + reach_x)
-                .min(right + reach_x)
-                .min(below + reach_y)
-                .min(above + reach_y);
-            if ring_distance * ring_distance >= 4.0 * clipper.r2 {
-                return Ok(());
-            }
-            if grid.period.is_none() && bx - k < 0 && by - k < 0 && bx + k >= gx && by + k >= gy {
-                return Ok(());
-            }
-            // Bottom and top rows, then the left and right columns between them.
-            for (row, gap) in [(by - k, below + reach_y), (by + k, above + reach_y)] {
-                if gap * gap < 4.0 * clipper.r2 {
-                    visit_row(grid, slot, p, row, bx - k, bx + k, |c| clipper.clip(c))?;
-                }
-            }
-            for d in (-k + 1)..k {
-                for col in [bx - k, bx + k] {
-                    if grid.distance2_to_bucket(p, col, by + d) < 4.0 * clipper.r2 {
-                        visit_row(grid, slot, p, by + d, col, col, |c| clipper.clip(c))?;
-                    }
-                }
-            }
-            k += 1;
+        visit_rings(grid, slot, p, (bx, by), &mut clipper)
+    }
+}
+
+/// What the ring search visits sites for: it stops where no site left can be within
+/// `reach2` (squared distance from the site).
+trait Reach {
+    fn reach2(&self) -> f64;
+    fn visit(&mut self, c: Candidate) -> Result<(), Error>;
+}
+
+impl Reach for Clipper<'_> {
+    #[inline(always)]
+    fn reach2(&self) -> f64 {
+        4.0 * self.r2
+    }
+
+    #[inline(always)]
+    fn visit(&mut self, c: Candidate) -> Result<(), Error> {
+        self.clip(c)
+    }
+}
+
+/// Counts the sites strictly within reach (other than the cell's own).
+struct Reaching {
+    reach2: f64,
+    count: usize,
+}
+
+impl Reach for Reaching {
+    #[inline(always)]
+    fn reach2(&self) -> f64 {
+        self.reach2
+    }
+
+    #[inline(always)]
+    fn visit(&mut self, c: Candidate) -> Result<(), Error> {
+        self.count += usize::from(c.u2 < self.reach2);
+        Ok(())
+    }
+}
+
+/// Checks that every site within reach is one of the cell's sides or clears every vertex of
+/// the cell by the margin; fails at the first that does neither.
+struct Clearing<'a> {
+    sides: &'a Sides,
+    cell: &'a Polygon,
+    margin: f64,
+    reach2: f64,
+}
+
+impl Reach for Clearing<'_> {
+    #[inline(always)]
+    fn reach2(&self) -> f64 {
+        self.reach2
+    }
+
+    fn visit(&mut self, c: Candidate) -> Result<(), Error> {
+        if c.u2 >= self.reach2 || self.sides.labels[..self.sides.len].contains(&c.label) {
+            return Ok(());
         }
+        let reach = self
+            .cell
+            .vertices()
+            .iter()
+            .fold(f64::NEG_INFINITY, |m, v| m.max(c.u.dot(*v)));
+        // The bisector is at (|u|²/2 − u·v)/|u| beyond vertex v.
+        let gap = 0.5 * c.u2 - reach;
+        if gap > 0.0 && gap * gap > self.margin * self.margin * c.u2 {
+            Ok(())
+        } else {
+            Err(Error::CellTooComplex {
+                site: c.label as usize,
+            })
+        }
+    }
+}
+
+/// The number of sites of the 3×3 block of buckets around `(bx, by)` (of a grid that is not
+/// periodic) strictly within `reach2` of `p`, as one tight loop over its three rows.
+#[inline(always)]
+fn within_block(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32), reach2: f64) -> usize {
+    let (gx, gy) = grid.dims;
+    let (x0, x1) = ((bx - 1).max(0), (bx + 1).min(gx - 1));
+    let mut within = 0;
+    for row in (by - 1).max(0)..=(by + 1).min(gy - 1) {
+        for xy in grid.positions(grid.row_slots(row, x0, x1)).chunks_exact(2) {
+            let u = DVec2::new(xy[0], xy[1]) - p;
+            within += usize::from(u.length_squared() < reach2);
+        }
+    }
+    within
+}
+
+/// Visits the sites of the 3×3 block of buckets around `(bx, by)` (other than `slot`).
+#[inline(always)]
+fn visit_block(
+    grid: &SiteGrid<'_>,
+    slot: usize,
+    p: DVec2,
+    (bx, by): (i32, i32),
+    visitor: &mut impl Reach,
+) -> Result<(), Error> {
+    for dy in -1..=1 {
+        visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| visitor.visit(c))?;
+    }
+    Ok(())
+}
+
+/// Visits the rings `k ≥ 2` of buckets around `(bx, by)`: ring `k` only while its distance
+/// from the site — the distance to the outside of the `(2k − 1)²` block, measured from the
+/// site's actual position — is below the visitor's reach, and of its buckets only those within
+/// reach.
+#[inline(always)]
+fn visit_rings(
+    grid: &SiteGrid<'_>,
+    slot: usize,
+    p: DVec2,
+    (bx, by): (i32, i32),
+    visitor: &mut impl Reach,
+) -> Result<(), Error> {
+    let (gx, gy) = grid.dims;
+    let lo = grid.origin + DVec2::new(bx as f64 * grid.cell.x, by as f64 * grid.cell.y);
+    // Distances from the site to the four sides of its own bucket.
+    let (left, right) = (p.x - lo.x, lo.x + grid.cell.x - p.x);
+    let (below, above) = (p.y - lo.y, lo.y + grid.cell.y - p.y);
+    let mut k = 2;
+    loop {
+        let (reach_x, reach_y) = ((k - 1) as f64 * grid.cell.x, (k - 1) as f64 * grid.cell.y);
+        let ring_distance = (left + reach_x)
+            .min(right + reach_x)
+            .min(below + reach_y)
+            .min(above + reach_y);
+        if ring_distance * ring_distance >= visitor.reach2() {
+            return Ok(());
+        }
+        if grid.period.is_none() && bx - k < 0 && by - k < 0 && bx + k >= gx && by + k >= gy {
+            return Ok(());
+        }
+        // Bottom and top rows, then the left and right columns between them.
+        for (row, gap) in [(by - k, below + reach_y), (by + k, above + reach_y)] {
+            if gap * gap < visitor.reach2() {
+                visit_row(grid, slot, p, row, bx - k, bx + k, |c| visitor.visit(c))?;
+            }
+        }
+        for d in (-k + 1)..k {
+            for col in [bx - k, bx + k] {
+                if grid.distance2_to_bucket(p, col, by + d) < visitor.reach2() {
+                    visit_row(grid, slot, p, by + d, col, col, |c| visitor.visit(c))?;
+                }
+            }
+        }
+        k += 1;
     }
 }
 
@@ -676,7 +944,7 @@ impl<'a> Clipper<'a> {
             bufs,
             cur,
             site,
-            scale: libm::fabs(p.x).max(libm::fabs(p.y)),
+            scale: coordinate_scale(p),
             r2: 0.0,
             r: 0.0,
         };
@@ -737,6 +1005,13 @@ impl<'a> Clipper<'a> {
         }
         Ok(())
     }
+}
+
+/// The magnitude of a site's coordinates, which the rounding of its cell's geometry scales
+/// with (all of it is relative to the site).
+#[inline(always)]
+fn coordinate_scale(p: DVec2) -> f64 {
+    libm::fabs(p.x).max(libm::fabs(p.y))
 }
 
 /// An upper bound on `√x` within 6.1%, for the rounding tolerance: halving the exponent and
@@ -1006,6 +1281,20 @@ impl Outline {
             self.count += 1;
         }
         Ok(())
+    }
+
+    /// [`Outline::absorb`] of a cell rebuilt from its neighbours ([`crate::canonical`]): its
+    /// labels are distinct sites, so neither the boundary, seams nor repeats need a test (the
+    /// result is the same).
+    fn absorb_rebuilt(&mut self, p: &Polygon) {
+        let (v, l) = (p.vertices(), p.labels());
+        for e in 0..v.len() {
+            self.spoke_sum += v[e].length();
+            let next = if e + 1 == v.len() { v[0] } else { v[e + 1] };
+            self.neighbours[self.count] = l[e];
+            self.count += usize::from((next - v[e]).length_squared() > self.min_edge2);
+        }
+        self.spokes += v.len();
     }
 
     /// Translates the neighbours' slots to site indices.

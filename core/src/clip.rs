@@ -158,6 +158,17 @@ impl Polygon {
         Ok(())
     }
 
+    /// Makes `self` the polygon of `vertices` and `labels` (at most [`POLYGON_CAPACITY`]),
+    /// whose largest squared vertex norm is `max_norm2`.
+    #[inline]
+    pub(crate) fn set(&mut self, vertices: &[DVec2], labels: &[u32], max_norm2: f64) {
+        let n = vertices.len().min(POLYGON_CAPACITY);
+        self.vertices[..n].copy_from_slice(&vertices[..n]);
+        self.labels[..n].copy_from_slice(&labels[..n]);
+        self.len = n;
+        self.max_norm2 = max_norm2;
+    }
+
     /// Appends a vertex whose outgoing edge has `label`.
     #[inline]
     pub fn push(&mut self, v: DVec2, label: u32) -> Result<(), Overflow> {

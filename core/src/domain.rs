@@ -234,6 +234,8 @@ pub struct ConvexDomain {
     len: usize,
     area: f64,
     bbox: Aabb,
+    /// Whether the domain is an axis-aligned rectangle (its bounding box).
+    is_box: bool,
 }
 
 impl ConvexDomain {
@@ -281,12 +283,18 @@ impl ConvexDomain {
         for (k, t) in edge_tolerance[..len].iter_mut().enumerate() {
             *t = -1e-13 * scale * (closed[k + 1] - closed[k]).length();
         }
+        let is_box = len == 4
+            && (0..4).all(|k| {
+                let e = closed[k + 1] - closed[k];
+                e.x == 0.0 || e.y == 0.0
+            });
         ConvexDomain {
             vertices: closed,
             edge_tolerance,
             len,
             area,
             bbox,
+            is_box,
         }
     }
 
@@ -369,6 +377,36 @@ impl ConvexDomain {
         let mut inside = true;
         for ((a, b), t) in v.iter().zip(next).zip(&self.edge_tolerance[..n]) {
             inside &= cross(*b - *a, p - *a) >= *t;
+        }
+        inside
+    }
+
+    /// True if every point `origin + v` (`v` in `points`) lies inside every edge by more than
+    /// `margin`. Tested on the points' bounding box: one test per edge.
+    pub(crate) fn holds_inside(&self, origin: DVec2, points: &[DVec2], margin: f64) -> bool {
+        let mut b = Aabb::EMPTY;
+        for v in points {
+            b.include(*v);
+        }
+        if self.is_box {
+            let (lo, hi) = (origin + b.min, origin + b.max);
+            let inner = (
+                self.bbox.min + DVec2::splat(margin),
+                self.bbox.max - DVec2::splat(margin),
+            );
+            return lo.x > inner.0.x && lo.y > inner.0.y && hi.x < inner.1.x && hi.y < inner.1.y;
+        }
+        let centre = origin + (b.min + b.max) * 0.5;
+        let half = (b.max - b.min) * 0.5;
+        let n = self.len;
+        let (v, next) = (&self.vertices[..n], &self.vertices[1..=n]);
+        let mut inside = true;
+        for (a, b) in v.iter().zip(next) {
+            let e = *b - *a;
+            // The box's lowest point against the edge, as a cross product (|e| times the
+            // distance inside).
+            let low = cross(e, centre - *a) - libm::fabs(e.x) * half.y - libm::fabs(e.y) * half.x;
+            inside &= low > 0.0 && low * low > margin * margin * e.length_squared();
         }
         inside
     }

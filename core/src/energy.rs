@@ -7,6 +7,7 @@
 
 use glam::DVec2;
 
+use crate::canonical::MAX_SIDES;
 use crate::cell::{Cell, CellBuilder};
 use crate::density::Density;
 use crate::domain::Domain;
@@ -279,6 +280,7 @@ pub(crate) fn evaluate_in_box<D: Density, E: Executor>(
         site_area: Some(site_area),
         cells_for,
         topology: true,
+        hinted: false,
     };
     evaluate_cells(executor, domain, scope, sites, ws, grad, |cells| {
         cells.build_parallel(executor, density, rule)
@@ -294,6 +296,10 @@ struct Scope {
     cells_for: usize,
     /// Whether the cells' neighbour lists, boundary flags and spokes are computed too.
     topology: bool,
+    /// Whether the cells are built from the neighbours of the workspace's previous
+    /// evaluation where they make the cell, and leave theirs for the next
+    /// ([`CellBuilder::build_hinted`]; every cell is the same either way).
+    hinted: bool,
 }
 
 impl Scope {
@@ -304,6 +310,7 @@ impl Scope {
             site_area: None,
             cells_for: usize::MAX,
             topology: true,
+            hinted: true,
         }
     }
 }
@@ -319,6 +326,8 @@ struct CellOutputs<'g, 'a, 'd> {
     n: usize,
     /// All `n` slots as one run (its offsets into the whole pool).
     all: CellRun<'a>,
+    /// Cells built from their hints, once built.
+    hinted: usize,
 }
 
 /// The cells of the slots `start..start + mass.len()`, with a region of the neighbour pool of
@@ -339,6 +348,39 @@ struct CellRun<'a> {
     cells_for: usize,
     /// Whether neighbour lists, boundary flags and spokes are recorded (else: empty, 0).
     topology: bool,
+    /// The previous evaluation's hints, if any (read by every run).
+    hints_in: Option<HintsIn<'a>>,
+    /// This evaluation's hints, if they are kept: [`MAX_SIDES`] labels and a count per slot
+    /// of the run.
+    hints_out: Option<(&'a mut [u32], &'a mut [u32])>,
+    /// Cells built from their hints.
+    hinted: usize,
+}
+
+/// The hints of the previous evaluation, as [`crate::workspace::Layout::hints`] keeps them,
+/// and the maps between its slots and this one's.
+#[derive(Clone, Copy)]
+struct HintsIn<'a> {
+    labels: &'a [u32],
+    counts: &'a [u32],
+    /// The previous slot of each slot, and the slot of each previous slot.
+    prev_of: &'a [u32],
+    slot_of_prev: &'a [u32],
+}
+
+impl HintsIn<'_> {
+    /// The neighbours of the site in `slot` at the previous evaluation, as slots of this one,
+    /// into `out`; returns how many.
+    #[inline(always)]
+    fn get(&self, slot: usize, out: &mut [u32; MAX_SIDES]) -> usize {
+        let prev = self.prev_of[slot] as usize;
+        let m = (self.counts[prev] as usize).min(MAX_SIDES);
+        let labels = &self.labels[MAX_SIDES * prev..MAX_SIDES * prev + m];
+        for (o, &l) in out.iter_mut().zip(labels) {
+            *o = self.slot_of_prev[l as usize];
+        }
+        m
+    }
 }
 
 impl CellRun<'_> {
@@ -360,9 +402,25 @@ impl CellRun<'_> {
                 self.flags[k] = 0;
                 self.nbr_start[k] = used as u32;
                 self.spoke[k] = 0.0;
+                if let Some((_, counts)) = &mut self.hints_out {
+                    counts[k] = 0;
+                }
                 continue;
             }
-            let cell = match builder.build(self.start + k, density, rule) {
+            let slot = self.start + k;
+            let mut hint = [0u32; MAX_SIDES];
+            let hinted = match &self.hints_in {
+                Some(h) => h.get(slot, &mut hint),
+                None => 0,
+            };
+            let built = if hinted > 0 {
+                let cell = builder.build_hinted(slot, &hint[..hinted], density, rule);
+                self.hinted += usize::from(matches!(&cell, Ok(c) if c.from_hint));
+                cell
+            } else {
+                builder.build(slot, density, rule)
+            };
+            let cell = match built {
                 Ok(cell) => cell,
                 Err(e) => {
                     self.outcome = Err(e);
@@ -387,6 +445,11 @@ impl CellRun<'_> {
             }
             self.spoke[k] = cell.mean_spoke;
             visit(&cell);
+            if let Some((labels, counts)) = &mut self.hints_out {
+                let h = builder.hint();
+                labels[MAX_SIDES * k..MAX_SIDES * k + h.len()].copy_from_slice(h);
+                counts[k] = h.len() as u32;
+            }
         }
         self.outcome = Ok(used);
     }
@@ -410,7 +473,13 @@ impl CellOutputs<'_, '_, '_> {
             &mut self.all.nbr_start[..n],
         );
         let mut pool = &mut *self.all.pool;
-        let (cells_for, topology) = (self.all.cells_for, self.all.topology);
+        let mut hints_out = self
+            .all
+            .hints_out
+            .as_mut()
+            .map(|(labels, counts)| (&mut **labels, &mut **counts));
+        let (cells_for, topology, hints_in) =
+            (self.all.cells_for, self.all.topology, self.all.hints_in);
         let mut start = 0;
         for j in 0..jobs {
             let end = n * (j + 1) / jobs;
@@ -429,6 +498,12 @@ impl CellOutputs<'_, '_, '_> {
             let (p, rest_p) = core::mem::take(&mut pool).split_at_mut(pool_len);
             (mass, first, energy, spoke, flags, nbr_start, pool) =
                 (rest_m, rest_f, rest_e, rest_s, rest_fl, rest_ns, rest_p);
+            let run_hints = hints_out.take().map(|(labels, counts)| {
+                let (l, rest_l) = labels.split_at_mut(MAX_SIDES * len);
+                let (c, rest_c) = counts.split_at_mut(len);
+                hints_out = Some((rest_l, rest_c));
+                (l, c)
+            });
             let run = CellRun {
                 start,
                 mass: m,
@@ -441,6 +516,9 @@ impl CellOutputs<'_, '_, '_> {
                 outcome: Ok(0),
                 cells_for,
                 topology,
+                hints_in,
+                hints_out: run_hints,
+                hinted: 0,
             };
             if runs.push(run).is_err() {
                 unreachable!("jobs ≤ MAX_JOBS");
@@ -460,7 +538,10 @@ impl CellOutputs<'_, '_, '_> {
         let mut builder = CellBuilder::new(self.domain, self.grid).with_topology(self.all.topology);
         let mut runs = self.split(1);
         runs[0].build(&mut builder, density, rule, visit);
-        runs[0].outcome
+        let (outcome, hinted) = (runs[0].outcome, runs[0].hinted);
+        drop(runs);
+        self.hinted = hinted;
+        outcome
     }
 
     /// The cells as jobs of `executor`; the neighbour lists are then moved together in slot
@@ -478,6 +559,7 @@ impl CellOutputs<'_, '_, '_> {
         let (domain, grid, topology) = (self.domain, self.grid, self.all.topology);
         // (first slot, pool offset, entries used) of each run, once the runs are dropped.
         let mut extents: heapless::Vec<(usize, usize, usize), MAX_JOBS> = heapless::Vec::new();
+        let mut hinted = 0;
         {
             let mut runs = self.split(jobs);
             executor.for_each(&mut runs, |run| {
@@ -490,6 +572,7 @@ impl CellOutputs<'_, '_, '_> {
                     Ok(used) => {
                         let _ = extents.push((run.start, offset, used));
                         offset += run.pool.len();
+                        hinted += run.hinted;
                     }
                     // A run that filled its share of the pool may fit in the whole of it:
                     // the sequential loop decides (and gives its error, if any).
@@ -511,6 +594,7 @@ impl CellOutputs<'_, '_, '_> {
             }
             used += len;
         }
+        self.hinted = hinted;
         Ok(used)
     }
 }
@@ -546,6 +630,7 @@ fn evaluate_cells<E: Executor>(
         });
     }
     (ws.n, ws.topology) = (0, false);
+    let (ws_capacity, hint_set, hint_n) = (ws.capacity(), ws.hint_set, ws.hint_n);
     let layout = ws.layout();
     let (f, u) = (&mut *ws.f, &mut *ws.u);
     let (positions, rest) = f[layout.positions().0..].split_at_mut(layout.positions().1);
@@ -558,9 +643,19 @@ fn evaluate_cells<E: Executor>(
     let (flags, rest) = rest.split_at_mut(layout.flags().1 - layout.flags().0);
     let (nbr_start, rest) =
         rest.split_at_mut(layout.neighbour_start().1 - layout.neighbour_start().0);
-    let pool = &mut rest[..layout.neighbour_pool().1 - layout.neighbour_pool().0];
+    let (pool, rest) = rest.split_at_mut(layout.neighbour_pool().1 - layout.neighbour_pool().0);
+    let (set0, rest) = rest.split_at_mut(layout.hints(0).1 - layout.hints(0).0);
+    let (set1, maps) = rest.split_at_mut(layout.hints(1).1 - layout.hints(1).0);
+    let cap = ws_capacity;
+    // Hints are read from the set the last hinted evaluation wrote, and written to the other.
+    let (read_set, write_set) = if hint_set == 0 {
+        (&*set0, set1)
+    } else {
+        (&*set1, set0)
+    };
+    let hinted = scope.hinted && matches!(domain, Domain::Convex(_));
 
-    let used;
+    let (used, hinted_cells);
     {
         let buffers = GridBuffers {
             bucket_start: buckets,
@@ -576,6 +671,25 @@ fn evaluate_cells<E: Executor>(
             sites,
             buffers,
         );
+        let hints_in = if hinted && hint_n == n && grid.tree.is_none() {
+            let (prev_of, slot_of_prev) = maps.split_at_mut(cap);
+            let prev_slot_of_site = &read_set[(MAX_SIDES + 1) * cap..][..n];
+            for slot in 0..n {
+                let prev = prev_slot_of_site[grid.site_of_slot(slot)];
+                prev_of[slot] = prev;
+                slot_of_prev[prev as usize] = slot as u32;
+            }
+            Some(HintsIn {
+                labels: &read_set[..MAX_SIDES * cap],
+                counts: &read_set[MAX_SIDES * cap..(MAX_SIDES + 1) * cap],
+                prev_of: &prev_of[..n],
+                slot_of_prev: &slot_of_prev[..n],
+            })
+        } else {
+            None
+        };
+        let (out_labels, out_rest) = write_set.split_at_mut(MAX_SIDES * cap);
+        let hints_out = hinted.then(|| (&mut out_labels[..MAX_SIDES * n], &mut out_rest[..n]));
         // Per-cell results are stored by slot (the order cells are computed in), so the stores
         // are sequential; they are moved to site order below. Scattering them by site index
         // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
@@ -595,9 +709,14 @@ fn evaluate_cells<E: Executor>(
                 outcome: Ok(0),
                 cells_for: scope.cells_for,
                 topology: scope.topology,
+                hints_in,
+                hints_out,
+                hinted: 0,
             },
+            hinted: 0,
         };
         used = build_cells(&mut outputs)?;
+        hinted_cells = outputs.hinted;
     }
     nbr_start[n] = used as u32;
     // `slot_of_site` is filled only at the end: until then it holds the sites' buckets, then
@@ -702,8 +821,13 @@ fn evaluate_cells<E: Executor>(
     } else {
         e.grad_norm
     };
+    if hinted {
+        write_set[(MAX_SIDES + 1) * cap..][..n].copy_from_slice(&slot_of_site[..n]);
+        (ws.hint_set, ws.hint_n) = (1 - hint_set, n);
+    }
     ws.n = n;
     ws.topology = scope.topology;
+    ws.hinted_cells = hinted_cells;
     Ok(e)
 }
 

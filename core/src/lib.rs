@@ -71,6 +71,7 @@
 #[cfg(test)]
 extern crate std;
 
+mod canonical;
 pub mod cell;
 pub mod clip;
 pub mod density;

@@ -13,9 +13,13 @@
 //! assert_eq!(ws.capacity(), N);
 //! ```
 //!
-//! About 110 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
-//! order and flags (≈ 3.5 u32), neighbour lists (CSR, 1 + [`NEIGHBOURS_PER_SITE`] u32).
+//! About 194 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
+//! order and flags (≈ 3.5 u32), neighbour lists (CSR, 1 + [`NEIGHBOURS_PER_SITE`] u32), and
+//! two sets of hints (each [`MAX_SIDES`] + 2 u32) with the maps between two evaluations'
+//! slots (2 u32): the neighbours each cell had at the evaluation before, from which most cells
+//! of a local search are rebuilt instead of clipped (see [`Workspace::hinted_cells`]).
 
+use crate::canonical::MAX_SIDES;
 use crate::grid::bucket_capacity;
 
 /// Neighbour-pool entries reserved per site. The Delaunay graph of `n` points has at most
@@ -34,6 +38,11 @@ pub struct Workspace<'a> {
     /// False after an evaluation that skipped the neighbour lists, boundary flags and spokes
     /// ([`crate::energy::evaluate_moments_on`]).
     pub(crate) topology: bool,
+    /// The set of hints written last ([`Layout::hints`]) and its number of sites (0: none).
+    pub(crate) hint_set: usize,
+    pub(crate) hint_n: usize,
+    /// Cells of the last evaluation built from hints.
+    pub(crate) hinted_cells: usize,
 }
 
 /// Where each array lives in the two buffers, for `cap` sites.
@@ -83,7 +92,21 @@ impl Layout {
         let s = self.neighbour_start().1;
         (s, s + NEIGHBOURS_PER_SITE * self.cap + 64)
     }
+    /// The two sets of hints (each: [`MAX_SIDES`] labels and a count per slot, and the
+    /// slot of each site), one read while the other is written.
+    pub const fn hints(&self, set: usize) -> (usize, usize) {
+        let s = self.neighbour_pool().1 + set * HINT_SET_PER_SITE * self.cap;
+        (s, s + HINT_SET_PER_SITE * self.cap)
+    }
+    /// The previous slot of each slot, and the current slot of each previous one.
+    pub const fn hint_maps(&self) -> (usize, usize) {
+        let s = self.hints(1).1;
+        (s, s + 2 * self.cap)
+    }
 }
+
+/// u32 entries of one set of hints per site: the labels, their count, the site's slot.
+const HINT_SET_PER_SITE: usize = MAX_SIDES + 2;
 
 impl<'a> Workspace<'a> {
     /// f64 elements needed for `n` sites.
@@ -93,7 +116,7 @@ impl<'a> Workspace<'a> {
 
     /// u32 elements needed for `n` sites.
     pub const fn u32_len(n: usize) -> usize {
-        Layout { cap: n }.neighbour_pool().1
+        Layout { cap: n }.hint_maps().1
     }
 
     /// Bytes needed for `n` sites.
@@ -112,6 +135,9 @@ impl<'a> Workspace<'a> {
             capacity: cap,
             n: 0,
             topology: false,
+            hint_set: 0,
+            hint_n: 0,
+            hinted_cells: 0,
         }
     }
 
@@ -132,6 +158,14 @@ impl<'a> Workspace<'a> {
     /// True before the first evaluation.
     pub fn is_empty(&self) -> bool {
         self.n == 0
+    }
+
+    /// How many cells of the last evaluation were built from the neighbours their sites had at
+    /// the evaluation before, instead of by clipping. Interior cells of convex domains are, when
+    /// those neighbours still bound them (most cells between two steps of a local search); the
+    /// result has the same bits either way, so this is only a figure of speed.
+    pub fn hinted_cells(&self) -> usize {
+        self.hinted_cells
     }
 
     /// True if the last evaluation computed the topology ([`Workspace::neighbours`],

@@ -412,3 +412,91 @@ fn sampler_is_deterministic() {
         }
     }
 }
+
+/// Cells built from the neighbours of the workspace's previous evaluation (its hints) have the
+/// bits of cells clipped afresh. Along trajectories of moving sites — Lloyd steps, as at the
+/// start of a local search, then moves of a hundredth of a spacing, as near its end — every
+/// evaluation in a workspace that has seen the steps before (on one thread, on two, and
+/// moments only) equals the evaluation of the same sites in a fresh workspace; and in the
+/// convex domains most cells of the later steps were in fact hinted.
+#[test]
+fn hinted_cells_have_the_bits_of_clipped_ones() {
+    let pool = Threads::new(2).expect("threads");
+    for (name, domain, _) in named_domains() {
+        let n = 1100; // two jobs of cells on two threads
+        let mut sites = random_sites(&domain, n, 57);
+        let mut lcg = 0x2545_f491_4f6c_dd1du64;
+        let mut jitter = || {
+            lcg = lcg
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (lcg >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let spacing = (domain.area() / n as f64).sqrt();
+        let buffers = || {
+            (
+                vec![0.0; Workspace::f64_len(n)],
+                vec![0u32; Workspace::u32_len(n)],
+            )
+        };
+        let ((mut f1, mut u1), (mut f2, mut u2), (mut f3, mut u3)) =
+            (buffers(), buffers(), buffers());
+        let mut seq = Workspace::new(&mut f1, &mut u1);
+        let mut threaded = Workspace::new(&mut f2, &mut u2);
+        let mut lean = Workspace::new(&mut f3, &mut u3);
+        for (dname, density) in [("uniform", &Uniform as &dyn DensityBits), ("rho1", &Rho1)] {
+            let (mut hinted, mut cells) = (0, 0);
+            for step in 0..14 {
+                let (mut fresh_f, mut fresh_u) = buffers();
+                let mut fresh = Workspace::new(&mut fresh_f, &mut fresh_u);
+                let expected = density.plain(&domain, &sites, &mut fresh);
+                assert_eq!(
+                    fresh.hinted_cells(),
+                    0,
+                    "{name}: a fresh workspace has no hints"
+                );
+                let context = format!("{name} {dname} step {step}");
+                assert!(
+                    density.plain(&domain, &sites, &mut seq) == expected,
+                    "{context}: hinted evaluation differs"
+                );
+                if step >= 6 {
+                    hinted += seq.hinted_cells();
+                    cells += n;
+                }
+                assert!(
+                    density.on(&pool, &domain, &sites, &mut threaded) == expected,
+                    "{context}: hinted evaluation on two threads differs"
+                );
+                let moments = density.moments(None, &domain, &sites, &mut lean);
+                assert!(
+                    moments == density.full_moments(&domain, &sites, &mut fresh),
+                    "{context}: hinted moments-only evaluation differs"
+                );
+                // The next sites: a Lloyd step, or a small random move (kept in Ω).
+                for i in 0..n {
+                    let p = if step < 6 {
+                        let (fx, fy) = seq.first_moment(i);
+                        let m = seq.masses()[i];
+                        gersho_core::DVec2::new(sites[2 * i] + fx / m, sites[2 * i + 1] + fy / m)
+                    } else {
+                        gersho_core::DVec2::new(
+                            sites[2 * i] + 0.01 * spacing * jitter(),
+                            sites[2 * i + 1] + 0.01 * spacing * jitter(),
+                        )
+                    };
+                    let p = domain.project(p);
+                    (sites[2 * i], sites[2 * i + 1]) = (p.x, p.y);
+                }
+            }
+            if matches!(domain, Domain::Convex(_)) {
+                assert!(
+                    hinted * 10 > cells * 7,
+                    "{name} {dname}: only {hinted} of {cells} cells hinted"
+                );
+            } else {
+                assert_eq!(hinted, 0, "{name}: hints are for convex domains");
+            }
+        }
+    }
+}

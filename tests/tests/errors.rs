@@ -452,7 +452,8 @@ fn workspace_stays_within_300_bytes_per_site() {
             "n = {n}: {per_site} bytes per site"
         );
     }
-    // The figure itself, for the record: about 106 bytes per site.
+    // The figure itself, for the record: about 194 bytes per site (106 of them the
+    // evaluation's, 88 the two sets of hints).
     let per_site = gersho_core::Workspace::bytes(1_000_000) as f64 / 1e6;
-    assert!((100.0..=120.0).contains(&per_site), "{per_site}");
+    assert!((185.0..=205.0).contains(&per_site), "{per_site}");
 }
