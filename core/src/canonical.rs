@@ -24,15 +24,15 @@ use crate::cell::is_site_label;
 use crate::clip::Polygon;
 
 /// Most edges of a rebuilt cell (more go without: the clipped polygon is kept as it is).
-pub(crate) const MAX_SIDES: usize = 8;
+pub const MAX_SIDES: usize = 8;
 
 /// Smallest sine of a turn of a rebuilt outline (`1e-3`, about 0.06°): at a flatter one
 /// the vertex, the intersection of two nearly parallel lines, is ill conditioned.
-pub(crate) const MIN_SINE: f64 = 1e-3;
+pub const MIN_SINE: f64 = 1e-3;
 
 /// Shortest edge of a rebuilt cell, and the least clearance of every other site's bisector
 /// and of the domain's boundary, relative to `R + |x_i|`.
-pub(crate) const MARGIN: f64 = 1e-8;
+pub const MARGIN: f64 = 1e-8;
 
 /// The bisectors of a cell's neighbours: offset `u_k` from the site, `c_k = |u_k|²/2`, so
 /// that the half-plane of neighbour `k` is `u_k · x ≤ c_k`.
@@ -96,7 +96,8 @@ impl Sides {
 /// the test.
 #[inline(always)]
 pub(crate) fn rebuild(sides: &Sides, scale: f64, out: &mut Polygon) -> bool {
-    let m = sides.len;
+    // (At most MAX_SIDES, as `Sides::new` made it: said so, the indexing below needs no checks.)
+    let m = sides.len.min(MAX_SIDES);
     let (u, c) = (&sides.u, &sides.c);
     let mut v = [DVec2::ZERO; MAX_SIDES];
     let mut r2 = 0.0f64;

@@ -12,6 +12,13 @@
 //! at least `2r` away, so the cell is exact whatever the configuration — never a fixed
 //! neighbour count.
 //!
+//! **Hinted cells.** A cell can also be built from the neighbours its site had at the previous
+//! evaluation ([`CellBuilder`]'s hinted build): the polygon of their bisectors
+//! ([`crate::canonical`]), accepted if it lies inside the (convex) domain and no other site
+//! within twice its radius cuts it — a count over the same buckets, with no clipping and no
+//! sorting. Interior cells are rebuilt from their neighbours after clipping too, so both ways
+//! give the same bits.
+//!
 //! All geometry is in coordinates relative to the site, which keeps rounding proportional to
 //! the cell's size rather than to the coordinates' magnitude.
 

@@ -114,7 +114,19 @@ impl<'a> Domain<'a> {
     ///
     /// Points within a rounding tolerance of the boundary count as inside, so sites placed on
     /// an edge or a vertex by a computation are accepted.
+    #[inline]
     pub fn contains(&self, p: DVec2) -> bool {
+        // Rectangles, the usual case, inline (the optimisers ask for every site of every trial).
+        if let Domain::Convex(c) = self {
+            if c.is_box {
+                return c.box_contains(p);
+            }
+        }
+        self.contains_in_general(p)
+    }
+
+    #[inline(never)]
+    fn contains_in_general(&self, p: DVec2) -> bool {
         match self {
             Domain::Convex(c) => c.contains(p),
             Domain::Periodic(d) => p.x >= 0.0 && p.x < d.size.x && p.y >= 0.0 && p.y < d.size.y,
@@ -372,6 +384,9 @@ impl ConvexDomain {
     /// every projection asks, at every evaluation: the edges are all tested, without an early
     /// exit (inside points, the usual answer, test them all anyway) or a wrap at the last.
     fn contains(&self, p: DVec2) -> bool {
+        if self.is_box {
+            return self.box_contains(p);
+        }
         let n = self.len;
         let (v, next) = (&self.vertices[..n], &self.vertices[1..=n]);
         let mut inside = true;
@@ -379,6 +394,16 @@ impl ConvexDomain {
             inside &= cross(*b - *a, p - *a) >= *t;
         }
         inside
+    }
+
+    /// [`ConvexDomain::contains`] of an axis-aligned rectangle: the edges' test,
+    /// `cross(e, p − a) ≥ −1e-13·extent·|e|`, is for axis-aligned edges a distance inside
+    /// each side of at least −1e-13 of the extent.
+    #[inline(always)]
+    fn box_contains(&self, p: DVec2) -> bool {
+        let slack = DVec2::splat(1e-13 * self.bbox.size().max_element());
+        let (lo, hi) = (self.bbox.min - slack, self.bbox.max + slack);
+        (p.x >= lo.x) & (p.y >= lo.y) & (p.x <= hi.x) & (p.y <= hi.y)
     }
 
     /// True if every point `origin + v` (`v` in `points`) lies inside every edge by more than

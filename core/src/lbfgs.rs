@@ -20,7 +20,7 @@ use core::ops::ControlFlow;
 use crate::error::Error;
 use crate::objective::Objective;
 use crate::observer::{Event, Observer};
-use crate::vector::dot;
+use crate::vector::{axpy_dot, dot};
 
 /// Why a local minimisation stopped.
 #[non_exhaustive]
@@ -245,15 +245,26 @@ pub fn minimize<O: Objective, B: Observer>(
             ));
         }
         // Direction by the two-loop recursion (newest pair first, then oldest first).
+        // Each update is fused with the next pair's dot product (the same bits, one pass).
         d.copy_from_slice(g);
-        for j in 0..history {
+        let pair = |j: usize| {
             let slot = (newest + m - j) % m;
-            let s = &s_hist[slot * dim..(slot + 1) * dim];
-            let y = &y_hist[slot * dim..(slot + 1) * dim];
-            let a = rho[slot] * dot(s, d);
-            alpha_hist[slot] = a;
-            for k in 0..dim {
-                d[k] -= a * y[k];
+            (slot, slot * dim..(slot + 1) * dim)
+        };
+        if history > 0 {
+            let mut sd = dot(&s_hist[pair(0).1], d);
+            for j in 0..history {
+                let (slot, r) = pair(j);
+                let a = rho[slot] * sd;
+                alpha_hist[slot] = a;
+                let y = &y_hist[r];
+                if j + 1 < history {
+                    sd = axpy_dot(d, a, y, &s_hist[pair(j + 1).1]);
+                } else {
+                    for k in 0..dim {
+                        d[k] -= a * y[k];
+                    }
+                }
             }
         }
         // Initial inverse Hessian H0 = γ·P, with the objective's preconditioner P (for the CVT
@@ -269,14 +280,20 @@ pub fn minimize<O: Objective, B: Observer>(
                 *v *= gamma;
             }
         }
-        for j in (0..history).rev() {
-            let slot = (newest + m - j) % m;
-            let s = &s_hist[slot * dim..(slot + 1) * dim];
-            let y = &y_hist[slot * dim..(slot + 1) * dim];
-            let b = rho[slot] * dot(y, d);
-            let a = alpha_hist[slot];
-            for k in 0..dim {
-                d[k] += s[k] * (a - b);
+        if history > 0 {
+            // d += s·(a − b) is d − (b − a)·s, bit for bit.
+            let mut yd = dot(&y_hist[pair(history - 1).1], d);
+            for j in (0..history).rev() {
+                let (slot, r) = pair(j);
+                let (a, b) = (alpha_hist[slot], rho[slot] * yd);
+                let s = &s_hist[r];
+                if j > 0 {
+                    yd = axpy_dot(d, b - a, s, &y_hist[pair(j - 1).1]);
+                } else {
+                    for k in 0..dim {
+                        d[k] += s[k] * (a - b);
+                    }
+                }
             }
         }
         for v in d.iter_mut() {

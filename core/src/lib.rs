@@ -14,6 +14,12 @@
 //! [`mod@mcm`], all in
 //! caller storage ([`workspace`]), watched through [`observer`].
 //!
+//! A workspace remembers each cell's neighbours: the next evaluation builds an interior cell
+//! of a convex domain from them where they still bound it, certified without clipping, and
+//! every interior cell is rebuilt from its neighbours alone whichever way they were found, so
+//! the bits never depend on what the workspace evaluated before
+//! ([`Workspace::hinted_cells`]).
+//!
 //! Every buffer comes from the caller, every random number from the caller's RNG
 //! ([`sampling`]); the same input gives the same bits on every machine (f64, `libm`, sums in
 //! site-index order).
@@ -71,7 +77,7 @@
 #[cfg(test)]
 extern crate std;
 
-mod canonical;
+pub mod canonical;
 pub mod cell;
 pub mod clip;
 pub mod density;

@@ -15,7 +15,7 @@
 //!
 //! About 194 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
 //! order and flags (≈ 3.5 u32), neighbour lists (CSR, 1 + [`NEIGHBOURS_PER_SITE`] u32), and
-//! two sets of hints (each [`MAX_SIDES`] + 2 u32) with the maps between two evaluations'
+//! two sets of hints (each [`crate::canonical::MAX_SIDES`] + 2 u32) with the maps between two evaluations'
 //! slots (2 u32): the neighbours each cell had at the evaluation before, from which most cells
 //! of a local search are rebuilt instead of clipped (see [`Workspace::hinted_cells`]).
 
@@ -166,6 +166,12 @@ impl<'a> Workspace<'a> {
     /// result has the same bits either way, so this is only a figure of speed.
     pub fn hinted_cells(&self) -> usize {
         self.hinted_cells
+    }
+
+    /// Drops the hints: the next evaluation clips every cell, as in a fresh workspace (the
+    /// result is the same either way; for timing the clipping itself).
+    pub fn forget_hints(&mut self) {
+        self.hint_n = 0;
     }
 
     /// True if the last evaluation computed the topology ([`Workspace::neighbours`],

@@ -8,6 +8,12 @@
 //! is the evaluation a line search pays for its trial points under ρ ≡ 1
 //! (`evaluate_moments_on`: the same cells and moments, no topology), informative only.
 //!
+//! A workspace keeps each cell's neighbours as hints for its next evaluation, which builds
+//! most cells of a local search from them instead of clipping (`Workspace::hinted_cells`).
+//! The timings above are of cold evaluations (no hints, as the peers have none);
+//! `gersho_hinted_ns_per_cell` is the full evaluation of the sites moved by a hundredth of a
+//! spacing since the one before, as a local search's next step sees them, informative only.
+//!
 //! All are timed in interleaved rounds (gersho, its moments only, delaunator, voronoice, then
 //! again), and each ratio is the median of the per-round ratios: this machine's speed drifts
 //! by up to 2× within a minute, and timing each program's repetitions in a block of their own
@@ -17,7 +23,9 @@ use std::time::Instant;
 
 use gersho::bench::median;
 use gersho::{random_sites, DensityKind, Evaluator};
-use gersho_core::{evaluate_moments_on, Domain, QuadratureRule, Sequential, Uniform, Workspace};
+use gersho_core::{
+    evaluate_moments_on, evaluate_on, Domain, QuadratureRule, Sequential, Uniform, Workspace,
+};
 
 /// Seconds one call of `f` takes.
 fn time_once(f: &mut impl FnMut()) -> f64 {
@@ -53,6 +61,7 @@ fn main() {
         let mut ws = Workspace::new(&mut wf, &mut wu);
         let (rule, mut grad) = (QuadratureRule::default(), vec![0.0; 2 * n]);
         let mut moments = || {
+            ws.forget_hints();
             evaluate_moments_on(
                 &Sequential,
                 &domain,
@@ -63,6 +72,41 @@ fn main() {
                 &mut grad,
             )
             .expect("valid sites");
+        };
+        // The sites and a copy moved by a hundredth of a spacing, evaluated in turn.
+        let spacing = (1.0 / n as f64).sqrt();
+        let mut lcg = 0x9e37_79b9_7f4a_7c15u64;
+        let moved: Vec<f64> = sites
+            .iter()
+            .map(|&x| {
+                lcg = lcg
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                let jitter = (lcg >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                (x + 0.01 * spacing * jitter).clamp(0.0, 1.0)
+            })
+            .collect();
+        let (mut hf, mut hu) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        );
+        let mut hinted_ws = Workspace::new(&mut hf, &mut hu);
+        let mut hinted_grad = vec![0.0; 2 * n];
+        let (mut turn, mut hinted_cells) = (0usize, 0usize);
+        let mut hinted = || {
+            let at = if turn % 2 == 0 { &moved } else { &sites };
+            turn += 1;
+            evaluate_on(
+                &Sequential,
+                &domain,
+                &Uniform,
+                &rule,
+                at,
+                &mut hinted_ws,
+                &mut hinted_grad,
+            )
+            .expect("valid sites");
+            hinted_cells = hinted_ws.hinted_cells();
         };
         let dpts: Vec<delaunator::Point> = sites
             .chunks_exact(2)
@@ -88,12 +132,15 @@ fn main() {
         // One warm-up round, then `reps` timed ones.
         gersho();
         moments();
+        hinted();
         delaunay();
         voronoi();
         let (mut g, mut m, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut h = Vec::new();
         for _ in 0..reps {
             g.push(time_once(&mut gersho));
             m.push(time_once(&mut moments));
+            h.push(time_once(&mut hinted));
             d.push(time_once(&mut delaunay));
             v.push(time_once(&mut voronoi));
         }
@@ -102,7 +149,8 @@ fn main() {
         };
         let (delaunator_ratio, voronoice_ratio) = (ratio(&d, &g), ratio(&v, &g));
         let delaunator_moments_ratio = ratio(&d, &m);
-        let (gersho_s, moments_s) = (median(g), median(m));
+        let delaunator_hinted_ratio = ratio(&d, &h);
+        let (gersho_s, moments_s, hinted_s) = (median(g), median(m), median(h));
         let (delaunator_s, voronoice_s) = (median(d), median(v));
 
         let per = |s: f64| s * 1e9 / n as f64;
@@ -115,11 +163,14 @@ fn main() {
                 "reps": reps,
                 "gersho_eval_ns_per_cell": per(gersho_s),
                 "gersho_moments_ns_per_cell": per(moments_s),
+                "gersho_hinted_ns_per_cell": per(hinted_s),
+                "hinted_cells": hinted_cells,
                 "delaunator_ns_per_site": per(delaunator_s),
                 "voronoice_ns_per_cell": per(voronoice_s),
                 "delaunator_over_gersho": delaunator_ratio,
                 "voronoice_over_gersho": voronoice_ratio,
                 "delaunator_over_gersho_moments": delaunator_moments_ratio,
+                "delaunator_over_gersho_hinted": delaunator_hinted_ratio,
                 "target_delaunator_over_gersho": 1.0,
                 "target_voronoice_over_gersho": 1.8,
             })

@@ -151,6 +151,9 @@ pub fn cells(data: &[u8]) {
     let Ok(s) = sites(&mut u, b.min, b.max, 40) else {
         return;
     };
+    if let Ok(moved) = moved_sites(&mut u, domain, &s) {
+        hinted_matches_fresh(domain, &s, &moved);
+    }
     match check_evaluation(domain, &s) {
         Ok(()) => {
             // Small inputs: equal to the brute-force reference. Neighbour lists are compared
@@ -170,6 +173,100 @@ pub fn cells(data: &[u8]) {
             }
         }
         Err(e) => expected_site_error(&e, &s, domain),
+    }
+}
+
+/// `s` moved as a local search or the fuzzer likes: not at all, every site by a common
+/// tiny-to-small step in an arbitrary direction each, one site anywhere, or two sites swapped;
+/// moved sites are projected into Ω.
+fn moved_sites(u: &mut Unstructured<'_>, domain: &Domain<'_>, s: &[f64]) -> ArbResult<Vec<f64>> {
+    let mut moved = s.to_vec();
+    let n = s.len() / 2;
+    match u.int_in_range(0u8..=3)? {
+        0 => {}
+        1 => {
+            let step = domain.extent() * 10f64.powi(-u.int_in_range(2i32..=15)?);
+            for p in moved.chunks_exact_mut(2) {
+                let (dx, dy) = (u.arbitrary::<i8>()? as f64, u.arbitrary::<i8>()? as f64);
+                let q = domain.project(DVec2::new(
+                    p[0] + step * dx / 128.0,
+                    p[1] + step * dy / 128.0,
+                ));
+                (p[0], p[1]) = (q.x, q.y);
+            }
+        }
+        2 => {
+            let k = u.int_in_range(0..=n - 1)?;
+            let b = domain.bounding_box();
+            let q = DVec2::new(
+                coordinate(u, b.min.x, b.max.x)?,
+                coordinate(u, b.min.y, b.max.y)?,
+            );
+            (moved[2 * k], moved[2 * k + 1]) = (q.x, q.y);
+        }
+        _ => {
+            let (a, b) = (u.int_in_range(0..=n - 1)?, u.int_in_range(0..=n - 1)?);
+            moved.swap(2 * a, 2 * b);
+            moved.swap(2 * a + 1, 2 * b + 1);
+        }
+    }
+    Ok(moved)
+}
+
+/// An evaluation of `moved` in a workspace that has evaluated `first` (so that its cells may
+/// be built from the neighbours they had there) has the bits of one in a fresh workspace:
+/// energy, gradient, masses, moments, flags and neighbour lists — or the same error.
+fn hinted_matches_fresh(domain: &Domain<'_>, first: &[f64], moved: &[f64]) {
+    let n = first.len() / 2;
+    let run = |ws: &mut Workspace<'_>, sites: &[f64]| -> Result<Vec<u64>, Error> {
+        let mut grad = vec![0.0; 2 * n];
+        let e = gersho_core::evaluate(
+            domain,
+            &Uniform,
+            &QuadratureRule::default(),
+            sites,
+            ws,
+            &mut grad,
+        )?;
+        let mut bits = vec![e.energy.to_bits(), e.mass.to_bits(), e.eps.to_bits()];
+        bits.extend(grad.iter().map(|g| g.to_bits()));
+        bits.extend(ws.masses().iter().map(|m| m.to_bits()));
+        bits.extend(ws.cell_energies().iter().map(|m| m.to_bits()));
+        for i in 0..n {
+            let (x, y) = ws.first_moment(i);
+            bits.extend([x.to_bits(), y.to_bits(), ws.mean_spoke(i).to_bits()]);
+            bits.push(u64::from(ws.touches_boundary(i)));
+            bits.push(u64::MAX);
+            bits.extend(ws.neighbours(i).iter().map(|&j| u64::from(j)));
+        }
+        Ok(bits)
+    };
+    let buffers = || {
+        (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        )
+    };
+    let ((mut f1, mut u1), (mut f2, mut u2)) = (buffers(), buffers());
+    let mut warm = Workspace::new(&mut f1, &mut u1);
+    if run(&mut warm, first).is_err() {
+        return;
+    }
+    let hinted = run(&mut warm, moved);
+    let mut fresh = Workspace::new(&mut f2, &mut u2);
+    let expected = run(&mut fresh, moved);
+    match (&hinted, &expected) {
+        (Ok(a), Ok(b)) => assert!(
+            a == b,
+            "hinted evaluation ({} cells from hints) differs from a fresh one",
+            warm.hinted_cells()
+        ),
+        (Err(a), Err(b)) => assert_eq!(a, b, "hinted and fresh evaluations fail differently"),
+        _ => panic!(
+            "hinted {:?} against fresh {:?}",
+            hinted.is_ok(),
+            expected.is_ok()
+        ),
     }
 }
 
