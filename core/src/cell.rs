@@ -363,28 +363,27 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
         // Every site at more than 2(R + margin) clears every vertex by the margin.
         let reach = 2.0 * (libm::sqrt(r2) + margin);
-        let reach2 = reach * reach;
-        let buckets = buckets_within(grid, p, reach);
+        let mut count = Reaching {
+            reach2: reach * reach,
+            count: 0,
+        };
+        let bucket = grid.bucket_coords(p);
+        count.count = within_block(grid, p, bucket, count.reach2) - 1; // less the site itself
+                                                                       // (Counting never fails.)
+        let _ = visit_rings(grid, slot, p, bucket, &mut count);
         // Each hinted neighbour is within reach (its edge is at |u|/2 ≤ R from the site),
-        // so as many as there are hints (and the site itself) means none other is.
-        if count_within(grid, p, buckets.clone(), reach2) == sides.len + 1 {
+        // so as many as there are hints means none other is.
+        if count.count == sides.len {
             return true;
         }
         let mut clear = Clearing {
             sides: &sides,
             cell,
             margin,
-            reach2,
+            reach2: count.reach2,
         };
-        buckets
-            .1
-            .clone()
-            .try_for_each(|by| {
-                visit_row(grid, slot, p, by, buckets.0.start, buckets.0.end - 1, |c| {
-                    clear.visit(c)
-                })
-            })
-            .is_ok()
+        visit_block(grid, slot, p, bucket, &mut clear).is_ok()
+            && visit_rings(grid, slot, p, bucket, &mut clear).is_ok()
     }
 
     /// The cell of `slot` from its clipped (or rebuilt) polygon: moments, and (as configured)
@@ -627,6 +626,25 @@ impl Reach for Clipper<'_> {
     }
 }
 
+/// Counts the sites strictly within reach (other than the cell's own).
+struct Reaching {
+    reach2: f64,
+    count: usize,
+}
+
+impl Reach for Reaching {
+    #[inline(always)]
+    fn reach2(&self) -> f64 {
+        self.reach2
+    }
+
+    #[inline(always)]
+    fn visit(&mut self, c: Candidate) -> Result<(), Error> {
+        self.count += usize::from(c.u2 < self.reach2);
+        Ok(())
+    }
+}
+
 /// Checks that every site within reach is one of the cell's sides or clears every vertex of
 /// the cell by the margin; fails at the first that does neither.
 struct Clearing<'a> {
@@ -636,7 +654,12 @@ struct Clearing<'a> {
     reach2: f64,
 }
 
-impl Clearing<'_> {
+impl Reach for Clearing<'_> {
+    #[inline(always)]
+    fn reach2(&self) -> f64 {
+        self.reach2
+    }
+
     fn visit(&mut self, c: Candidate) -> Result<(), Error> {
         if c.u2 >= self.reach2 || self.sides.labels[..self.sides.len].contains(&c.label) {
             return Ok(());
@@ -658,42 +681,35 @@ impl Clearing<'_> {
     }
 }
 
-/// The columns and rows of the buckets (of a grid that is not periodic) that hold every site
-/// within `reach` of `p`: those of the box `p ± reach`, widened by a rounding error so that
-/// no site inside is assigned to a bucket outside (finding a bucket is monotone in the
-/// coordinate).
+/// The number of sites of the 3×3 block of buckets around `(bx, by)` (of a grid that is not
+/// periodic) strictly within `reach2` of `p`, as one tight loop over its three rows.
 #[inline(always)]
-fn buckets_within(
-    grid: &SiteGrid<'_>,
-    p: DVec2,
-    reach: f64,
-) -> (core::ops::Range<i32>, core::ops::Range<i32>) {
-    let wide = DVec2::splat(reach * (1.0 + 1e-12) + 1e-15 * (libm::fabs(p.x) + libm::fabs(p.y)));
-    let (x0, y0) = grid.bucket_coords(p - wide);
-    let (x1, y1) = grid.bucket_coords(p + wide);
-    (x0..x1 + 1, y0..y1 + 1)
-}
-
-/// The number of sites in `buckets` (of a grid that is not periodic) strictly within `reach2`
-/// (squared) of `p`, the site at `p` included: one tight loop over each row's slots.
-#[inline(always)]
-fn count_within(
-    grid: &SiteGrid<'_>,
-    p: DVec2,
-    (columns, rows): (core::ops::Range<i32>, core::ops::Range<i32>),
-    reach2: f64,
-) -> usize {
+fn within_block(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32), reach2: f64) -> usize {
+    let (gx, gy) = grid.dims;
+    let (x0, x1) = ((bx - 1).max(0), (bx + 1).min(gx - 1));
     let mut within = 0;
-    for row in rows {
-        for xy in grid
-            .positions(grid.row_slots(row, columns.start, columns.end - 1))
-            .chunks_exact(2)
-        {
+    for row in (by - 1).max(0)..=(by + 1).min(gy - 1) {
+        for xy in grid.positions(grid.row_slots(row, x0, x1)).chunks_exact(2) {
             let u = DVec2::new(xy[0], xy[1]) - p;
             within += usize::from(u.length_squared() < reach2);
         }
     }
     within
+}
+
+/// Visits the sites of the 3×3 block of buckets around `(bx, by)` (other than `slot`).
+#[inline(always)]
+fn visit_block(
+    grid: &SiteGrid<'_>,
+    slot: usize,
+    p: DVec2,
+    (bx, by): (i32, i32),
+    visitor: &mut impl Reach,
+) -> Result<(), Error> {
+    for dy in -1..=1 {
+        visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| visitor.visit(c))?;
+    }
+    Ok(())
 }
 
 /// Visits the rings `k ≥ 2` of buckets around `(bx, by)`: ring `k` only while its distance
