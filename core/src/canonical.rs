@@ -114,7 +114,8 @@ pub(crate) fn rebuild(sides: &Sides, scale: f64, out: &mut Polygon) -> bool {
             (c[a] * ub.y - c[k] * ua.y) * inv,
             (ua.x * c[k] - ub.x * c[a]) * inv,
         );
-        r2 = r2.max(v[k].length_squared());
+        let n2 = v[k].length_squared();
+        r2 = if n2 > r2 { n2 } else { r2 };
         // With every turn in (0, π), the normals wind once round exactly when one step
         // crosses from the lower half-plane to the upper one.
         wraps += usize::from(!upper(ua) & upper(ub));

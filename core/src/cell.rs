@@ -357,12 +357,12 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             return false;
         }
         let r2 = cell.max_norm_squared();
-        let margin = libm::sqrt(margin_squared(r2, scale));
-        if !domain.holds_inside(p, cell.vertices(), margin) {
+        let (radius, margin) = (libm::sqrt(r2), libm::sqrt(margin_squared(r2, scale)));
+        if !domain.holds_inside(p, cell.vertices(), radius, margin) {
             return false;
         }
         // Every site at more than 2(R + margin) clears every vertex by the margin.
-        let reach = 2.0 * (libm::sqrt(r2) + margin);
+        let reach = 2.0 * (radius + margin);
         let mut count = Reaching {
             reach2: reach * reach,
             count: 0,

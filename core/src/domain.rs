@@ -406,20 +406,27 @@ impl ConvexDomain {
         (p.x >= lo.x) & (p.y >= lo.y) & (p.x <= hi.x) & (p.y <= hi.y)
     }
 
-    /// True if every point `origin + v` (`v` in `points`) lies inside every edge by more than
-    /// `margin`. Tested on the points' bounding box: one test per edge.
-    pub(crate) fn holds_inside(&self, origin: DVec2, points: &[DVec2], margin: f64) -> bool {
+    /// True if every point `origin + v` (`v` in `points`, all within `radius` of the origin)
+    /// lies inside every edge by more than `margin`. A rectangle tests the disc of `radius`,
+    /// other domains the points' bounding box: one test per edge either way.
+    pub(crate) fn holds_inside(
+        &self,
+        origin: DVec2,
+        points: &[DVec2],
+        radius: f64,
+        margin: f64,
+    ) -> bool {
+        if self.is_box {
+            let reach = DVec2::splat(radius + margin);
+            let (lo, hi) = (origin - reach, origin + reach);
+            return (lo.x > self.bbox.min.x)
+                & (lo.y > self.bbox.min.y)
+                & (hi.x < self.bbox.max.x)
+                & (hi.y < self.bbox.max.y);
+        }
         let mut b = Aabb::EMPTY;
         for v in points {
             b.include(*v);
-        }
-        if self.is_box {
-            let (lo, hi) = (origin + b.min, origin + b.max);
-            let inner = (
-                self.bbox.min + DVec2::splat(margin),
-                self.bbox.max - DVec2::splat(margin),
-            );
-            return lo.x > inner.0.x && lo.y > inner.0.y && hi.x < inner.1.x && hi.y < inner.1.y;
         }
         let centre = origin + (b.min + b.max) * 0.5;
         let half = (b.max - b.min) * 0.5;
