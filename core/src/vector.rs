@@ -22,13 +22,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     for (k, (x, y)) in ra.iter().zip(rb).enumerate() {
         lanes[k] += x * y;
     }
-    let l = [
-        lanes[0] + lanes[4],
-        lanes[1] + lanes[5],
-        lanes[2] + lanes[6],
-        lanes[3] + lanes[7],
-    ];
-    (l[0] + l[2]) + (l[1] + l[3])
+    sum_lanes(lanes)
 }
 
 /// `d ← d − a·y`, then `Σ s_k d_k` of the new `d` ([`dot`]'s bits): one pass instead of two
@@ -53,6 +47,12 @@ pub(crate) fn axpy_dot(d: &mut [f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
         d[k] -= a * y[k];
         lanes[k - whole] += s[k] * d[k];
     }
+    sum_lanes(lanes)
+}
+
+/// The eight partial sums added pairwise, in the fixed order both products use.
+#[inline(always)]
+fn sum_lanes(lanes: [f64; 8]) -> f64 {
     let l = [
         lanes[0] + lanes[4],
         lanes[1] + lanes[5],
