@@ -272,6 +272,11 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         &self.hint[..self.hint_len]
     }
 
+    /// [`CellBuilder::hint`] as all [`MAX_SIDES`] slots (those past its length unspecified).
+    pub(crate) fn hint_slots(&self) -> &[u32; MAX_SIDES] {
+        &self.hint
+    }
+
     /// The cell of the site in grid slot `slot`, with its moments under `density`.
     ///
     /// # Errors
@@ -401,9 +406,10 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         let too_complex = |_: Overflow| Error::CellTooComplex { site };
         self.hint_len = 0;
         if self.rebuilt {
-            let labels = self.bufs[self.cur].labels();
-            self.hint[..labels.len()].copy_from_slice(labels);
-            self.hint_len = labels.len();
+            // A rebuilt cell has at most eight edges: a fixed copy, not a `memcpy` call.
+            let cell = &self.bufs[self.cur];
+            self.hint = cell.first_labels();
+            self.hint_len = cell.len();
         }
         let cell = &self.bufs[self.cur];
 

@@ -115,6 +115,14 @@ impl Polygon {
         &mut self.labels[..self.len]
     }
 
+    /// The labels of the first eight edges (those past the end unspecified), as a fixed copy.
+    #[inline(always)]
+    pub(crate) fn first_labels(&self) -> [u32; 8] {
+        let mut out = [0; 8];
+        out.copy_from_slice(&self.labels[..8]);
+        out
+    }
+
     /// Sets the label of edge `k` (no-op past the end).
     #[inline]
     pub fn set_label(&mut self, k: usize, label: u32) {

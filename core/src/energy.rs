@@ -446,9 +446,10 @@ impl CellRun<'_> {
             self.spoke[k] = cell.mean_spoke;
             visit(&cell);
             if let Some((labels, counts)) = &mut self.hints_out {
-                let h = builder.hint();
-                labels[MAX_SIDES * k..MAX_SIDES * k + h.len()].copy_from_slice(h);
-                counts[k] = h.len() as u32;
+                // All eight slots (a fixed copy, not a `memcpy` call); the count says how many
+                // are the hint.
+                labels[MAX_SIDES * k..MAX_SIDES * (k + 1)].copy_from_slice(builder.hint_slots());
+                counts[k] = builder.hint().len() as u32;
             }
         }
         self.outcome = Ok(used);
