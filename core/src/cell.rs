@@ -373,8 +373,9 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             count: 0,
         };
         let bucket = grid.bucket_coords(p);
-        count.count = within_block(grid, p, bucket, count.reach2) - 1; // less the site itself
-                                                                       // (Counting never fails.)
+        // The block holds the site itself (at distance 0), which is not counted; counting
+        // never fails.
+        count.count = within_block(grid, p, bucket, count.reach2).saturating_sub(1);
         let _ = visit_rings(grid, slot, p, bucket, &mut count);
         // Each hinted neighbour is within reach (its edge is at |u|/2 ≤ R from the site),
         // so as many as there are hints means none other is.
