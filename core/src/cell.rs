@@ -681,6 +681,7 @@ impl Reach for Clearing<'_> {
         if gap > 0.0 && gap * gap > self.margin * self.margin * c.u2 {
             Ok(())
         } else {
+            // Only a signal to stop the search (the caller discards it and clips the cell).
             Err(Error::CellTooComplex {
                 site: c.label as usize,
             })
