@@ -16,8 +16,9 @@
 //! evaluation ([`CellBuilder`]'s hinted build): the polygon of their bisectors
 //! ([`crate::canonical`]), accepted if it lies inside the (convex) domain and no other site
 //! within twice its radius cuts it — a count over the same buckets, with no clipping and no
-//! sorting. Interior cells are rebuilt from their neighbours after clipping too, so both ways
-//! give the same bits.
+//! sorting, or no count at all while the sites around it have moved too little since their
+//! last one ([`crate::clearance`]). Interior cells are rebuilt from their neighbours after
+//! clipping too, so all ways give the same bits.
 //!
 //! All geometry is in coordinates relative to the site, which keeps rounding proportional to
 //! the cell's size rather than to the coordinates' magnitude.
@@ -25,6 +26,7 @@
 use glam::DVec2;
 
 use crate::canonical::{margin_squared, rebuild, Sides, MAX_SIDES};
+use crate::clearance::Drift;
 use crate::clip::{clip_step, ClipOutcome, Overflow, Polygon, BOUNDARY, INTERNAL, SNAP_TOLERANCE};
 use crate::density::Density;
 use crate::domain::{wrap, Domain};
@@ -203,6 +205,12 @@ pub struct CellBuilder<'g, 'd> {
     /// The neighbours (slots) of the last cell, if rebuilt: see [`CellBuilder::hint`].
     hint: [u32; MAX_SIDES],
     hint_len: usize,
+    /// This evaluation's displacements since the snapshot of the sites ([`crate::clearance`]).
+    drift: Drift<'g>,
+    /// The clearance bound the last cell leaves with its hint (`−∞`: none).
+    clearance: f64,
+    /// Whether the last cell was certified by its bound alone.
+    cleared: bool,
 }
 
 impl<'g, 'd> CellBuilder<'g, 'd> {
@@ -223,7 +231,17 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             rebuilt: false,
             hint: [0; MAX_SIDES],
             hint_len: 0,
+            drift: Drift::NONE,
+            clearance: f64::NEG_INFINITY,
+            cleared: false,
         }
+    }
+
+    /// The same builder, certifying hinted cells by their clearance bounds under `drift`
+    /// where they allow ([`crate::clearance`]).
+    pub(crate) fn with_drift(mut self, drift: Drift<'g>) -> Self {
+        self.drift = drift;
+        self
     }
 
     /// The same builder, making the outline of cells in convex and periodic domains only if
@@ -277,6 +295,12 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         &self.hint
     }
 
+    /// The clearance bound the last cell leaves with its hint ([`crate::clearance`]; `−∞` if
+    /// none), and whether that cell was certified by its bound alone.
+    pub(crate) fn clearance(&self) -> (f64, bool) {
+        (self.clearance, self.cleared)
+    }
+
     /// The cell of the site in grid slot `slot`, with its moments under `density`.
     ///
     /// # Errors
@@ -292,6 +316,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         rule: &QuadratureRule,
     ) -> Result<Cell<'_>, Error> {
         let convex_domain = self.start(slot)?;
+        (self.clearance, self.cleared) = (f64::NEG_INFINITY, false);
         let grid = self.grid;
         let (site, p) = (grid.site_of_slot(slot), grid.position(slot));
         match grid.tree {
@@ -322,17 +347,20 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
     /// They make it if they bound a well-conditioned interior cell of a convex domain (the
     /// rebuild's conditions), that cell lies inside the domain by the margin, and every other
     /// site within twice its radius (and the margin) clears it by the margin too. That
-    /// certificate needs no clipping and no sorting: a pass over the 3×3 block (and the rings
-    /// beyond, as far as the radius reaches) counting the sites within reach, which must be
-    /// the hinted ones alone, and an exact test of each other one only where there are more.
+    /// certificate needs no clipping and no sorting: the cell's clearance `bound` from an
+    /// earlier count if the sites have moved too little to reach it ([`crate::clearance`]),
+    /// else a pass over the 3×3 block (and the rings beyond, as far as the radius reaches)
+    /// counting the sites within reach, which must be the hinted ones alone, and an exact test
+    /// of each other one only where there are more.
     pub(crate) fn build_hinted<D: Density>(
         &mut self,
         slot: usize,
         hint: &[u32],
+        bound: f64,
         density: &D,
         rule: &QuadratureRule,
     ) -> Result<Cell<'_>, Error> {
-        if self.certify_hint(slot, hint) {
+        if self.certify_hint(slot, hint, bound) {
             self.cur = 0;
             self.rebuilt = true;
             let mut cell = self.finish(slot, true, density, rule)?;
@@ -344,7 +372,8 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
 
     /// Builds the cell of `slot` from `hint` into `bufs[0]` and certifies it (see
     /// [`CellBuilder::build_hinted`]).
-    fn certify_hint(&mut self, slot: usize, hint: &[u32]) -> bool {
+    fn certify_hint(&mut self, slot: usize, hint: &[u32], bound: f64) -> bool {
+        (self.clearance, self.cleared) = (f64::NEG_INFINITY, false);
         let grid = self.grid;
         let Domain::Convex(domain) = &self.domain else {
             return false;
@@ -368,18 +397,31 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
         // Every site at more than 2(R + margin) clears every vertex by the margin.
         let reach = 2.0 * (radius + margin);
+        let bucket = grid.bucket_coords(p);
+        let gap = block_gap(grid, p, bucket);
+        let clearance = self.drift.carried(grid, bucket, bound, gap);
+        if self.drift.clears(clearance, reach) {
+            (self.clearance, self.cleared) = (clearance, true);
+            return true;
+        }
         let mut count = Reaching {
             reach2: reach * reach,
             count: 0,
         };
-        let bucket = grid.bucket_coords(p);
         // The block holds the site itself (at distance 0), which is not counted; counting
         // never fails.
-        count.count = within_block(grid, p, bucket, count.reach2).saturating_sub(1);
+        let (within, beyond2) = within_block(grid, p, bucket, count.reach2);
+        count.count = within.saturating_sub(1);
         let _ = visit_rings(grid, slot, p, bucket, &mut count);
         // Each hinted neighbour is within reach (its edge is at |u|/2 ≤ R from the site),
         // so as many as there are hints means none other is.
         if count.count == sides.len {
+            if gap >= reach {
+                // The rings added nothing: the nearest other site is the block's nearest
+                // beyond reach, or outside the block.
+                let nearest = libm::sqrt(beyond2).min(gap);
+                self.clearance = self.drift.counted(nearest);
+            }
             return true;
         }
         let mut clear = Clearing {
@@ -692,17 +734,34 @@ impl Reach for Clearing<'_> {
 /// The number of sites of the 3×3 block of buckets around `(bx, by)` (of a grid that is not
 /// periodic) strictly within `reach2` of `p`, as one tight loop over its three rows.
 #[inline(always)]
-fn within_block(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32), reach2: f64) -> usize {
+fn within_block(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32), reach2: f64) -> (usize, f64) {
     let (gx, gy) = grid.dims;
     let (x0, x1) = ((bx - 1).max(0), (bx + 1).min(gx - 1));
-    let mut within = 0;
+    let (mut within, mut beyond2) = (0, f64::INFINITY);
     for row in (by - 1).max(0)..=(by + 1).min(gy - 1) {
         for xy in grid.positions(grid.row_slots(row, x0, x1)).chunks_exact(2) {
-            let u = DVec2::new(xy[0], xy[1]) - p;
-            within += usize::from(u.length_squared() < reach2);
+            let u2 = (DVec2::new(xy[0], xy[1]) - p).length_squared();
+            within += usize::from(u2 < reach2);
+            let far = if u2 >= reach2 { u2 } else { f64::INFINITY };
+            beyond2 = if far < beyond2 { far } else { beyond2 };
         }
     }
-    within
+    (within, beyond2)
+}
+
+/// The distance from `p`, in bucket `(bx, by)`, to the outside of the 3×3 block of buckets
+/// around it, where another bucket lies (infinite on a side where the block ends at the
+/// grid's edge: no site lies beyond it). Sites outside the block are at least that far.
+#[inline(always)]
+fn block_gap(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32)) -> f64 {
+    let (gx, gy) = grid.dims;
+    let lo = grid.origin + DVec2::new((bx - 1) as f64 * grid.cell.x, (by - 1) as f64 * grid.cell.y);
+    let hi = grid.origin + DVec2::new((bx + 2) as f64 * grid.cell.x, (by + 2) as f64 * grid.cell.y);
+    let side = |beyond: bool, gap: f64| if beyond { gap } else { f64::INFINITY };
+    side(bx >= 2, p.x - lo.x)
+        .min(side(bx + 2 < gx, hi.x - p.x))
+        .min(side(by >= 2, p.y - lo.y))
+        .min(side(by + 2 < gy, hi.y - p.y))
 }
 
 /// Visits the sites of the 3×3 block of buckets around `(bx, by)` (other than `slot`).

@@ -9,6 +9,7 @@ use glam::DVec2;
 
 use crate::canonical::MAX_SIDES;
 use crate::cell::{Cell, CellBuilder};
+use crate::clearance::{block_drift, Drift};
 use crate::density::Density;
 use crate::domain::Domain;
 use crate::error::Error;
@@ -326,8 +327,10 @@ struct CellOutputs<'g, 'a, 'd> {
     n: usize,
     /// All `n` slots as one run (its offsets into the whole pool).
     all: CellRun<'a>,
-    /// Cells built from their hints, once built.
+    /// Cells built from their hints, and of those, cells certified by their clearance bound,
+    /// once built.
     hinted: usize,
+    cleared: usize,
 }
 
 /// The cells of the slots `start..start + mass.len()`, with a region of the neighbour pool of
@@ -350,11 +353,13 @@ struct CellRun<'a> {
     topology: bool,
     /// The previous evaluation's hints, if any (read by every run).
     hints_in: Option<HintsIn<'a>>,
-    /// This evaluation's hints, if they are kept: [`MAX_SIDES`] labels and a count per slot
-    /// of the run.
-    hints_out: Option<(&'a mut [u32], &'a mut [u32])>,
-    /// Cells built from their hints.
+    /// This evaluation's hints, if they are kept.
+    hints_out: Option<HintsOut<'a>>,
+    /// This evaluation's displacements since the snapshot ([`crate::clearance`]).
+    drift: Drift<'a>,
+    /// Cells built from their hints, and of those, cells certified by their clearance bound.
     hinted: usize,
+    cleared: usize,
 }
 
 /// The hints of the previous evaluation, as [`crate::workspace::Layout::hints`] keeps them,
@@ -363,6 +368,8 @@ struct CellRun<'a> {
 struct HintsIn<'a> {
     labels: &'a [u32],
     counts: &'a [u32],
+    /// The clearance bound of each previous slot's cell ([`crate::clearance`]).
+    clearances: &'a [f64],
     /// The previous slot of each slot, and the slot of each previous slot.
     prev_of: &'a [u32],
     slot_of_prev: &'a [u32],
@@ -370,16 +377,45 @@ struct HintsIn<'a> {
 
 impl HintsIn<'_> {
     /// The neighbours of the site in `slot` at the previous evaluation, as slots of this one,
-    /// into `out`; returns how many.
+    /// into `out`; returns how many, and the cell's clearance bound.
     #[inline(always)]
-    fn get(&self, slot: usize, out: &mut [u32; MAX_SIDES]) -> usize {
+    fn get(&self, slot: usize, out: &mut [u32; MAX_SIDES]) -> (usize, f64) {
         let prev = self.prev_of[slot] as usize;
         let m = (self.counts[prev] as usize).min(MAX_SIDES);
         let labels = &self.labels[MAX_SIDES * prev..MAX_SIDES * prev + m];
         for (o, &l) in out.iter_mut().zip(labels) {
             *o = self.slot_of_prev[l as usize];
         }
-        m
+        (m, self.clearances[prev])
+    }
+}
+
+/// This evaluation's hints, per slot of a run: [`MAX_SIDES`] labels, their count and the
+/// cell's clearance bound.
+struct HintsOut<'a> {
+    labels: &'a mut [u32],
+    counts: &'a mut [u32],
+    clearances: &'a mut [f64],
+}
+
+impl HintsOut<'_> {
+    /// The first `len` slots' hints, and the rest.
+    fn split(self, len: usize) -> (Self, Self) {
+        let (l, rest_l) = self.labels.split_at_mut(MAX_SIDES * len);
+        let (c, rest_c) = self.counts.split_at_mut(len);
+        let (b, rest_b) = self.clearances.split_at_mut(len);
+        (
+            HintsOut {
+                labels: l,
+                counts: c,
+                clearances: b,
+            },
+            HintsOut {
+                labels: rest_l,
+                counts: rest_c,
+                clearances: rest_b,
+            },
+        )
     }
 }
 
@@ -402,19 +438,20 @@ impl CellRun<'_> {
                 self.flags[k] = 0;
                 self.nbr_start[k] = used as u32;
                 self.spoke[k] = 0.0;
-                if let Some((_, counts)) = &mut self.hints_out {
-                    counts[k] = 0;
+                if let Some(out) = &mut self.hints_out {
+                    out.counts[k] = 0;
+                    out.clearances[k] = f64::NEG_INFINITY;
                 }
                 continue;
             }
             let slot = self.start + k;
             let mut hint = [0u32; MAX_SIDES];
-            let hinted = match &self.hints_in {
+            let (hinted, bound) = match &self.hints_in {
                 Some(h) => h.get(slot, &mut hint),
-                None => 0,
+                None => (0, f64::NEG_INFINITY),
             };
             let built = if hinted > 0 {
-                let cell = builder.build_hinted(slot, &hint[..hinted], density, rule);
+                let cell = builder.build_hinted(slot, &hint[..hinted], bound, density, rule);
                 self.hinted += usize::from(matches!(&cell, Ok(c) if c.from_hint));
                 cell
             } else {
@@ -445,11 +482,15 @@ impl CellRun<'_> {
             }
             self.spoke[k] = cell.mean_spoke;
             visit(&cell);
-            if let Some((labels, counts)) = &mut self.hints_out {
+            if let Some(out) = &mut self.hints_out {
                 // All eight slots (a fixed copy, not a `memcpy` call); the count says how many
                 // are the hint.
-                labels[MAX_SIDES * k..MAX_SIDES * (k + 1)].copy_from_slice(builder.hint_slots());
-                counts[k] = builder.hint().len() as u32;
+                out.labels[MAX_SIDES * k..MAX_SIDES * (k + 1)]
+                    .copy_from_slice(builder.hint_slots());
+                out.counts[k] = builder.hint().len() as u32;
+                let (bound, cleared) = builder.clearance();
+                out.clearances[k] = bound;
+                self.cleared += usize::from(cleared);
             }
         }
         self.outcome = Ok(used);
@@ -474,13 +515,17 @@ impl CellOutputs<'_, '_, '_> {
             &mut self.all.nbr_start[..n],
         );
         let mut pool = &mut *self.all.pool;
-        let mut hints_out = self
-            .all
-            .hints_out
-            .as_mut()
-            .map(|(labels, counts)| (&mut **labels, &mut **counts));
-        let (cells_for, topology, hints_in) =
-            (self.all.cells_for, self.all.topology, self.all.hints_in);
+        let mut hints_out = self.all.hints_out.as_mut().map(|out| HintsOut {
+            labels: &mut *out.labels,
+            counts: &mut *out.counts,
+            clearances: &mut *out.clearances,
+        });
+        let (cells_for, topology, hints_in, drift) = (
+            self.all.cells_for,
+            self.all.topology,
+            self.all.hints_in,
+            self.all.drift,
+        );
         let mut start = 0;
         for j in 0..jobs {
             let end = n * (j + 1) / jobs;
@@ -499,11 +544,10 @@ impl CellOutputs<'_, '_, '_> {
             let (p, rest_p) = core::mem::take(&mut pool).split_at_mut(pool_len);
             (mass, first, energy, spoke, flags, nbr_start, pool) =
                 (rest_m, rest_f, rest_e, rest_s, rest_fl, rest_ns, rest_p);
-            let run_hints = hints_out.take().map(|(labels, counts)| {
-                let (l, rest_l) = labels.split_at_mut(MAX_SIDES * len);
-                let (c, rest_c) = counts.split_at_mut(len);
-                hints_out = Some((rest_l, rest_c));
-                (l, c)
+            let run_hints = hints_out.take().map(|out| {
+                let (run, rest) = out.split(len);
+                hints_out = Some(rest);
+                run
             });
             let run = CellRun {
                 start,
@@ -519,7 +563,9 @@ impl CellOutputs<'_, '_, '_> {
                 topology,
                 hints_in,
                 hints_out: run_hints,
+                drift,
                 hinted: 0,
+                cleared: 0,
             };
             if runs.push(run).is_err() {
                 unreachable!("jobs ≤ MAX_JOBS");
@@ -536,12 +582,14 @@ impl CellOutputs<'_, '_, '_> {
         rule: &QuadratureRule,
         visit: &mut impl FnMut(&Cell<'_>),
     ) -> Result<usize, Error> {
-        let mut builder = CellBuilder::new(self.domain, self.grid).with_topology(self.all.topology);
+        let mut builder = CellBuilder::new(self.domain, self.grid)
+            .with_topology(self.all.topology)
+            .with_drift(self.all.drift);
         let mut runs = self.split(1);
         runs[0].build(&mut builder, density, rule, visit);
-        let (outcome, hinted) = (runs[0].outcome, runs[0].hinted);
+        let (outcome, hinted, cleared) = (runs[0].outcome, runs[0].hinted, runs[0].cleared);
         drop(runs);
-        self.hinted = hinted;
+        (self.hinted, self.cleared) = (hinted, cleared);
         outcome
     }
 
@@ -557,14 +605,17 @@ impl CellOutputs<'_, '_, '_> {
         if jobs <= 1 {
             return self.build_sequential(density, rule, &mut |_| {});
         }
-        let (domain, grid, topology) = (self.domain, self.grid, self.all.topology);
+        let (domain, grid, topology, drift) =
+            (self.domain, self.grid, self.all.topology, self.all.drift);
         // (first slot, pool offset, entries used) of each run, once the runs are dropped.
         let mut extents: heapless::Vec<(usize, usize, usize), MAX_JOBS> = heapless::Vec::new();
-        let mut hinted = 0;
+        let (mut hinted, mut cleared) = (0, 0);
         {
             let mut runs = self.split(jobs);
             executor.for_each(&mut runs, |run| {
-                let mut builder = CellBuilder::new(domain, grid).with_topology(topology);
+                let mut builder = CellBuilder::new(domain, grid)
+                    .with_topology(topology)
+                    .with_drift(drift);
                 run.build(&mut builder, density, rule, &mut |_| {});
             });
             let mut offset = 0;
@@ -574,6 +625,7 @@ impl CellOutputs<'_, '_, '_> {
                         let _ = extents.push((run.start, offset, used));
                         offset += run.pool.len();
                         hinted += run.hinted;
+                        cleared += run.cleared;
                     }
                     // A run that filled its share of the pool may fit in the whole of it:
                     // the sequential loop decides (and gives its error, if any).
@@ -595,7 +647,7 @@ impl CellOutputs<'_, '_, '_> {
             }
             used += len;
         }
-        self.hinted = hinted;
+        (self.hinted, self.cleared) = (hinted, cleared);
         Ok(used)
     }
 }
@@ -637,7 +689,12 @@ fn evaluate_cells<E: Executor>(
     let (positions, rest) = f[layout.positions().0..].split_at_mut(layout.positions().1);
     let (mass, rest) = rest.split_at_mut(layout.mass().1 - layout.mass().0);
     let (first, rest) = rest.split_at_mut(layout.first().1 - layout.first().0);
-    let (cell_energy, spoke) = rest.split_at_mut(layout.energy().1 - layout.energy().0);
+    let (cell_energy, rest) = rest.split_at_mut(layout.energy().1 - layout.energy().0);
+    let (spoke, rest) = rest.split_at_mut(layout.spoke().1 - layout.spoke().0);
+    let (snapshot, rest) = rest.split_at_mut(layout.snapshot().1 - layout.snapshot().0);
+    let (clearances0, rest) = rest.split_at_mut(layout.clearances(0).1 - layout.clearances(0).0);
+    let (clearances1, drift_buf) =
+        rest.split_at_mut(layout.clearances(1).1 - layout.clearances(1).0);
     let (buckets, rest) = u.split_at_mut(layout.buckets().1);
     let (order, rest) = rest.split_at_mut(layout.order().1 - layout.order().0);
     let (slot_of_site, rest) = rest.split_at_mut(layout.slot_of_site().1 - layout.slot_of_site().0);
@@ -654,9 +711,14 @@ fn evaluate_cells<E: Executor>(
     } else {
         (&*set1, set0)
     };
+    let (read_clearances, write_clearances) = if hint_set == 0 {
+        (&*clearances0, clearances1)
+    } else {
+        (&*clearances1, clearances0)
+    };
     let hinted = scope.hinted && matches!(domain, Domain::Convex(_));
 
-    let (used, hinted_cells);
+    let (used, hinted_cells, cleared_cells);
     {
         let buffers = GridBuffers {
             bucket_start: buckets,
@@ -683,14 +745,39 @@ fn evaluate_cells<E: Executor>(
             Some(HintsIn {
                 labels: &read_set[..MAX_SIDES * cap],
                 counts: &read_set[MAX_SIDES * cap..(MAX_SIDES + 1) * cap],
+                clearances: &read_clearances[..cap],
                 prev_of: &prev_of[..n],
                 slot_of_prev: &slot_of_prev[..n],
             })
         } else {
             None
         };
+        // The snapshot belongs to the hints read (both are written by the same evaluation).
+        let drift = match hints_in {
+            Some(_) => {
+                let (scratch, out) = drift_buf.split_at_mut(drift_buf.len() / 2);
+                block_drift(
+                    &grid,
+                    &sites[..2 * n],
+                    &snapshot[..2 * n],
+                    &slot_of_site[..n],
+                    scratch,
+                    out,
+                );
+                let b = scope.grid_box;
+                Drift::new(
+                    out,
+                    b.min.abs().max(b.max.abs()).max_element() + domain.extent(),
+                )
+            }
+            None => Drift::NONE,
+        };
         let (out_labels, out_rest) = write_set.split_at_mut(MAX_SIDES * cap);
-        let hints_out = hinted.then(|| (&mut out_labels[..MAX_SIDES * n], &mut out_rest[..n]));
+        let hints_out = hinted.then(|| HintsOut {
+            labels: &mut out_labels[..MAX_SIDES * n],
+            counts: &mut out_rest[..n],
+            clearances: &mut write_clearances[..n],
+        });
         // Per-cell results are stored by slot (the order cells are computed in), so the stores
         // are sequential; they are moved to site order below. Scattering them by site index
         // here cost a cache miss per array per cell at 1e5 sites, stalling the cell loop.
@@ -712,12 +799,15 @@ fn evaluate_cells<E: Executor>(
                 topology: scope.topology,
                 hints_in,
                 hints_out,
+                drift,
                 hinted: 0,
+                cleared: 0,
             },
             hinted: 0,
+            cleared: 0,
         };
         used = build_cells(&mut outputs)?;
-        hinted_cells = outputs.hinted;
+        (hinted_cells, cleared_cells) = (outputs.hinted, outputs.cleared);
     }
     nbr_start[n] = used as u32;
     // `slot_of_site` is filled only at the end: until then it holds the sites' buckets, then
@@ -824,11 +914,12 @@ fn evaluate_cells<E: Executor>(
     };
     if hinted {
         write_set[(MAX_SIDES + 1) * cap..][..n].copy_from_slice(&slot_of_site[..n]);
+        snapshot[..2 * n].copy_from_slice(&sites[..2 * n]);
         (ws.hint_set, ws.hint_n) = (1 - hint_set, n);
     }
     ws.n = n;
     ws.topology = scope.topology;
-    ws.hinted_cells = hinted_cells;
+    (ws.hinted_cells, ws.cleared_cells) = (hinted_cells, cleared_cells);
     Ok(e)
 }
 

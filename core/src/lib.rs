@@ -79,6 +79,7 @@ extern crate std;
 
 pub mod canonical;
 pub mod cell;
+pub mod clearance;
 pub mod clip;
 pub mod density;
 pub mod domain;

@@ -13,11 +13,14 @@
 //! assert_eq!(ws.capacity(), N);
 //! ```
 //!
-//! About 194 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
+//! About 234 bytes per site: sorted positions and per-site results (7 f64), grid buckets,
 //! order and flags (≈ 3.5 u32), neighbour lists (CSR, 1 + [`NEIGHBOURS_PER_SITE`] u32), and
-//! two sets of hints (each [`crate::canonical::MAX_SIDES`] + 2 u32) with the maps between two evaluations'
-//! slots (2 u32): the neighbours each cell had at the evaluation before, from which most cells
-//! of a local search are rebuilt instead of clipped (see [`Workspace::hinted_cells`]).
+//! two sets of hints (each [`crate::canonical::MAX_SIDES`] + 2 u32 and a clearance f64) with
+//! the maps between two evaluations' slots (2 u32), the sites of the evaluation before (2
+//! f64) and a drift per bucket (≈ 1 f64): the neighbours each cell had at the evaluation
+//! before, from which most cells of a local search are rebuilt instead of clipped (see
+//! [`Workspace::hinted_cells`]), most of them certified by how little the sites around them
+//! have moved since ([`Workspace::cleared_cells`], [`crate::clearance`]).
 
 use crate::canonical::MAX_SIDES;
 use crate::grid::bucket_capacity;
@@ -41,8 +44,10 @@ pub struct Workspace<'a> {
     /// The set of hints written last ([`Layout::hints`]) and its number of sites (0: none).
     pub(crate) hint_set: usize,
     pub(crate) hint_n: usize,
-    /// Cells of the last evaluation built from hints.
+    /// Cells of the last evaluation built from hints, and of those, certified by their
+    /// clearance bounds.
     pub(crate) hinted_cells: usize,
+    pub(crate) cleared_cells: usize,
 }
 
 /// Where each array lives in the two buffers, for `cap` sites.
@@ -67,6 +72,21 @@ impl Layout {
     }
     pub const fn spoke(&self) -> (usize, usize) {
         (6 * self.cap, 7 * self.cap)
+    }
+    /// The sites of the evaluation that wrote the hints read next ([`crate::clearance`]).
+    pub const fn snapshot(&self) -> (usize, usize) {
+        (7 * self.cap, 9 * self.cap)
+    }
+    /// The clearance bounds of the two sets of hints ([`Layout::hints`]), one per slot.
+    pub const fn clearances(&self, set: usize) -> (usize, usize) {
+        let s = self.snapshot().1 + set * self.cap;
+        (s, s + self.cap)
+    }
+    /// The largest displacement since the snapshot of the sites of each bucket's 3×3 block,
+    /// and a scratch as long.
+    pub const fn block_drift(&self) -> (usize, usize) {
+        let s = self.clearances(1).1;
+        (s, s + 2 * bucket_capacity(self.cap))
     }
     // u32 arrays.
     pub const fn buckets(&self) -> (usize, usize) {
@@ -111,7 +131,7 @@ const HINT_SET_PER_SITE: usize = MAX_SIDES + 2;
 impl<'a> Workspace<'a> {
     /// f64 elements needed for `n` sites.
     pub const fn f64_len(n: usize) -> usize {
-        Layout { cap: n }.spoke().1
+        Layout { cap: n }.block_drift().1
     }
 
     /// u32 elements needed for `n` sites.
@@ -126,7 +146,7 @@ impl<'a> Workspace<'a> {
 
     /// A workspace over the caller's buffers; its capacity is the largest `n` both fit.
     pub fn new(f: &'a mut [f64], u: &'a mut [u32]) -> Self {
-        let cap = largest_fitting(f.len() / 7 + 1, |n| {
+        let cap = largest_fitting(f.len() / 11 + 1, |n| {
             Self::f64_len(n) <= f.len() && Self::u32_len(n) <= u.len()
         });
         Workspace {
@@ -138,6 +158,7 @@ impl<'a> Workspace<'a> {
             hint_set: 0,
             hint_n: 0,
             hinted_cells: 0,
+            cleared_cells: 0,
         }
     }
 
@@ -166,6 +187,13 @@ impl<'a> Workspace<'a> {
     /// result has the same bits either way, so this is only a figure of speed.
     pub fn hinted_cells(&self) -> usize {
         self.hinted_cells
+    }
+
+    /// How many of [`Workspace::hinted_cells`] were certified without a count of the sites
+    /// around them, because no site had moved far enough since their last count to reach them
+    /// ([`crate::clearance`]). Also only a figure of speed.
+    pub fn cleared_cells(&self) -> usize {
+        self.cleared_cells
     }
 
     /// Drops the hints: the next evaluation clips every cell, as in a fresh workspace (the

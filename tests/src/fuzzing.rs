@@ -152,7 +152,13 @@ pub fn cells(data: &[u8]) {
         return;
     };
     if let Ok(moved) = moved_sites(&mut u, domain, &s) {
-        hinted_matches_fresh(domain, &s, &moved);
+        // Twice the first sites: the second evaluation is hinted and leaves clearance
+        // bounds, which the moves are then certified by, or not.
+        let mut steps = vec![s.clone(), s.clone(), moved];
+        if let Ok(again) = moved_sites(&mut u, domain, &steps[2]) {
+            steps.push(again);
+        }
+        hinted_matches_fresh(domain, &steps);
     }
     match check_evaluation(domain, &s) {
         Ok(()) => {
@@ -216,8 +222,8 @@ fn moved_sites(u: &mut Unstructured<'_>, domain: &Domain<'_>, s: &[f64]) -> ArbR
 /// An evaluation of `moved` in a workspace that has evaluated `first` (so that its cells may
 /// be built from the neighbours they had there) has the bits of one in a fresh workspace:
 /// energy, gradient, masses, moments, flags and neighbour lists — or the same error.
-fn hinted_matches_fresh(domain: &Domain<'_>, first: &[f64], moved: &[f64]) {
-    let n = first.len() / 2;
+fn hinted_matches_fresh(domain: &Domain<'_>, steps: &[Vec<f64>]) {
+    let n = steps[0].len() / 2;
     let run = |ws: &mut Workspace<'_>, sites: &[f64]| -> Result<Vec<u64>, Error> {
         let mut grad = vec![0.0; 2 * n];
         let e = gersho_core::evaluate(
@@ -249,24 +255,33 @@ fn hinted_matches_fresh(domain: &Domain<'_>, first: &[f64], moved: &[f64]) {
     };
     let ((mut f1, mut u1), (mut f2, mut u2)) = (buffers(), buffers());
     let mut warm = Workspace::new(&mut f1, &mut u1);
-    if run(&mut warm, first).is_err() {
+    if run(&mut warm, &steps[0]).is_err() {
         return;
     }
-    let hinted = run(&mut warm, moved);
-    let mut fresh = Workspace::new(&mut f2, &mut u2);
-    let expected = run(&mut fresh, moved);
-    match (&hinted, &expected) {
-        (Ok(a), Ok(b)) => assert!(
-            a == b,
-            "hinted evaluation ({} cells from hints) differs from a fresh one",
-            warm.hinted_cells()
-        ),
-        (Err(a), Err(b)) => assert_eq!(a, b, "hinted and fresh evaluations fail differently"),
-        _ => panic!(
-            "hinted {:?} against fresh {:?}",
-            hinted.is_ok(),
-            expected.is_ok()
-        ),
+    for (k, sites) in steps.iter().enumerate().skip(1) {
+        let hinted = run(&mut warm, sites);
+        let mut fresh = Workspace::new(&mut f2, &mut u2);
+        let expected = run(&mut fresh, sites);
+        match (&hinted, &expected) {
+            (Ok(a), Ok(b)) => assert!(
+                a == b,
+                "step {k}: hinted evaluation ({} cells from hints, {} cleared) differs from a \
+                 fresh one",
+                warm.hinted_cells(),
+                warm.cleared_cells()
+            ),
+            (Err(a), Err(b)) => {
+                assert_eq!(
+                    a, b,
+                    "step {k}: hinted and fresh evaluations fail differently"
+                )
+            }
+            _ => panic!(
+                "step {k}: hinted {:?} against fresh {:?}",
+                hinted.is_ok(),
+                expected.is_ok()
+            ),
+        }
     }
 }
 

@@ -446,6 +446,7 @@ fn hinted_cells_have_the_bits_of_clipped_ones() {
         let mut lean = Workspace::new(&mut f3, &mut u3);
         for (dname, density) in [("uniform", &Uniform as &dyn DensityBits), ("rho1", &Rho1)] {
             let (mut hinted, mut cells) = (0, 0);
+            let (mut cleared, mut later_cells) = (0, 0);
             for step in 0..14 {
                 let (mut fresh_f, mut fresh_u) = buffers();
                 let mut fresh = Workspace::new(&mut fresh_f, &mut fresh_u);
@@ -463,6 +464,12 @@ fn hinted_cells_have_the_bits_of_clipped_ones() {
                 if step >= 6 {
                     hinted += seq.hinted_cells();
                     cells += n;
+                }
+                if step >= 8 {
+                    // Counted at step 6 or 7 (after the Lloyd steps' long moves), then
+                    // certified by their clearance.
+                    cleared += seq.cleared_cells();
+                    later_cells += n;
                 }
                 assert!(
                     density.on(&pool, &domain, &sites, &mut threaded) == expected,
@@ -494,9 +501,96 @@ fn hinted_cells_have_the_bits_of_clipped_ones() {
                     hinted * 10 > cells * 7,
                     "{name} {dname}: only {hinted} of {cells} cells hinted"
                 );
+                // (Six Lloyd steps from random sites leave uneven cells, some reaching past
+                // their block: about 58 % of them in `unit`, against 93 % near a CVT.)
+                assert!(
+                    cleared * 10 > later_cells * 4,
+                    "{name} {dname}: only {cleared} of {later_cells} cells cleared"
+                );
             } else {
                 assert_eq!(hinted, 0, "{name}: hints are for convex domains");
+                assert_eq!(cleared, 0, "{name}: clearances are hints'");
             }
         }
+    }
+}
+
+/// A site that jumps next to a cell certified by its clearance ([`gersho_core::clearance`])
+/// is seen: the warm evaluation still has the bits of a fresh one, and the cells away from
+/// the jump are still certified without a count.
+#[test]
+fn a_site_jumping_into_a_cleared_cell_is_seen() {
+    let domain = Domain::unit();
+    let n = 900;
+    let mut sites = random_sites(&domain, n, 91);
+    let rule = QuadratureRule::default();
+    let (mut f, mut u) = (
+        vec![0.0; Workspace::f64_len(n)],
+        vec![0u32; Workspace::u32_len(n)],
+    );
+    let mut ws = Workspace::new(&mut f, &mut u);
+    let mut grad = vec![0.0; 2 * n];
+    // Lloyd steps towards a CVT, whose cells have room to spare.
+    for _ in 0..40 {
+        evaluate(&domain, &Uniform, &rule, &sites, &mut ws, &mut grad).expect("evaluation");
+        for i in 0..n {
+            let (fx, fy) = ws.first_moment(i);
+            let m = ws.masses()[i];
+            (sites[2 * i], sites[2 * i + 1]) = (sites[2 * i] + fx / m, sites[2 * i + 1] + fy / m);
+        }
+    }
+    let spacing = (1.0 / n as f64).sqrt();
+    let fresh_bits = |sites: &[f64]| {
+        let (mut f, mut u) = (
+            vec![0.0; Workspace::f64_len(n)],
+            vec![0u32; Workspace::u32_len(n)],
+        );
+        fingerprint(
+            &domain,
+            &Uniform,
+            sites,
+            &mut Workspace::new(&mut f, &mut u),
+            false,
+        )
+    };
+    // Twice as they are: the second evaluation counts and leaves the bounds.
+    for _ in 0..2 {
+        fingerprint(&domain, &Uniform, &sites, &mut ws, false);
+    }
+    // The interior site nearest the centre, and a far one that jumps next to it, at a
+    // fifth, then a third, then half a spacing; then back where it was.
+    let nearest = |c: (f64, f64)| {
+        (0..n)
+            .min_by(|&a, &b| {
+                let d = |i: usize| (sites[2 * i] - c.0).hypot(sites[2 * i + 1] - c.1);
+                d(a).total_cmp(&d(b))
+            })
+            .expect("sites")
+    };
+    let (centre, far) = (nearest((0.5, 0.5)), nearest((0.1, 0.1)));
+    let home = (sites[2 * far], sites[2 * far + 1]);
+    for (k, offset) in [0.2, 0.33, 0.5, -1.0].into_iter().enumerate() {
+        (sites[2 * far], sites[2 * far + 1]) = if offset > 0.0 {
+            (
+                sites[2 * centre] + offset * spacing,
+                sites[2 * centre + 1] + 0.1 * spacing,
+            )
+        } else {
+            home
+        };
+        let warm = fingerprint(&domain, &Uniform, &sites, &mut ws, false);
+        assert!(
+            warm == fresh_bits(&sites),
+            "jump {k}: the warm evaluation differs"
+        );
+        assert!(
+            ws.cleared_cells() * 10 > n * 8,
+            "jump {k}: only {} cells cleared",
+            ws.cleared_cells()
+        );
+        assert!(
+            ws.cleared_cells() < ws.hinted_cells(),
+            "jump {k}: the cells beside the jump were counted or clipped"
+        );
     }
 }

@@ -452,8 +452,9 @@ fn workspace_stays_within_300_bytes_per_site() {
             "n = {n}: {per_site} bytes per site"
         );
     }
-    // The figure itself, for the record: about 194 bytes per site (106 of them the
-    // evaluation's, 88 the two sets of hints).
+    // The figure itself, for the record: about 234 bytes per site (106 of them the
+    // evaluation's, 88 the two sets of hints, 40 the sites' snapshot, clearances and block
+    // drifts).
     let per_site = gersho_core::Workspace::bytes(1_000_000) as f64 / 1e6;
-    assert!((185.0..=205.0).contains(&per_site), "{per_site}");
+    assert!((225.0..=245.0).contains(&per_site), "{per_site}");
 }
