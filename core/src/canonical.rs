@@ -101,7 +101,8 @@ pub(crate) fn rebuild(sides: &Sides, scale: f64, out: &mut Polygon) -> bool {
     let (u, c) = (&sides.u, &sides.c);
     let mut v = [DVec2::ZERO; MAX_SIDES];
     let mut r2 = 0.0f64;
-    let mut wraps = 0;
+    // Bit k: whether u_k points into the upper half-plane.
+    let mut up = 0u32;
     let mut ok = true;
     for k in 0..m {
         let a = if k == 0 { m - 1 } else { k - 1 };
@@ -116,10 +117,13 @@ pub(crate) fn rebuild(sides: &Sides, scale: f64, out: &mut Polygon) -> bool {
         );
         let n2 = v[k].length_squared();
         r2 = if n2 > r2 { n2 } else { r2 };
-        // With every turn in (0, π), the normals wind once round exactly when one step
-        // crosses from the lower half-plane to the upper one.
-        wraps += usize::from(!upper(ua) & upper(ub));
+        up |= u32::from(upper(ub)) << k;
     }
+    // With every turn in (0, π), the normals wind once round exactly when one step crosses
+    // from the lower half-plane to the upper one: bit k of `up` set, bit k − 1 (cyclically)
+    // clear.
+    let before = ((up << 1) | (up >> m.saturating_sub(1))) & ((1u32 << m) - 1);
+    let wraps = (up & !before).count_ones();
     let delta2 = margin_squared(r2, scale);
     for k in 0..m {
         let next = if k + 1 == m { 0 } else { k + 1 };

@@ -153,6 +153,26 @@ impl<'a> Domain<'a> {
         }
     }
 
+    /// [`Domain::project`] of every site of `x` (`x, y` interleaved), with the same bits; a
+    /// rectangle's test of the sites inside is one loop of four comparisons.
+    pub fn project_sites(&self, x: &mut [f64]) {
+        if let Domain::Convex(c) = self {
+            if c.is_box {
+                let (lo, hi) = c.box_bounds();
+                for p in x.chunks_exact_mut(2) {
+                    let inside = (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
+                    if !inside {
+                        (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
+                    }
+                }
+                return;
+            }
+        }
+        for p in x.chunks_exact_mut(2) {
+            (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
+        }
+    }
+
     /// The point of the domain's boundary nearest to `p` (`None` on a periodic domain, which
     /// has no boundary).
     pub fn nearest_boundary_point(&self, p: DVec2) -> Option<DVec2> {
@@ -401,9 +421,16 @@ impl ConvexDomain {
     /// each side of at least −1e-13 of the extent.
     #[inline(always)]
     fn box_contains(&self, p: DVec2) -> bool {
-        let slack = DVec2::splat(1e-13 * self.bbox.size().max_element());
-        let (lo, hi) = (self.bbox.min - slack, self.bbox.max + slack);
+        let (lo, hi) = self.box_bounds();
         (p.x >= lo.x) & (p.y >= lo.y) & (p.x <= hi.x) & (p.y <= hi.y)
+    }
+
+    /// The corners of the box [`ConvexDomain::box_contains`] tests (the rectangle with its
+    /// edge tolerance).
+    #[inline(always)]
+    fn box_bounds(&self) -> (DVec2, DVec2) {
+        let slack = DVec2::splat(1e-13 * self.bbox.size().max_element());
+        (self.bbox.min - slack, self.bbox.max + slack)
     }
 
     /// True if every point `origin + v` (`v` in `points`, all within `radius` of the origin)

@@ -20,7 +20,7 @@ use core::ops::ControlFlow;
 use crate::error::Error;
 use crate::objective::Objective;
 use crate::observer::{Event, Observer};
-use crate::vector::{axpy_dot, dot};
+use crate::vector::{axpy_dot, axpy_dot_from, axpy_negate_dot, dot, scale_dot};
 
 /// Why a local minimisation stopped.
 #[non_exhaustive]
@@ -244,62 +244,58 @@ pub fn minimize<O: Objective, B: Observer>(
                 objective,
             ));
         }
-        // Direction by the two-loop recursion (newest pair first, then oldest first).
-        // Each update is fused with the next pair's dot product (the same bits, one pass).
-        d.copy_from_slice(g);
+        // Direction by the two-loop recursion (newest pair first, then oldest first), from
+        // d = g. Each update is fused with the next pair's dot product, the first with the
+        // copy of g, the last with the sign and the slope (the same bits, fewer passes).
         let pair = |j: usize| {
             let slot = (newest + m - j) % m;
             (slot, slot * dim..(slot + 1) * dim)
         };
         if history > 0 {
-            let mut sd = dot(&s_hist[pair(0).1], d);
+            let mut sd = dot(&s_hist[pair(0).1], g);
             for j in 0..history {
                 let (slot, r) = pair(j);
                 let a = rho[slot] * sd;
                 alpha_hist[slot] = a;
                 let y = &y_hist[r];
-                if j + 1 < history {
-                    sd = axpy_dot(d, a, y, &s_hist[pair(j + 1).1]);
+                let next = &s_hist[pair((j + 1) % history).1];
+                if j == 0 {
+                    sd = axpy_dot_from(d, g, a, y, next);
                 } else {
-                    for k in 0..dim {
-                        d[k] -= a * y[k];
-                    }
+                    sd = axpy_dot(d, a, y, next);
                 }
             }
+        } else {
+            d.copy_from_slice(g);
         }
         // Initial inverse Hessian H0 = γ·P, with the objective's preconditioner P (for the CVT
         // energy the Lloyd scaling 1/(2 m_i), SPEC §6) and γ = sᵀy / yᵀPy.
         objective.precondition(d);
+        let mut yd = 0.0;
         if history > 0 {
             let s = &s_hist[newest * dim..(newest + 1) * dim];
             let y = &y_hist[newest * dim..(newest + 1) * dim];
             gt.copy_from_slice(y);
             objective.precondition(gt);
             let gamma = dot(s, y) / dot(y, gt);
-            for v in d.iter_mut() {
-                *v *= gamma;
-            }
-        }
-        if history > 0 {
             // d += s·(a − b) is d − (b − a)·s, bit for bit.
-            let mut yd = dot(&y_hist[pair(history - 1).1], d);
-            for j in (0..history).rev() {
+            yd = scale_dot(d, gamma, &y_hist[pair(history - 1).1]);
+            for j in (1..history).rev() {
                 let (slot, r) = pair(j);
                 let (a, b) = (alpha_hist[slot], rho[slot] * yd);
-                let s = &s_hist[r];
-                if j > 0 {
-                    yd = axpy_dot(d, b - a, s, &y_hist[pair(j - 1).1]);
-                } else {
-                    for k in 0..dim {
-                        d[k] += s[k] * (a - b);
-                    }
-                }
+                yd = axpy_dot(d, b - a, &s_hist[r], &y_hist[pair(j - 1).1]);
             }
         }
-        for v in d.iter_mut() {
-            *v = -*v;
-        }
-        let mut df0 = dot(g, d);
+        let mut df0 = if history > 0 {
+            let (slot, r) = pair(0);
+            let (a, b) = (alpha_hist[slot], rho[slot] * yd);
+            axpy_negate_dot(d, a - b, &s_hist[r], g)
+        } else {
+            for v in d.iter_mut() {
+                *v = -*v;
+            }
+            dot(g, d)
+        };
         if df0.is_nan() || df0 >= 0.0 || !df0.is_finite() {
             // Not a descent direction (rounding, or a stale history): preconditioned steepest
             // descent.
@@ -391,11 +387,13 @@ pub fn minimize<O: Objective, B: Observer>(
         {
             let s = &mut s_hist[slot * dim..(slot + 1) * dim];
             let y = &mut y_hist[slot * dim..(slot + 1) * dim];
+            // (x, g) ← (xt, gt) in the same pass.
             for k in 0..dim {
                 s[k] = xt[k] - x[k];
                 y[k] = gt[k] - g[k];
                 sy += s[k] * y[k];
                 yy += y[k] * y[k];
+                (x[k], g[k]) = (xt[k], gt[k]);
             }
         }
         if sy > 1e-300 && yy > 0.0 && sy.is_finite() {
@@ -403,8 +401,6 @@ pub fn minimize<O: Objective, B: Observer>(
             newest = slot;
             history = (history + 1).min(m);
         }
-        x.copy_from_slice(xt);
-        g.copy_from_slice(gt);
         let decrease = f - f_new;
         f = f_new;
         iterations += 1;

@@ -188,7 +188,7 @@ impl<'w, 'd, D: Density, E: Executor> CvtObjective<'w, 'd, D, E> {
 
     /// Writes the feasible representative of `x` (sites wrapped on periodic domains).
     pub fn canonical(&self, x: &mut [f64]) {
-        project_sites(&self.domain, x);
+        self.domain.project_sites(x);
     }
 
     /// Evaluates at `x` (wrapped into the periodic box first, if any), assembling the Hessian
@@ -296,15 +296,6 @@ impl<D: Density, E: Executor> Objective for CvtObjective<'_, '_, D, E> {
             p[0] *= scale;
             p[1] *= scale;
         }
-    }
-}
-
-/// Projects every site of `x` into the domain ([`Domain::project`]).
-fn project_sites(domain: &Domain<'_>, x: &mut [f64]) {
-    for p in x.chunks_exact_mut(2) {
-        let q = domain.project(DVec2::new(p[0], p[1]));
-        p[0] = q.x;
-        p[1] = q.y;
     }
 }
 

@@ -50,6 +50,55 @@ pub(crate) fn axpy_dot(d: &mut [f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
     sum_lanes(lanes)
 }
 
+/// `d ← g − a·y`, then `Σ s_k d_k` of the new `d`: [`axpy_dot`] of `d` = `g` without
+/// copying `g` first (the first update of the two-loop recursion).
+#[inline]
+pub(crate) fn axpy_dot_from(d: &mut [f64], g: &[f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
+    let n = d.len().min(g.len()).min(y.len()).min(s.len());
+    fused(&mut d[..n], |k, d| {
+        *d = g[k] - a * y[k];
+        s[k] * *d
+    })
+}
+
+/// `d ← d·c`, then `Σ y_k d_k` of the new `d` ([`dot`]'s bits).
+#[inline]
+pub(crate) fn scale_dot(d: &mut [f64], c: f64, y: &[f64]) -> f64 {
+    let n = d.len().min(y.len());
+    fused(&mut d[..n], |k, d| {
+        *d *= c;
+        y[k] * *d
+    })
+}
+
+/// `d ← −(d + c·s)`, then `Σ g_k d_k` of the new `d` ([`dot`]'s bits): the last update of
+/// the two-loop recursion, the sign of the step and its slope in one pass.
+#[inline]
+pub(crate) fn axpy_negate_dot(d: &mut [f64], c: f64, s: &[f64], g: &[f64]) -> f64 {
+    let n = d.len().min(s.len()).min(g.len());
+    fused(&mut d[..n], |k, d| {
+        *d = -(*d + s[k] * c);
+        g[k] * *d
+    })
+}
+
+/// Each `d_k` updated by `update(k, &mut d_k)`, which returns the product it adds to
+/// [`dot`]'s lane `k mod 8` (whole blocks of eight first, then the remainder, as `dot`).
+#[inline(always)]
+fn fused(d: &mut [f64], mut update: impl FnMut(usize, &mut f64) -> f64) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let whole = d.len() - d.len() % 8;
+    for (block, dc) in d[..whole].chunks_exact_mut(8).enumerate() {
+        for k in 0..8 {
+            lanes[k] += update(8 * block + k, &mut dc[k]);
+        }
+    }
+    for (k, dk) in d[whole..].iter_mut().enumerate() {
+        lanes[k] += update(whole + k, dk);
+    }
+    sum_lanes(lanes)
+}
+
 /// The eight partial sums added pairwise, in the fixed order both products use.
 #[inline(always)]
 fn sum_lanes(lanes: [f64; 8]) -> f64 {
@@ -64,8 +113,36 @@ fn sum_lanes(lanes: [f64; 8]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{axpy_dot, dot};
+    use super::{axpy_dot, axpy_dot_from, axpy_negate_dot, dot, scale_dot};
     use std::vec::Vec;
+
+    #[test]
+    fn the_fused_updates_have_the_bits_of_an_update_then_a_dot() {
+        for n in 0..40 {
+            let y: Vec<f64> = (0..n).map(|k| 0.1 * k as f64 - 1.3).collect();
+            let s: Vec<f64> = (0..n).map(|k| 1.0 / (k as f64 + 1.7)).collect();
+            let d0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+
+            let mut d = d0.clone();
+            let fused = axpy_dot_from(&mut d, &d0, 0.77, &y, &s);
+            let e: Vec<f64> = (0..n).map(|k| d0[k] - 0.77 * y[k]).collect();
+            assert_eq!(bits(&d), bits(&e), "n = {n}");
+            assert_eq!(fused.to_bits(), dot(&s, &e).to_bits(), "n = {n}");
+
+            let mut d = d0.clone();
+            let fused = scale_dot(&mut d, 0.3, &y);
+            let e: Vec<f64> = d0.iter().map(|x| x * 0.3).collect();
+            assert_eq!(bits(&d), bits(&e), "n = {n}");
+            assert_eq!(fused.to_bits(), dot(&y, &e).to_bits(), "n = {n}");
+
+            let mut d = d0.clone();
+            let fused = axpy_negate_dot(&mut d, -0.6, &s, &y);
+            let e: Vec<f64> = (0..n).map(|k| -(d0[k] + s[k] * -0.6)).collect();
+            assert_eq!(bits(&d), bits(&e), "n = {n}");
+            assert_eq!(fused.to_bits(), dot(&y, &e).to_bits(), "n = {n}");
+        }
+    }
 
     #[test]
     fn axpy_dot_has_the_bits_of_an_update_then_a_dot() {
