@@ -29,6 +29,8 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// over the vectors (the two-loop recursion of L-BFGS pairs each update with the next dot).
 #[inline]
 pub(crate) fn axpy_dot(d: &mut [f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
+    // (Written out: through `fused`, with a third input it does not need, the loop that
+    // takes most of the recursion's time cost more instructions.)
     let n = d.len().min(y.len()).min(s.len());
     let (d, y, s) = (&mut d[..n], &y[..n], &s[..n]);
     let mut lanes = [0.0f64; 8];
@@ -54,20 +56,18 @@ pub(crate) fn axpy_dot(d: &mut [f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
 /// copying `g` first (the first update of the two-loop recursion).
 #[inline]
 pub(crate) fn axpy_dot_from(d: &mut [f64], g: &[f64], a: f64, y: &[f64], s: &[f64]) -> f64 {
-    let n = d.len().min(g.len()).min(y.len()).min(s.len());
-    fused(&mut d[..n], |k, d| {
-        *d = g[k] - a * y[k];
-        s[k] * *d
+    fused(d, [g, y, s], |d, g, y, s| {
+        *d = g - a * y;
+        s * *d
     })
 }
 
 /// `d ← d·c`, then `Σ y_k d_k` of the new `d` ([`dot`]'s bits).
 #[inline]
 pub(crate) fn scale_dot(d: &mut [f64], c: f64, y: &[f64]) -> f64 {
-    let n = d.len().min(y.len());
-    fused(&mut d[..n], |k, d| {
+    fused(d, [y, y, y], |d, y, _, _| {
         *d *= c;
-        y[k] * *d
+        y * *d
     })
 }
 
@@ -75,26 +75,37 @@ pub(crate) fn scale_dot(d: &mut [f64], c: f64, y: &[f64]) -> f64 {
 /// the two-loop recursion, the sign of the step and its slope in one pass.
 #[inline]
 pub(crate) fn axpy_negate_dot(d: &mut [f64], c: f64, s: &[f64], g: &[f64]) -> f64 {
-    let n = d.len().min(s.len()).min(g.len());
-    fused(&mut d[..n], |k, d| {
-        *d = -(*d + s[k] * c);
-        g[k] * *d
+    fused(d, [s, g, g], |d, s, g, _| {
+        *d = -(*d + s * c);
+        g * *d
     })
 }
 
-/// Each `d_k` updated by `update(k, &mut d_k)`, which returns the product it adds to
-/// [`dot`]'s lane `k mod 8` (whole blocks of eight first, then the remainder, as `dot`).
+/// Each `d_k` updated by `update(&mut d_k, a_k, b_k, c_k)` of the inputs `[a, b, c]` (over
+/// the common length), which returns the product it adds to [`dot`]'s lane `k mod 8`: whole
+/// blocks of eight first, then the remainder, as `dot` does, in one pass.
 #[inline(always)]
-fn fused(d: &mut [f64], mut update: impl FnMut(usize, &mut f64) -> f64) -> f64 {
+fn fused(
+    d: &mut [f64],
+    [a, b, c]: [&[f64]; 3],
+    mut update: impl FnMut(&mut f64, f64, f64, f64) -> f64,
+) -> f64 {
+    let n = d.len().min(a.len()).min(b.len()).min(c.len());
+    let (d, a, b, c) = (&mut d[..n], &a[..n], &b[..n], &c[..n]);
     let mut lanes = [0.0f64; 8];
-    let whole = d.len() - d.len() % 8;
-    for (block, dc) in d[..whole].chunks_exact_mut(8).enumerate() {
+    let whole = n - n % 8;
+    for (((dc, ac), bc), cc) in d[..whole]
+        .chunks_exact_mut(8)
+        .zip(a[..whole].chunks_exact(8))
+        .zip(b[..whole].chunks_exact(8))
+        .zip(c[..whole].chunks_exact(8))
+    {
         for k in 0..8 {
-            lanes[k] += update(8 * block + k, &mut dc[k]);
+            lanes[k] += update(&mut dc[k], ac[k], bc[k], cc[k]);
         }
     }
-    for (k, dk) in d[whole..].iter_mut().enumerate() {
-        lanes[k] += update(whole + k, dk);
+    for k in whole..n {
+        lanes[k - whole] += update(&mut d[k], a[k], b[k], c[k]);
     }
     sum_lanes(lanes)
 }
