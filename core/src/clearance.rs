@@ -57,7 +57,9 @@ pub(crate) fn block_drift(
     out: &mut [f64],
 ) {
     let (gx, gy) = (grid.dims.0 as usize, grid.dims.1 as usize);
-    let (own, rows) = (&mut scratch[..gx * gy], &mut out[..gx * gy]);
+    // Each bucket's own largest into `out`, the row maxima into `scratch`, the column maxima
+    // of those into `out`.
+    let (own, rows) = (&mut out[..gx * gy], &mut scratch[..gx * gy]);
     own.fill(0.0);
     for ((p, q), &b) in sites
         .chunks_exact(2)
@@ -70,24 +72,25 @@ pub(crate) fn block_drift(
         *m = if d2 > *m { d2 } else { *m };
     }
     // The 3×3 maximum as a row maximum, then a column maximum of those (squared until then).
+    let max = |a: f64, b: f64| if a > b { a } else { b };
     for (row, own) in rows.chunks_exact_mut(gx).zip(own.chunks_exact(gx)) {
-        for (x, r) in row.iter_mut().enumerate() {
-            *r = own[x.saturating_sub(1)..(x + 2).min(gx)]
-                .iter()
-                .fold(0.0, |a: f64, &b| a.max(b));
+        for x in 0..gx {
+            let left = own[x.saturating_sub(1)];
+            let right = own[(x + 1).min(gx - 1)];
+            row[x] = max(max(left, own[x]), right);
         }
     }
     for y in 0..gy {
-        let (y0, y1) = (y.saturating_sub(1), (y + 2).min(gy));
-        for x in 0..gx {
-            let mut m2 = 0.0f64;
-            for r in y0..y1 {
-                m2 = m2.max(rows[r * gx + x]);
-            }
-            own[y * gx + x] = libm::sqrt(m2);
+        let (below, above) = (y.saturating_sub(1), (y + 1).min(gy - 1));
+        let (b, r, a) = (
+            &rows[below * gx..][..gx],
+            &rows[y * gx..][..gx],
+            &rows[above * gx..][..gx],
+        );
+        for (x, o) in own[y * gx..][..gx].iter_mut().enumerate() {
+            *o = libm::sqrt(max(max(b[x], r[x]), a[x]));
         }
     }
-    rows.copy_from_slice(own);
 }
 
 /// One evaluation's displacements since the snapshot, per bucket of its grid: how they

@@ -860,34 +860,34 @@ fn evaluate_cells<E: Executor>(
         |job| job.run(order),
     );
     let mass = &mass[..n];
-    executor.for_each(
-        &mut [
-            SiteOrderJob::GradientAndResiduals {
-                mass,
-                first: &mut first[..2 * n],
-                grad: &mut grad[..2 * n],
-                residual: &mut residual,
-                g2: &mut g2,
-            },
-            SiteOrderJob::FlagsAndSlots {
-                flags: &mut flags[..n],
-                slot_of_site: &mut slot_of_site[..n],
-            },
-            SiteOrderJob::Values {
-                values: &mut spoke[..n],
-                scratch: scratch_a,
-            },
-            SiteOrderJob::CompensatedSum {
-                values: &cell_energy[..n],
-                sum: &mut energy,
-            },
-            SiteOrderJob::CompensatedSum {
-                values: mass,
-                sum: &mut total_mass,
-            },
-        ],
-        |job| job.run(order),
-    );
+    let mut second_round = [
+        SiteOrderJob::GradientAndResiduals {
+            mass,
+            first: &mut first[..2 * n],
+            grad: &mut grad[..2 * n],
+            residual: &mut residual,
+            g2: &mut g2,
+        },
+        SiteOrderJob::FlagsAndSlots {
+            flags: &mut flags[..n],
+            slot_of_site: &mut slot_of_site[..n],
+        },
+        SiteOrderJob::CompensatedSum {
+            values: &cell_energy[..n],
+            sum: &mut energy,
+        },
+        SiteOrderJob::CompensatedSum {
+            values: mass,
+            sum: &mut total_mass,
+        },
+        SiteOrderJob::Values {
+            values: &mut spoke[..n],
+            scratch: scratch_a,
+        },
+    ];
+    // Without the topology every spoke is 0, in any order: the last job is not needed.
+    let jobs = second_round.len() - usize::from(!scope.topology);
+    executor.for_each(&mut second_round[..jobs], |job| job.run(order));
     if !scope.topology {
         // The lists are empty and the flags zero: these counts would say nothing.
         (boundary_sites, interior_irregular) = (0, 0);

@@ -248,7 +248,7 @@ impl<'a> SiteGrid<'a> {
     }
 
     /// Bucket coordinates of a point (clamped into the grid).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn bucket_coords(&self, p: DVec2) -> (i32, i32) {
         let bx = (((p.x - self.origin.x) * self.inv_cell.x) as i32).clamp(0, self.dims.0 - 1);
         let by = (((p.y - self.origin.y) * self.inv_cell.y) as i32).clamp(0, self.dims.1 - 1);
