@@ -134,7 +134,7 @@ pub(crate) fn rebuild(sides: &Sides, scale: f64, out: &mut Polygon) -> bool {
     if !ok || wraps != 1 {
         return false;
     }
-    out.set(&v[..m], &sides.labels[..m], r2);
+    out.set_first(&v, &sides.labels, m, r2);
     true
 }
 

@@ -166,14 +166,20 @@ impl Polygon {
         Ok(())
     }
 
-    /// Makes `self` the polygon of `vertices` and `labels` (at most [`POLYGON_CAPACITY`]),
-    /// whose largest squared vertex norm is `max_norm2`.
-    #[inline]
-    pub(crate) fn set(&mut self, vertices: &[DVec2], labels: &[u32], max_norm2: f64) {
-        let n = vertices.len().min(POLYGON_CAPACITY);
-        self.vertices[..n].copy_from_slice(&vertices[..n]);
-        self.labels[..n].copy_from_slice(&labels[..n]);
-        self.len = n;
+    /// Replaces the polygon by the first `len` of eight vertices and labels (and the largest
+    /// squared vertex norm), as fixed copies of all eight (two `memcpy` calls per rebuilt
+    /// cell before).
+    #[inline(always)]
+    pub(crate) fn set_first(
+        &mut self,
+        vertices: &[DVec2; 8],
+        labels: &[u32; 8],
+        len: usize,
+        max_norm2: f64,
+    ) {
+        self.vertices[..8].copy_from_slice(vertices);
+        self.labels[..8].copy_from_slice(labels);
+        self.len = len.min(8);
         self.max_norm2 = max_norm2;
     }
 
