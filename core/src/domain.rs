@@ -156,20 +156,28 @@ impl<'a> Domain<'a> {
     /// [`Domain::project`] of every site of `x` (`x, y` interleaved), with the same bits; a
     /// rectangle's test of the sites inside is one loop of four comparisons.
     pub fn project_sites(&self, x: &mut [f64]) {
-        if let Domain::Convex(c) = self {
-            if c.is_box {
-                let (lo, hi) = c.box_bounds();
-                for p in x.chunks_exact_mut(2) {
-                    let inside = (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
-                    if !inside {
-                        (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
-                    }
+        if let Some((lo, hi)) = self.box_bounds() {
+            for p in x.chunks_exact_mut(2) {
+                let inside = (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
+                if !inside {
+                    (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
                 }
-                return;
             }
+            return;
         }
         for p in x.chunks_exact_mut(2) {
             (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
+        }
+    }
+
+    /// The corners of the box that [`Domain::contains`] tests, if the domain is an
+    /// axis-aligned rectangle: a point is in the domain exactly if it is in that box (so it is
+    /// also finite and within the coordinate contract).
+    #[inline]
+    pub(crate) fn box_bounds(&self) -> Option<(DVec2, DVec2)> {
+        match self {
+            Domain::Convex(c) if c.is_box => Some(c.box_bounds()),
+            _ => None,
         }
     }
 

@@ -111,6 +111,19 @@ fn check_sites(
     sites: &[f64],
     range: core::ops::Range<usize>,
 ) -> Result<(), Error> {
+    if let Some((lo, hi)) = domain.box_bounds() {
+        // A rectangle: one branch-free pass over the box, within the coordinate contract;
+        // only if a site fails does the loop below find the first and say why.
+        let bound = DVec2::splat(crate::geometry::MAX_COORDINATE);
+        let (lo, hi) = (lo.max(-bound), hi.min(bound));
+        let mut inside = true;
+        for p in sites[2 * range.start..2 * range.end].chunks_exact(2) {
+            inside &= (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
+        }
+        if inside {
+            return Ok(());
+        }
+    }
     for i in range {
         let (x, y) = (sites[2 * i], sites[2 * i + 1]);
         if !coordinate_ok(x) || !coordinate_ok(y) {
