@@ -96,6 +96,15 @@ fn non_finite_sites() {
         err(&d, &[5.0, 5.0, f64::NAN, 0.0]),
         Error::SiteOutsideDomain { index: 0 }
     );
+    // A rectangle reaching the coordinate contract's edge: a site past the edge, but inside
+    // the rectangle's edge tolerance, is still beyond the contract.
+    let edge = gersho_core::geometry::MAX_COORDINATE;
+    let wide =
+        Domain::Convex(ConvexDomain::rectangle(DVec2::splat(-edge), DVec2::splat(edge)).unwrap());
+    assert_eq!(
+        err(&wide, &[0.0, 0.0, edge + 0.05, 0.0]),
+        Error::NonFiniteSite { index: 1 }
+    );
 }
 
 #[test]
