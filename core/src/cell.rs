@@ -1529,7 +1529,7 @@ fn polygon_moments<D: Density>(
     vertices: &[DVec2],
 ) -> Option<Moments> {
     if D::UNIFORM {
-        Some(polygon_moments_exact(vertices.iter().copied()))
+        Some(polygon_moments_exact(vertices))
     } else {
         rule.polygon_moments(density, origin, vertices)
     }

@@ -547,7 +547,7 @@ mod tests {
         assert_eq!(r, ClipOutcome::Cut);
         assert_eq!(out.len(), 4);
         assert_eq!(out.labels().iter().filter(|&&l| l == 7).count(), 1);
-        let m = crate::geometry::polygon_moments_exact(out.vertices().iter().copied());
+        let m = crate::geometry::polygon_moments_exact(out.vertices());
         assert!((m.mass - 2.0).abs() < 1e-15);
     }
 

@@ -174,23 +174,23 @@ impl Moments {
 /// `area += c/2`, `first += c(p + q)/6`, `second += c(|p|² + p·q + |q|²)/12`.
 /// Counter-clockwise polygons give positive values.
 #[inline]
-pub fn polygon_moments_exact(vertices: impl Iterator<Item = DVec2> + Clone) -> Moments {
-    let mut it = vertices.clone();
-    let first_vertex = match it.next() {
-        Some(v) => v,
-        None => return Moments::default(),
+pub fn polygon_moments_exact(vertices: &[DVec2]) -> Moments {
+    let Some(&last) = vertices.last() else {
+        return Moments::default();
     };
-    let mut a2 = 0.0;
-    let mut f6 = DVec2::ZERO;
-    let mut s12 = 0.0;
-    let mut p = first_vertex;
-    for q in it.chain(core::iter::once(first_vertex)) {
+    let (mut a2, mut f6, mut s12) = (0.0, DVec2::ZERO, 0.0);
+    let mut edge = |p: DVec2, q: DVec2| {
         let c = cross(p, q);
         a2 += c;
         f6 += (p + q) * c;
         s12 += c * (p.dot(p) + p.dot(q) + q.dot(q));
-        p = q;
+    };
+    // The edges in order from the first vertex, the closing one last (an iterator chained
+    // with the first vertex again cost a third of the loop's instructions).
+    for pq in vertices.windows(2) {
+        edge(pq[0], pq[1]);
     }
+    edge(last, vertices[0]);
     Moments {
         mass: a2 * 0.5,
         first: f6 / 6.0,
@@ -276,7 +276,7 @@ mod tests {
             DVec2::new(1.0, 1.0),
             DVec2::new(0.0, 1.0),
         ];
-        let m = polygon_moments_exact(sq.iter().copied());
+        let m = polygon_moments_exact(&sq);
         assert_eq!(m.mass, 1.0);
         assert_eq!(m.first, DVec2::new(0.5, 0.5));
         assert!((m.second - 2.0 / 3.0).abs() < 1e-15);

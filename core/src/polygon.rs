@@ -691,7 +691,7 @@ mod tests {
                 let tri: Vec<DVec2> = (0..3)
                     .map(|k| d.vertices[d.triangles[3 * t + k] as usize])
                     .collect();
-                let a = polygon_moments_exact(tri.iter().copied()).mass;
+                let a = polygon_moments_exact(&tri).mass;
                 assert!(a > 0.0, "triangle {t} has area {a}");
                 a
             })
