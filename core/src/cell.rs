@@ -758,10 +758,12 @@ fn block_gap(grid: &SiteGrid<'_>, p: DVec2, (bx, by): (i32, i32)) -> f64 {
     let lo = grid.origin + DVec2::new((bx - 1) as f64 * grid.cell.x, (by - 1) as f64 * grid.cell.y);
     let hi = grid.origin + DVec2::new((bx + 2) as f64 * grid.cell.x, (by + 2) as f64 * grid.cell.y);
     let side = |beyond: bool, gap: f64| if beyond { gap } else { f64::INFINITY };
-    side(bx >= 2, p.x - lo.x)
-        .min(side(bx + 2 < gx, hi.x - p.x))
-        .min(side(by >= 2, p.y - lo.y))
-        .min(side(by + 2 < gy, hi.y - p.y))
+    // (Compares rather than `f64::min`, whose NaN rules cost instructions: no gap is NaN.)
+    let min = |a: f64, b: f64| if a < b { a } else { b };
+    min(
+        min(side(bx >= 2, p.x - lo.x), side(bx + 2 < gx, hi.x - p.x)),
+        min(side(by >= 2, p.y - lo.y), side(by + 2 < gy, hi.y - p.y)),
+    )
 }
 
 /// Visits the sites of the 3×3 block of buckets around `(bx, by)` (other than `slot`).

@@ -134,7 +134,8 @@ impl<'a> Drift<'a> {
             return f64::NEG_INFINITY;
         }
         let delta = self.buckets[(by * grid.dims.0 + bx) as usize];
-        (bound - 2.0 * delta).min(gap) - self.pad
+        let moved = bound - 2.0 * delta;
+        (if moved < gap { moved } else { gap }) - self.pad
     }
 
     /// True if a cell whose clearance now ([`Drift::carried`]) is `clearance` is certified for
