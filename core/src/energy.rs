@@ -841,37 +841,39 @@ fn evaluate_cells<E: Executor>(
     let (mut boundary_sites, mut interior_irregular, mut x2) = (0, 0, 0.0);
     let (mut energy, mut total_mass, mut residual, mut g2) = (0.0, 0.0, 0.0, 0.0);
     // Each round's longest jobs first (as measured at 1e5 sites), so that a thread that
-    // finishes early evens out the rest with the short ones.
-    executor.for_each(
-        &mut [
-            SiteOrderJob::FirstMoments {
-                first: &first[..2 * n],
-                grad: &mut grad[..2 * n],
-            },
-            SiteOrderJob::Labels {
-                pool: &mut pool[..used],
-            },
-            SiteOrderJob::Values {
-                values: &mut mass[..n],
-                scratch: &mut *scratch_a,
-            },
-            SiteOrderJob::Values {
-                values: &mut cell_energy[..n],
-                scratch: &mut *scratch_b,
-            },
-            SiteOrderJob::SumSquaredSites {
-                sites: &sites[..2 * n],
-                x2: &mut x2,
-            },
-            SiteOrderJob::CountSites {
-                flags: &flags[..n],
-                starts: &nbr_start[..n + 1],
-                boundary: &mut boundary_sites,
-                interior_irregular: &mut interior_irregular,
-            },
-        ],
-        |job| job.run(order),
-    );
+    // finishes early evens out the rest with the short ones. Without the topology the lists
+    // are empty and the flags zero, so each round's last job (the site counts, the spokes)
+    // is not needed.
+    let topology_jobs = usize::from(scope.topology);
+    let mut first_round = [
+        SiteOrderJob::FirstMoments {
+            first: &first[..2 * n],
+            grad: &mut grad[..2 * n],
+        },
+        SiteOrderJob::Labels {
+            pool: &mut pool[..used],
+        },
+        SiteOrderJob::Values {
+            values: &mut mass[..n],
+            scratch: &mut *scratch_a,
+        },
+        SiteOrderJob::Values {
+            values: &mut cell_energy[..n],
+            scratch: &mut *scratch_b,
+        },
+        SiteOrderJob::SumSquaredSites {
+            sites: &sites[..2 * n],
+            x2: &mut x2,
+        },
+        SiteOrderJob::CountSites {
+            flags: &flags[..n],
+            starts: &nbr_start[..n + 1],
+            boundary: &mut boundary_sites,
+            interior_irregular: &mut interior_irregular,
+        },
+    ];
+    let jobs = first_round.len() - 1 + topology_jobs;
+    executor.for_each(&mut first_round[..jobs], |job| job.run(order));
     let mass = &mass[..n];
     let mut second_round = [
         SiteOrderJob::GradientAndResiduals {
@@ -898,13 +900,9 @@ fn evaluate_cells<E: Executor>(
             scratch: scratch_a,
         },
     ];
-    // Without the topology every spoke is 0, in any order: the last job is not needed.
-    let jobs = second_round.len() - usize::from(!scope.topology);
+    let jobs = second_round.len() - 1 + topology_jobs;
     executor.for_each(&mut second_round[..jobs], |job| job.run(order));
-    if !scope.topology {
-        // The lists are empty and the flags zero: these counts would say nothing.
-        (boundary_sites, interior_irregular) = (0, 0);
-    }
+    // (Without the topology the counts were not made: 0.)
     let mut e = Evaluation {
         n,
         energy,
