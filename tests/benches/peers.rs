@@ -12,7 +12,8 @@
 //! most cells of a local search from them instead of clipping (`Workspace::hinted_cells`).
 //! The timings above are of cold evaluations (no hints, as the peers have none);
 //! `gersho_hinted_ns_per_cell` is the full evaluation of the sites moved by a hundredth of a
-//! spacing since the one before, as a local search's next step sees them, informative only.
+//! spacing since the one before, as a local search's next step sees them, informative only
+//! (`cleared_cells` of them certified by their clearance, `Workspace::cleared_cells`).
 //!
 //! All are timed in interleaved rounds (gersho, its moments only, delaunator, voronoice, then
 //! again), and each ratio is the median of the per-round ratios: this machine's speed drifts
@@ -92,7 +93,7 @@ fn main() {
         );
         let mut hinted_ws = Workspace::new(&mut hf, &mut hu);
         let mut hinted_grad = vec![0.0; 2 * n];
-        let (mut turn, mut hinted_cells) = (0usize, 0usize);
+        let (mut turn, mut hinted_cells, mut cleared_cells) = (0usize, 0usize, 0usize);
         let mut hinted = || {
             let at = if turn % 2 == 0 { &moved } else { &sites };
             turn += 1;
@@ -106,7 +107,7 @@ fn main() {
                 &mut hinted_grad,
             )
             .expect("valid sites");
-            hinted_cells = hinted_ws.hinted_cells();
+            (hinted_cells, cleared_cells) = (hinted_ws.hinted_cells(), hinted_ws.cleared_cells());
         };
         let dpts: Vec<delaunator::Point> = sites
             .chunks_exact(2)
@@ -165,6 +166,7 @@ fn main() {
                 "gersho_moments_ns_per_cell": per(moments_s),
                 "gersho_hinted_ns_per_cell": per(hinted_s),
                 "hinted_cells": hinted_cells,
+                "cleared_cells": cleared_cells,
                 "delaunator_ns_per_site": per(delaunator_s),
                 "voronoice_ns_per_cell": per(voronoice_s),
                 "delaunator_over_gersho": delaunator_ratio,
