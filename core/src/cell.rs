@@ -623,8 +623,12 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
                 }
             }
         }
-        if total <= NEAR_CAPACITY {
-            near.gather(grid, slot, p, rows);
+        if total <= NEAR_CAPACITY + 1 {
+            // The middle row holds the site itself: it is left out by splitting the row.
+            let [below, middle, above] = rows;
+            debug_assert!(middle.contains(&slot));
+            let rows = [below, middle.start..slot, slot + 1..middle.end, above];
+            near.gather(grid, p, rows);
         } else {
             for dy in -1..=1 {
                 visit_row(grid, slot, p, by + dy, bx - 1, bx + 1, |c| {
@@ -1154,33 +1158,23 @@ impl Near {
         Ok(())
     }
 
-    /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all). The
-    /// site itself gets the largest finite squared distance, so it sorts with the farthest
-    /// and always fails the reach test, without a branch here.
+    /// Stores the sites of the slot ranges `rows` (at most `NEAR_CAPACITY` in all, the site
+    /// itself not among them).
     #[inline(always)]
-    fn gather(
-        &mut self,
-        grid: &SiteGrid<'_>,
-        slot: usize,
-        p: DVec2,
-        rows: [core::ops::Range<usize>; 3],
-    ) {
+    fn gather(&mut self, grid: &SiteGrid<'_>, p: DVec2, rows: [core::ops::Range<usize>; 4]) {
         let mut k = 0;
         for row in rows {
+            let start = row.start;
             // One slice per row, so the loop has no per-site bounds checks; `k` stays below
             // `NEAR_CAPACITY` (checked by the caller), which the mask tells the compiler.
-            for (j, xy) in row.clone().zip(grid.positions(row).chunks_exact(2)) {
+            for (i, xy) in grid.positions(row).chunks_exact(2).enumerate() {
                 let k_ = k & (NEAR_CAPACITY - 1);
                 let u = DVec2::new(xy[0], xy[1]) - p;
-                let u2 = if j == slot {
-                    f64::MAX
-                } else {
-                    u.length_squared()
-                };
+                let u2 = u.length_squared();
                 self.keys[k_] = sort_key(u2 * self.key_scale, k_);
                 self.u[k_] = u;
                 self.u2[k_] = u2;
-                self.labels[k_] = j as u32;
+                self.labels[k_] = (start + i) as u32;
                 k += 1;
             }
         }
