@@ -1202,10 +1202,14 @@ fn symmetrize_neighbours(
 fn list_contains(pool: &[u32], a: usize, b: usize, x: u32) -> bool {
     let len = b - a;
     match pool.get(a..a + 8) {
-        Some(w) if len <= 8 => w
-            .iter()
-            .enumerate()
-            .fold(false, |f, (k, &y)| f | ((y == x) & (k < len))),
+        Some(w) if len <= 8 => {
+            // The matches as a bit mask (packed compares), the entries past `b` masked off.
+            let hits = w
+                .iter()
+                .enumerate()
+                .fold(0u32, |m, (k, &y)| m | (u32::from(y == x) << k));
+            hits & ((1u32 << len) - 1) != 0
+        }
         _ => pool[a..b].contains(&x),
     }
 }
