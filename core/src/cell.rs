@@ -506,6 +506,7 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
         }
         let (bufs, frags, outline) = (&mut self.piece_bufs, &mut self.fragments, &mut self.outline);
         let mut complete = true;
+        let (radius, scale) = (libm::sqrt(cell.max_norm_squared()), coordinate_scale(p));
         let intersect = |piece: &Polygon| -> Result<(), Error> {
             // The piece is clipped by the cell's edges, not the cell by the piece's: the
             // fragment's vertices are then the piece's own corners (exact) or crossings of a
@@ -517,14 +518,28 @@ impl<'g, 'd> CellBuilder<'g, 'd> {
             let verts = cell.vertices();
             let n = verts.len();
             for k in 0..n {
-                // Cell edge k runs v_k → v_{k+1}; the cell lies on its left.
-                let a = verts[k];
-                let e = verts[(k + 1) % n] - a;
-                let normal = DVec2::new(e.y, -e.x);
-                let tol = SNAP_TOLERANCE * e.length() * (a.length() + e.length());
+                let label = cell.labels()[k];
+                let (normal, offset, tol) = if is_site_label(label) {
+                    // A neighbour's edge: its bisector itself, as the cell was clipped by it.
+                    // The line through the edge's two ends instead turned with their rounding
+                    // over the edge's length: a 2e-10-long edge at 1 from the site came out
+                    // flat where its bisector rises by 1e-9, and cut a wedge off the pieces
+                    // across the cell (found by fuzzing).
+                    let u = grid.position(label as usize) - p;
+                    let tol =
+                        SNAP_TOLERANCE * (libm::fabs(u.x) + libm::fabs(u.y)) * (radius + scale);
+                    (u, 0.5 * u.length_squared(), tol)
+                } else {
+                    // An edge of the domain's box: axis-aligned, its ends exactly on it.
+                    // Cell edge k runs v_k → v_{k+1}; the cell lies on its left.
+                    let a = verts[k];
+                    let e = verts[(k + 1) % n] - a;
+                    let normal = DVec2::new(e.y, -e.x);
+                    let tol = SNAP_TOLERANCE * e.length() * (a.length() + e.length());
+                    (normal, normal.dot(a), tol)
+                };
                 let outcome =
-                    clip_step(bufs, &mut cur, normal, normal.dot(a), tol, cell.labels()[k])
-                        .map_err(too_complex)?;
+                    clip_step(bufs, &mut cur, normal, offset, tol, label).map_err(too_complex)?;
                 if outcome == ClipOutcome::Empty {
                     return Ok(());
                 }

@@ -356,6 +356,58 @@ fn near_degenerate_cases() -> Vec<(String, Domain<'static>, RefDomain, Vec<f64>)
     cases
 }
 
+/// Four sites on one line 1e-10 apart above a site that has a neighbour 4e-10 to its left, in
+/// hexpat (found by fuzzing). That site's cell has a 2e-10-long edge at 0.93 from it, whose
+/// bisector is nearly concurrent with three others. The pieces across the cell must be clipped
+/// by the bisectors, not by the lines through the short edges' rounded ends, which cut a wedge
+/// of 1.9e-8 off it. Moments only: neighbour lists of sites 1e-11 of the extent apart are not
+/// well-posed (see the fuzz harness).
+#[test]
+fn nearly_concurrent_bisectors_keep_the_mass_in_hexpat() {
+    let domain = Domain::HexPattern(gersho_core::HexPattern::new(20, 20).expect("valid pattern"));
+    let sites = vec![
+        -1.5623062757134487e-9,
+        1.8539211567500438,
+        -1.7362907793337424e-9,
+        1.8539211567500438,
+        14.041088508778529,
+        12.061078049897002,
+        -1.8250583832216473e-9,
+        1.8539211567500438,
+        -2.141071053062589e-9,
+        1.8539211567500438,
+        -1e-300,
+        -3.05e-11,
+        -4.0122956957333054e-10,
+        -3.05e-11,
+        -1e-300,
+        9.53125,
+        13.315140583185748,
+        1e-300,
+    ];
+    let bad = compare_with_reference(
+        &domain,
+        &RefDomain::hexpat(20, 20),
+        &sites,
+        NeighbourCheck::None,
+    )
+    .expect("valid sites");
+    assert!(bad.is_empty(), "{}", report(&bad));
+    let r = try_eval_rule(
+        &domain,
+        &Uniform,
+        &gersho_core::QuadratureRule::default(),
+        &sites,
+    )
+    .expect("valid sites");
+    let sum: f64 = r.masses.iter().sum();
+    assert!(
+        (sum - domain.area()).abs() <= 1e-12 * domain.area(),
+        "Σm = {sum}, |Ω| = {}",
+        domain.area()
+    );
+}
+
 /// (b) + (d) on near-degenerate inputs: grids with 1e-12 jitter, collinear sites, sites on the
 /// boundary and on vertices, two sites 1e-12·extent apart.
 #[test]
