@@ -238,6 +238,39 @@ pub fn orient(a: DVec2, b: DVec2, c: DVec2) -> f64 {
     cross(b - a, c - a)
 }
 
+/// [`orient`], but where its two products are so small that they underflow (differences of
+/// 1e-300 or less, as a vertex at y = 5e-324 next to one at y = 0 makes them), taken from the
+/// differences scaled by powers of two, which is exact and keeps the sign. The magnitude is
+/// then not `orient`'s: use it for the sign only. (Without it, a point on the line y = 0 came
+/// out outside a polygon with such vertices, found by fuzzing.)
+pub fn orientation_sign(a: DVec2, b: DVec2, c: DVec2) -> f64 {
+    // Above this, both products are normal or the smaller one's absolute error (2⁻¹⁰⁷⁵) is
+    // far below the result: the sign is as good as for any other `orient`.
+    const SAFE: f64 = 1e-280;
+    let (u, v) = (b - a, c - a);
+    let o = cross(u, v);
+    if libm::fabs(o) >= SAFE {
+        return o;
+    }
+    let sx = up_scale(libm::fabs(u.x).max(libm::fabs(v.x)));
+    let sy = up_scale(libm::fabs(u.y).max(libm::fabs(v.y)));
+    cross(
+        DVec2::new(u.x * sx, u.y * sy),
+        DVec2::new(v.x * sx, v.y * sy),
+    )
+}
+
+/// A power of two that brings `m ≥ 0` to at least 2⁻⁵⁰⁰ (1 if it is there already, or 0).
+fn up_scale(mut m: f64) -> f64 {
+    const STEP: f64 = 3.273390607896142e150; // 2⁵⁰⁰
+    let mut s = 1.0;
+    while m > 0.0 && m < 1.0 / STEP {
+        m *= STEP;
+        s *= STEP;
+    }
+    s
+}
+
 fn on_segment(a: DVec2, b: DVec2, p: DVec2) -> bool {
     p.x >= a.x.min(b.x) && p.x <= a.x.max(b.x) && p.y >= a.y.min(b.y) && p.y <= a.y.max(b.y)
 }
@@ -249,7 +282,7 @@ pub fn point_in_ring(ring: &[DVec2], p: DVec2) -> bool {
     for k in 0..n {
         let a = ring[k];
         let b = ring[(k + 1) % n];
-        let o = orient(a, b, p);
+        let o = orientation_sign(a, b, p);
         if o == 0.0 && on_segment(a, b, p) {
             return true;
         }
@@ -280,6 +313,28 @@ mod tests {
         assert_eq!(m.mass, 1.0);
         assert_eq!(m.first, DVec2::new(0.5, 0.5));
         assert!((m.second - 2.0 / 3.0).abs() < 1e-15);
+    }
+
+    /// Found by fuzzing: with vertices at y = 5e-324 and y = 0, the edge between them crosses
+    /// the line y = 0 left of the point, and `orient`'s products of denormal differences
+    /// rounded its sign away.
+    #[test]
+    fn point_in_ring_with_denormal_vertices() {
+        let ring = [
+            DVec2::new(-2.7763485160601205, -4.0),
+            DVec2::new(-1.0, -1e-300),
+            DVec2::new(-4.0, 2.0),
+            DVec2::new(5.76e-10, 2.5),
+            DVec2::new(4.0, 5e-324),
+            DVec2::new(2.27e-322, 0.0),
+        ];
+        let p = DVec2::new(-0.49436422806411184, 0.0);
+        assert!(orientation_sign(ring[4], ring[5], p) < 0.0);
+        assert!(point_in_ring(&ring, p));
+        assert!(!point_in_ring(&ring, DVec2::new(3.0, 1.0)));
+        // Away from underflow it is `orient` itself.
+        let (a, b, c) = (DVec2::ZERO, DVec2::X, DVec2::new(0.3, 0.7));
+        assert_eq!(orientation_sign(a, b, c), orient(a, b, c));
     }
 
     #[test]
