@@ -413,6 +413,23 @@ fn site(sites: &[f64], i: usize) -> DVec2 {
     DVec2::new(sites[2 * i], sites[2 * i + 1])
 }
 
+/// `q + shift − p` to within a rounding of the result, not of `q + shift` (whose rounding at
+/// the period's magnitude turns the bisector of an image next to `p`): `q − p` and its
+/// rounding error by Dekker's fast two-sum on the larger and smaller magnitude, each part
+/// shifted separately.
+fn shifted_offset(q: DVec2, shift: DVec2, p: DVec2) -> DVec2 {
+    if shift == DVec2::ZERO {
+        return q - p;
+    }
+    let component = |q: f64, s: f64, p: f64| {
+        let (a, b) = if q.abs() >= p.abs() { (q, -p) } else { (-p, q) };
+        let d = a + b;
+        let error = b - (d - a);
+        (d + s) + error
+    };
+    DVec2::new(component(q.x, shift.x, p.x), component(q.y, shift.y, p.y))
+}
+
 /// Cuts `poly` (relative to site `i`) by the bisector with every other site, shifted by `shifts`.
 fn clip_by_all(
     mut poly: Vec<(DVec2, Edge)>,
@@ -426,7 +443,7 @@ fn clip_by_all(
             continue;
         }
         for s in shifts {
-            let u = site(sites, j) + *s - p;
+            let u = shifted_offset(site(sites, j), *s, p);
             poly = clip_half_plane(&poly, u, 0.5 * u.length_squared(), Edge::Site(j));
             if poly.is_empty() {
                 return poly;

@@ -408,6 +408,59 @@ fn nearly_concurrent_bisectors_keep_the_mass_in_hexpat() {
     );
 }
 
+/// Sites of a periodic rectangle 3e-9 from the images of two others across the seam (found
+/// by fuzzing): `q + shift` rounded at the period's magnitude turned those bisectors by 5e-7
+/// and lost 7e-7 of a cell's area. The exact cells (rational arithmetic, checked once by
+/// hand) sum to W·H; so must ours, and the reference's.
+#[test]
+fn images_next_to_a_site_across_the_seam_keep_the_mass() {
+    let (w, h) = (14.8115, 15.91925);
+    let domain = Domain::Periodic(PeriodicDomain::new(w, h).expect("positive sizes"));
+    let sites = vec![
+        9.128729633020525,
+        1.0093001258869305,
+        1.1690211068559056e-272,
+        7.9596250018784716,
+        14.809013900968948,
+        15.916577965972381,
+        7.405750000947936,
+        6.964671875,
+        14.81149999655143,
+        7.959624999984081,
+        7.405749999985189,
+        7.95962500127354,
+        10.824115795263001,
+        5.368359273670558,
+        9.77559e-11,
+        7.9596250018784716,
+        9.618943160143436,
+        10.33834256504158,
+        7.405749999985189,
+        7.959625,
+    ];
+    let bad = compare_with_reference(
+        &domain,
+        &RefDomain::periodic(w, h),
+        &sites,
+        NeighbourCheck::None,
+    )
+    .expect("valid sites");
+    assert!(bad.is_empty(), "{}", report(&bad));
+    let r = try_eval_rule(
+        &domain,
+        &Uniform,
+        &gersho_core::QuadratureRule::default(),
+        &sites,
+    )
+    .expect("valid sites");
+    let sum: f64 = r.masses.iter().sum();
+    assert!(
+        (sum - w * h).abs() <= 1e-12 * w * h,
+        "Σm = {sum}, |Ω| = {}",
+        w * h
+    );
+}
+
 /// (b) + (d) on near-degenerate inputs: grids with 1e-12 jitter, collinear sites, sites on the
 /// boundary and on vertices, two sites 1e-12·extent apart.
 #[test]
