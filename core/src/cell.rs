@@ -956,24 +956,6 @@ impl CellBuilder<'_, '_> {
     }
 }
 
-/// `q + shift − p`: the offset from the site at `p` of the periodic image of the site at `q`.
-///
-/// Without a shift it is `q − p`. With one, `q + shift` rounded at the period's magnitude:
-/// for an image 3e-9 from the site, near the seam, that error (1e-15) turned its bisector by
-/// 5e-7 and lost 7e-7 of a cell's area (found by fuzzing). So `q − p` is taken with its
-/// rounding error (Knuth's two-sum), the shift added to the rounded part (exact when it
-/// nearly cancels it, as it does for an image near the site) and the error after.
-#[inline(always)]
-fn image_offset(q: DVec2, shift: DVec2, p: DVec2) -> DVec2 {
-    let d = q - p;
-    if shift == DVec2::ZERO {
-        return d;
-    }
-    let (minus_p, back) = (-p, d - q);
-    let error = (q - (d - back)) + (minus_p - back);
-    (d + shift) + error
-}
-
 /// Calls `f` with every site (other than `slot` itself) in the buckets `bx0..=bx1` of row `by`,
 /// in unwrapped bucket coordinates (periodic images carry their shift).
 #[allow(clippy::too_many_arguments)]
@@ -994,7 +976,7 @@ fn visit_row(
             // bisectors are the start box's edges and farther ones cannot reach the box.
             return Ok(());
         }
-        let u = image_offset(grid.position(j), shift, p);
+        let u = crate::geometry::image_offset(grid.position(j), shift, p);
         f(Candidate {
             u,
             u2: u.length_squared(),

@@ -271,6 +271,24 @@ fn up_scale(mut m: f64) -> f64 {
     s
 }
 
+/// `q + shift − p`: the offset from the site at `p` of the periodic image of the site at `q`.
+///
+/// Without a shift it is `q − p`. With one, `q + shift` rounded at the period's magnitude:
+/// for an image 3e-9 from the site, near the seam, that error (1e-15) turned its bisector by
+/// 5e-7 and lost 7e-7 of a cell's area (found by fuzzing). So `q − p` is taken with its
+/// rounding error (Knuth's two-sum), the shift added to the rounded part (exact when it
+/// nearly cancels it, as it does for an image near the site) and the error after.
+#[inline(always)]
+pub(crate) fn image_offset(q: DVec2, shift: DVec2, p: DVec2) -> DVec2 {
+    let d = q - p;
+    if shift == DVec2::ZERO {
+        return d;
+    }
+    let (minus_p, back) = (-p, d - q);
+    let error = (q - (d - back)) + (minus_p - back);
+    (d + shift) + error
+}
+
 fn on_segment(a: DVec2, b: DVec2, p: DVec2) -> bool {
     p.x >= a.x.min(b.x) && p.x <= a.x.max(b.x) && p.y >= a.y.min(b.y) && p.y <= a.y.max(b.y)
 }

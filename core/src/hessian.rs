@@ -38,6 +38,7 @@ use crate::density::Density;
 use crate::domain::Domain;
 use crate::energy::{evaluate_with, Evaluation};
 use crate::error::Error;
+use crate::geometry::image_offset;
 use crate::quadrature::{gauss_legendre_unit, QuadratureRule, MAX_ORDER};
 use crate::workspace::{Workspace, NEIGHBOURS_PER_SITE};
 
@@ -539,16 +540,18 @@ pub fn evaluate_hessian<D: Density>(
                     // its contribution is of the order of its length, i.e. rounding.
                     return;
                 }
-                let mut y = DVec2::new(sites[2 * j], sites[2 * j + 1]) - x_i;
+                let x_j = DVec2::new(sites[2 * j], sites[2 * j + 1]);
+                let mut y = x_j - x_i;
                 if let Some(p) = period {
                     // The image behind this edge: the reflection of the site in the edge's
                     // line, to the nearest whole period (exact positions, not the clipped
-                    // vertices, give the offset).
+                    // vertices, give the offset; the shift added as the cells add it).
                     let e = b - a;
                     let t = -a.dot(e) / e.length_squared().max(f64::MIN_POSITIVE);
                     let r = (a + e * t) * 2.0;
                     let k = (r - y) / p;
-                    y += DVec2::new(libm::round(k.x) * p.x, libm::round(k.y) * p.y);
+                    let shift = DVec2::new(libm::round(k.x) * p.x, libm::round(k.y) * p.y);
+                    y = image_offset(x_j, shift, x_i);
                 }
                 let dist = y.length();
                 if dist.is_nan() || dist <= 0.0 {
