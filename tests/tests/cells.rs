@@ -385,27 +385,7 @@ fn nearly_concurrent_bisectors_keep_the_mass_in_hexpat() {
         13.315140583185748,
         1e-300,
     ];
-    let bad = compare_with_reference(
-        &domain,
-        &RefDomain::hexpat(20, 20),
-        &sites,
-        NeighbourCheck::None,
-    )
-    .expect("valid sites");
-    assert!(bad.is_empty(), "{}", report(&bad));
-    let r = try_eval_rule(
-        &domain,
-        &Uniform,
-        &gersho_core::QuadratureRule::default(),
-        &sites,
-    )
-    .expect("valid sites");
-    let sum: f64 = r.masses.iter().sum();
-    assert!(
-        (sum - domain.area()).abs() <= 1e-12 * domain.area(),
-        "Σm = {sum}, |Ω| = {}",
-        domain.area()
-    );
+    moments_and_mass_match(&domain, &RefDomain::hexpat(20, 20), &sites, domain.area());
 }
 
 /// Sites of a periodic rectangle 3e-9 from the images of two others across the seam (found
@@ -438,26 +418,26 @@ fn images_next_to_a_site_across_the_seam_keep_the_mass() {
         7.405749999985189,
         7.959625,
     ];
-    let bad = compare_with_reference(
-        &domain,
-        &RefDomain::periodic(w, h),
-        &sites,
-        NeighbourCheck::None,
-    )
-    .expect("valid sites");
+    moments_and_mass_match(&domain, &RefDomain::periodic(w, h), &sites, w * h);
+}
+
+/// The cells' moments equal the reference's (neighbour lists not compared), and their masses
+/// sum to `area` to 1e-12 relative.
+fn moments_and_mass_match(domain: &Domain<'_>, reference: &RefDomain, sites: &[f64], area: f64) {
+    let bad = compare_with_reference(domain, reference, sites, NeighbourCheck::None)
+        .expect("valid sites");
     assert!(bad.is_empty(), "{}", report(&bad));
     let r = try_eval_rule(
-        &domain,
+        domain,
         &Uniform,
         &gersho_core::QuadratureRule::default(),
-        &sites,
+        sites,
     )
     .expect("valid sites");
     let sum: f64 = r.masses.iter().sum();
     assert!(
-        (sum - w * h).abs() <= 1e-12 * w * h,
-        "Σm = {sum}, |Ω| = {}",
-        w * h
+        (sum - area).abs() <= 1e-12 * area,
+        "Σm = {sum}, |Ω| = {area}"
     );
 }
 
