@@ -158,8 +158,7 @@ impl<'a> Domain<'a> {
     pub fn project_sites(&self, x: &mut [f64]) {
         if let Some((lo, hi)) = self.box_bounds() {
             for p in x.chunks_exact_mut(2) {
-                let inside = (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
-                if !inside {
+                if !in_box(DVec2::new(p[0], p[1]), lo, hi) {
                     (p[0], p[1]) = self.project(DVec2::new(p[0], p[1])).into();
                 }
             }
@@ -276,6 +275,13 @@ pub struct ConvexDomain {
     bbox: Aabb,
     /// Whether the domain is an axis-aligned rectangle (its bounding box).
     is_box: bool,
+}
+
+/// True if `p` lies in the closed box `[lo, hi]`: four comparisons and no branch (NaN is
+/// outside), so that loops over many sites vectorise.
+#[inline(always)]
+pub(crate) fn in_box(p: DVec2, lo: DVec2, hi: DVec2) -> bool {
+    (p.x >= lo.x) & (p.y >= lo.y) & (p.x <= hi.x) & (p.y <= hi.y)
 }
 
 impl ConvexDomain {
@@ -430,7 +436,7 @@ impl ConvexDomain {
     #[inline(always)]
     fn box_contains(&self, p: DVec2) -> bool {
         let (lo, hi) = self.box_bounds();
-        (p.x >= lo.x) & (p.y >= lo.y) & (p.x <= hi.x) & (p.y <= hi.y)
+        in_box(p, lo, hi)
     }
 
     /// The corners of the box [`ConvexDomain::box_contains`] tests (the rectangle with its

@@ -118,7 +118,7 @@ fn check_sites(
         let (lo, hi) = (lo.max(-bound), hi.min(bound));
         let mut inside = true;
         for p in sites[2 * range.start..2 * range.end].chunks_exact(2) {
-            inside &= (p[0] >= lo.x) & (p[1] >= lo.y) & (p[0] <= hi.x) & (p[1] <= hi.y);
+            inside &= crate::domain::in_box(DVec2::new(p[0], p[1]), lo, hi);
         }
         if inside {
             return Ok(());
