@@ -169,6 +169,36 @@ fn a_flat_mesh_gives_the_planes_cells() {
     }
 }
 
+/// Two sites 1 apart across the plane of a flat mesh and 6.4e-11 apart along it: their
+/// bisector plane lies almost along the mesh and meets it in the line `y = (y_a + y_b)/2`.
+/// Both cells must split the mesh on that line; when each placed it by its own rounding
+/// they overlapped by 1.1e-7 (found by fuzzing).
+#[test]
+fn a_bisector_plane_almost_along_the_mesh_splits_it_once() {
+    let (v, t) = flat_square(4);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let (ya, yb) = (0.500_000_000_16, 0.500_000_000_096);
+    let sites = [1.5, ya, 0.5, 1.5, yb, -0.5, 0.0, 0.0, 0.0];
+    let mut owned = Owned::new(3);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    assert!((s.area - 1.0).abs() < 1e-12, "area {}", s.area);
+    // Site k (at height ±0.5, y = y_k) is nearer than the origin where
+    // 3x + 2y_k·y > 2.5 + y_k², a strip (0.5 − y_k² + 2y_k·y)/3 wide.
+    let strip = |yk: f64, y0: f64, y1: f64| {
+        let f = |y: f64| ((0.5 - yk * yk) * y + yk * y * y) / 3.0;
+        f(y1) - f(y0)
+    };
+    let split = 0.5 * (ya + yb);
+    let (a, b) = (strip(ya, split, 1.0), strip(yb, 0.0, split));
+    let expected = [a, b, 1.0 - a - b];
+    for (i, e) in expected.iter().enumerate() {
+        let a = ws.areas()[i];
+        assert!((a - e).abs() < 1e-12, "cell {i}: {a} against {e}");
+    }
+}
+
 /// ρ = 1 + x + 2y, linear: exact on every triangle.
 struct Linear;
 
@@ -440,10 +470,11 @@ fn lbfgs_on_a_sphere_reaches_a_ccvt_with_the_same_bits_every_run() {
         report.eps <= 1e-4 && report.energy < 0.8 * start,
         "{report:?} {start}"
     );
-    // Every site on the surface.
+    // Every site on the surface: within 1e-14 of the coordinate scale (3 here) of its nearest
+    // point, where a retraction leaves it (projecting again would only round it anew).
     for p in sites.chunks_exact(3) {
         let q = DVec3::new(p[0], p[1], p[2]);
-        assert!((mesh.nearest_point(q).point - q).length() < 1e-15);
+        assert!((mesh.nearest_point(q).point - q).length() <= 3e-14);
     }
     // A CVT of the sphere is mostly hexagonal.
     assert!(q.regular as f64 > 0.7 * n as f64, "{q:?}");
@@ -453,6 +484,38 @@ fn lbfgs_on_a_sphere_reaches_a_ccvt_with_the_same_bits_every_run() {
         .iter()
         .zip(&sites2)
         .all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
+/// A retracted point is left where it is by the next retraction: projecting it again would
+/// round it anew, an ulp away (which made MCM's polish start, and end, above its best).
+#[test]
+fn a_retraction_leaves_sites_already_on_the_surface() {
+    let (v, t) = cube_sphere(10);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let n = 200;
+    let mut owned = Owned::new(n);
+    let obj = SurfaceObjective::new(&mesh, VertexDensity::UNIFORM, owned.ws(), n).unwrap();
+    // Off the surface by up to 0.05, as a line search's trial points are.
+    let mut lcg = Lcg::new(5);
+    let mut sites: Vec<f64> = uniform_sites(&mesh, n, 5)
+        .iter()
+        .map(|&c| c * (1.0 + 0.05 * (lcg.next_f64() - 0.5)))
+        .collect();
+    assert!(obj.retract(&mut sites));
+    let mut reprojected = 0;
+    for p in sites.chunks_exact(3) {
+        let q = DVec3::new(p[0], p[1], p[2]);
+        reprojected += usize::from(mesh.nearest_point(q).point != q);
+    }
+    let once = sites.clone();
+    assert!(!obj.retract(&mut sites));
+    assert!(once
+        .iter()
+        .zip(&sites)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    // Without the tolerance, a projection projected again moves some of them.
+    assert!(reprojected > 0, "no projection was off by rounding");
 }
 
 #[test]

@@ -22,6 +22,13 @@ use crate::objective::Objective;
 /// or two each).
 const MIN_SITES_PER_JOB: usize = 64;
 
+/// A site within this fraction of the mesh's coordinate scale (largest coordinate magnitude
+/// plus extent) of its nearest point is on the surface, and [`Objective::retract`] leaves it:
+/// projecting a projected point again only rounds it anew (a projection is not idempotent in
+/// floating point). That moved MCM's best minimiser by an ulp as its polish began, and the
+/// polish ended an ulp above the best energy it was given.
+const ON_SURFACE: f64 = 1e-14;
+
 /// The CCVT energy of `n` sites on a mesh under a vertex density.
 ///
 /// The RVD, the gradient's projection and the retraction run as jobs of the executor `E`
@@ -158,9 +165,13 @@ impl<E: Executor> Objective for SurfaceObjective<'_, '_, E> {
     /// accepted points back on the surface.
     fn project(&self, _x: &mut [f64]) {}
 
-    /// Moves every finite site to its nearest point of the mesh (non-finite ones are left
-    /// for the evaluation to reject).
+    /// Moves every finite site to its nearest point of the mesh unless it is on it already
+    /// (within 1e-14 of the mesh's coordinate scale; non-finite ones are left for the
+    /// evaluation to reject).
     fn retract(&self, x: &mut [f64]) -> bool {
+        let (lo, hi) = self.mesh.bounds();
+        let scale = lo.abs().max(hi.abs()).max_element() + (hi - lo).max_element();
+        let on_surface2 = (ON_SURFACE * scale) * (ON_SURFACE * scale);
         let mut moved = heapless::Vec::new();
         self.per_site(
             x,
@@ -170,8 +181,11 @@ impl<E: Executor> Objective for SurfaceObjective<'_, '_, E> {
                     return false;
                 }
                 let s = self.mesh.nearest_point(q).point;
+                if (s - q).length_squared() <= on_surface2 {
+                    return false;
+                }
                 p.copy_from_slice(&[s.x, s.y, s.z]);
-                s != q
+                true
             },
             &mut moved,
             |a, b| *a |= b,

@@ -338,6 +338,8 @@ struct Piece {
     len: usize,
     /// The site, relative to the triangle's first corner.
     site: DVec3,
+    /// The triangle's first corner.
+    corner: DVec3,
 }
 
 impl Piece {
@@ -347,6 +349,7 @@ impl Piece {
             label: [0; PIECE_VERTICES],
             len: 0,
             site: DVec3::ZERO,
+            corner: DVec3::ZERO,
         }
     }
 
@@ -358,6 +361,7 @@ impl Piece {
         }
         self.len = 3;
         self.site = site - corners[0];
+        self.corner = corners[0];
     }
 
     /// Largest squared distance from the site to a vertex.
@@ -367,28 +371,38 @@ impl Piece {
             .fold(0.0, |r, u| r.max((*u - self.site).length_squared()))
     }
 
-    /// Keeps the part nearer the site (number `i`) than the site `j` at offset `d`
-    /// (`d2 = |d|²`), writing it to `out`; false (and `out` untouched) if the bisector cuts
-    /// nothing. A piece lying in the bisector to rounding (two sites mirrored in its plane,
-    /// equally near all of it) goes to the lower-numbered site, so that the two do not both
-    /// keep it, nor split it by rounding noise.
-    fn clip(&self, i: usize, d: DVec3, d2: f64, j: u32, out: &mut Piece) -> Result<bool, ()> {
-        // (u − site)·d − |d|²/2, the signed distance past the bisector times |d|.
-        let offset = self.site.dot(d) + 0.5 * d2;
+    /// Keeps the part nearer the site (number `i`) than the site `j` at `other` (relative to
+    /// the triangle's first corner, as [`Piece::site`] is), writing it to `out`; false (and
+    /// `out` untouched) if the bisector cuts nothing. A piece lying in the bisector to rounding
+    /// (two sites mirrored in its plane, equally near all of it) goes to the lower-numbered
+    /// site, so that the two do not both keep it, nor split it by rounding noise.
+    fn clip(&self, i: usize, other: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
+        // `(u − m)·d` with `m` the sites' midpoint and `d` their offset: the signed distance
+        // past the bisector times |d|. Site `j`'s piece of the same triangle computes it with
+        // the same midpoint (a sum is symmetric) and `−d` (a difference is antisymmetric),
+        // so the two get opposite bits at every vertex and no point is given to both or to
+        // neither. `u·d − (x_i·d + |d|²/2)` instead rounded its two terms at the sites'
+        // magnitude: a bisector plane almost along the triangle's (sites 1 apart across the
+        // plane, 6.4e-11 along it) was placed 1e-7 apart by the two cells, which overlapped
+        // by that much (found by fuzzing).
+        let d = other - self.site;
+        let m = (self.site + other) * 0.5;
+        let d2 = d.length_squared();
         let mut s = [0.0f64; PIECE_VERTICES];
         let mut cuts = false;
         let (mut largest, mut reach) = (0.0f64, 0.0f64);
         for k in 0..self.len {
-            s[k] = self.u[k].dot(d) - offset;
+            s[k] = (self.u[k] - m).dot(d);
             cuts |= s[k] > 0.0;
             largest = largest.max(libm::fabs(s[k]));
             reach = reach.max(self.u[k].length_squared());
         }
-        let scale = libm::sqrt(reach * d2) + libm::fabs(self.site.dot(d)) + d2;
+        let scale = libm::sqrt(reach * d2) + libm::fabs(m.dot(d)) + d2;
         if largest <= ON_BISECTOR * scale {
             if (j as usize) < i {
                 out.len = 0;
                 out.site = self.site;
+                out.corner = self.corner;
                 return Ok(true);
             }
             return Ok(false);
@@ -434,6 +448,7 @@ impl Piece {
         }
         out.len = if len >= 3 { len } else { 0 };
         out.site = self.site;
+        out.corner = self.corner;
         Ok(true)
     }
 }
@@ -1297,7 +1312,9 @@ impl SiteIndex<'_, '_> {
             if d2 >= 4.0 * *r2 {
                 return Ok(false);
             }
-            if piece.clip(i, d, d2, j, scratch)? {
+            // Relative to the corner as site `j`'s own piece of this triangle has it.
+            let other = self.sites.at(j as usize) - piece.corner;
+            if piece.clip(i, other, j, scratch)? {
                 core::mem::swap(piece, scratch);
                 *r2 = piece.radius2();
                 cutters.sites[cutters.count % CUTTERS] = j;
