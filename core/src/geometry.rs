@@ -215,12 +215,13 @@ pub fn signed_area(vertices: &[DVec2]) -> f64 {
     a2 * 0.5
 }
 
-/// True if the closed segments `a–b` and `c–d` intersect (touching counts).
+/// True if the closed segments `a–b` and `c–d` intersect (touching counts). The signs are
+/// [`orientation_sign`]'s, so that denormal coordinates do not make a crossing look collinear.
 pub fn segments_intersect(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
-    let d1 = orient(c, d, a);
-    let d2 = orient(c, d, b);
-    let d3 = orient(a, b, c);
-    let d4 = orient(a, b, d);
+    let d1 = orientation_sign(c, d, a);
+    let d2 = orientation_sign(c, d, b);
+    let d3 = orientation_sign(a, b, c);
+    let d4 = orientation_sign(a, b, d);
     if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
         && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
     {
@@ -353,6 +354,21 @@ mod tests {
         // Away from underflow it is `orient` itself.
         let (a, b, c) = (DVec2::ZERO, DVec2::X, DVec2::new(0.3, 0.7));
         assert_eq!(orientation_sign(a, b, c), orient(a, b, c));
+    }
+
+    /// Two segments 1e-163 across crossing in an X: every orientation (a product of two such
+    /// differences) underflows to zero, no end lies in the other segment's box, and read as
+    /// zero the orientations made them collinear segments that miss each other.
+    #[test]
+    fn segments_crossing_below_the_orientations_underflow() {
+        let t = 1e-163;
+        let (a, b) = (DVec2::ZERO, DVec2::new(4.0 * t, t));
+        let (c, d) = (DVec2::new(2.0 * t, -t), DVec2::new(2.0 * t, 2.0 * t));
+        assert_eq!(orient(c, d, a), 0.0);
+        assert!(segments_intersect(a, b, c, d) && segments_intersect(c, d, b, a));
+        // Moved apart by more than their length, they miss.
+        let far = DVec2::new(10.0 * t, 0.0);
+        assert!(!segments_intersect(a, b, c + far, d + far));
     }
 
     #[test]

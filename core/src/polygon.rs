@@ -12,7 +12,8 @@ use crate::clip::{Overflow, Polygon, BOUNDARY, INTERNAL};
 use crate::domain::nearest_on_ring;
 use crate::error::DomainError;
 use crate::geometry::{
-    check_extent, coordinate_ok, orient, point_in_ring, segments_intersect, signed_area, Aabb,
+    check_extent, coordinate_ok, orient, orientation_sign, point_in_ring, segments_intersect,
+    signed_area, Aabb,
 };
 
 /// Most rings (outer + holes) of a polygon domain.
@@ -151,7 +152,7 @@ impl<'a> PolygonDomain<'a> {
                         // Adjacent edges may only share their common vertex: reject folding back.
                         let (shared, other_i, other_j) =
                             if next(i) == j { (b, a, d) } else { (a, b, c) };
-                        if orient(shared, other_i, other_j) == 0.0
+                        if orientation_sign(shared, other_i, other_j) == 0.0
                             && (other_i - shared).dot(other_j - shared) > 0.0
                         {
                             return Err(DomainError::SelfIntersection {
@@ -474,7 +475,7 @@ fn bridge_holes(
             kb
         };
         let pp = v[ring[p] as usize];
-        let (tri_a, tri_b, tri_c) = if orient(mp, ip, pp) >= 0.0 {
+        let (tri_a, tri_b, tri_c) = if orientation_sign(mp, ip, pp) >= 0.0 {
             (mp, ip, pp)
         } else {
             (mp, pp, ip)
@@ -485,9 +486,9 @@ fn bridge_holes(
             if q == p || qp == pp {
                 continue;
             }
-            let inside = orient(tri_a, tri_b, qp) >= 0.0
-                && orient(tri_b, tri_c, qp) >= 0.0
-                && orient(tri_c, tri_a, qp) >= 0.0;
+            let inside = orientation_sign(tri_a, tri_b, qp) >= 0.0
+                && orientation_sign(tri_b, tri_c, qp) >= 0.0
+                && orientation_sign(tri_c, tri_a, qp) >= 0.0;
             if inside && qp.x >= mp.x {
                 let d = qp - mp;
                 let angle = libm::atan2(libm::fabs(d.y), d.x);
@@ -555,7 +556,7 @@ fn ear_clip(
         let p = prev_of[cur] as usize;
         let q = next_of[cur] as usize;
         let (a, b, c) = (at(p), at(cur), at(q));
-        let mut ear = orient(a, b, c) > 0.0;
+        let mut ear = orientation_sign(a, b, c) > 0.0;
         if ear {
             // A vertex on an edge of the candidate blocks it, also one that rounding puts a
             // hair outside: the L-shape rotated by atan(1/3) has its reflex corner on a
@@ -609,7 +610,7 @@ fn ear_clip(
             let corners = remaining;
             for _ in 0..corners {
                 let (kp, kq) = (prev_of[k] as usize, next_of[k] as usize);
-                if orient(at(kp), at(k), at(kq)) == 0.0 {
+                if orientation_sign(at(kp), at(k), at(kq)) == 0.0 {
                     if ring_label[k] != BOUNDARY {
                         ring_label[kp] = INTERNAL;
                     }
@@ -633,7 +634,7 @@ fn ear_clip(
     }
     let p = prev_of[cur] as usize;
     let q = next_of[cur] as usize;
-    if orient(at(p), at(cur), at(q)) != 0.0 {
+    if orientation_sign(at(p), at(cur), at(q)) != 0.0 {
         triangles[3 * count..3 * count + 3].copy_from_slice(&[ring[p], ring[cur], ring[q]]);
         labels[3 * count..3 * count + 3].copy_from_slice(&[
             ring_label[p],
