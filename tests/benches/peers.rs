@@ -177,6 +177,7 @@ fn peers(n: usize, kind: &str, sites: &[f64]) {
     let (delaunator_ratio, voronoice_ratio) = (ratio(&d, &g), ratio(&v, &g));
     let delaunator_moments_ratio = ratio(&d, &m);
     let delaunator_hinted_ratio = ratio(&d, &h);
+    let voronoice_hinted_ratio = ratio(&v, &h);
     let (gersho_s, moments_s, hinted_s) = (median(g), median(m), median(h));
     let (delaunator_s, voronoice_s) = (median(d), median(v));
 
@@ -200,6 +201,7 @@ fn peers(n: usize, kind: &str, sites: &[f64]) {
             "voronoice_over_gersho": voronoice_ratio,
             "delaunator_over_gersho_moments": delaunator_moments_ratio,
             "delaunator_over_gersho_hinted": delaunator_hinted_ratio,
+            "voronoice_over_gersho_hinted": voronoice_hinted_ratio,
             "target_delaunator_over_gersho": 1.0,
             "target_voronoice_over_gersho": 1.8,
         })
