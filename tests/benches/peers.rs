@@ -20,9 +20,10 @@
 //! by up to 2× within a minute, and timing each program's repetitions in a block of their own
 //! gave delaunator ratios from 0.56 to 1.01 in three runs of the same binary.
 //!
-//! A second line per n (`"sites":"cvt"`) times the same on a CVT of those sites (the multilevel
-//! method to ε ≤ 1e-4, computed first and untimed): the sites the optimisers spend nearly all
-//! their evaluations on, whose cells are near-hexagons with few candidates within reach.
+//! A second line per n (`"sites":"cvt"`) times the same on a CVT of n sites in `unit` (the
+//! multilevel method to ε ≤ 1e-4 from its own seed-1 start, computed first and untimed): the
+//! sites the optimisers spend nearly all their evaluations on, whose cells are near-hexagons
+//! with few candidates within reach.
 //! Informative only; the targets are on the random sites.
 
 use std::time::Instant;
@@ -60,6 +61,7 @@ fn main() {
             },
             seed: 1,
         };
+        // (The multilevel method builds its own start: the problem's sites only give n.)
         let cvt = Problem::new("unit", DensityKind::Uniform)
             .and_then(|p| p.with_sites(sites))
             .and_then(|p| {

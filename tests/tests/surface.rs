@@ -199,6 +199,38 @@ fn a_bisector_plane_almost_along_the_mesh_splits_it_once() {
     }
 }
 
+/// Pairs of sites nearly mirrored in a flat mesh (1e-14 to 1e-10 apart along it), with one
+/// to three others: the cells must still tile the mesh. Each cell decided from its own piece
+/// whether that piece lay in the pair's bisector, so one could drop a piece the other kept
+/// or split: up to 15% of the area was lost (found in review).
+#[test]
+fn nearly_mirrored_pairs_with_other_sites_tile_the_mesh() {
+    let (v, t) = flat_square(4);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let mut lcg = Lcg::new(7);
+    let (mut evaluated, mut worst) = (0, 0.0f64);
+    for k in 0..10_000 {
+        let n = 3 + k % 3;
+        let (x, y) = (lcg.next_f64(), lcg.next_f64());
+        let h = 0.5 * lcg.next_f64() + 0.01;
+        let along = 10f64.powf(-14.0 + 4.0 * lcg.next_f64());
+        let mut sites = vec![x, y + along, h, x, y, -h];
+        for _ in 2..n {
+            sites.extend([lcg.next_f64(), lcg.next_f64(), 0.6 * (lcg.next_f64() - 0.5)]);
+        }
+        let mut owned = Owned::new(n);
+        let mut ws = owned.ws();
+        // Other sites may come within the duplicate distance of the pair: skipped.
+        if let Ok(s) = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws) {
+            evaluated += 1;
+            worst = worst.max((s.area - 1.0).abs());
+        }
+    }
+    assert!(evaluated > 9_500, "{evaluated}");
+    assert!(worst < 1e-10, "the cells miss {worst} of the area");
+}
+
 /// ρ = 1 + x + 2y, linear: exact on every triangle.
 struct Linear;
 
@@ -279,7 +311,7 @@ fn nearest_points_are_the_brute_forces() {
     let mut buf = mesh_buf(&t);
     let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
     let mut lcg = Lcg::new(5);
-    for k in 0..2000 {
+    for k in 0..10_000 {
         let r = if k % 3 == 0 { 3.0 } else { 1.3 };
         let q = DVec3::new(lcg.range(-r, r), lcg.range(-r, r), lcg.range(-r, r));
         let got = mesh.nearest_point(q);

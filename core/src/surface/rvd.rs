@@ -48,7 +48,7 @@ pub const SITE_REACH: f64 = 1e6;
 /// a triangle's plane) have no consistent owner.
 pub const MIN_SEPARATION: f64 = 1e-9;
 
-/// A piece is in a bisector when every vertex is within this fraction of the side test's
+/// A triangle is in a bisector when every corner is within this fraction of the side test's
 /// magnitude of it: rounding, not geometry.
 const ON_BISECTOR: f64 = 1e-12;
 
@@ -340,6 +340,9 @@ struct Piece {
     site: DVec3,
     /// The triangle's first corner.
     corner: DVec3,
+    /// The triangle's corners, relative to its first: whether the triangle lies in a
+    /// bisector is decided from them, which both sites of the bisector share.
+    triangle: [DVec3; 3],
 }
 
 impl Piece {
@@ -350,6 +353,7 @@ impl Piece {
             len: 0,
             site: DVec3::ZERO,
             corner: DVec3::ZERO,
+            triangle: [DVec3::ZERO; 3],
         }
     }
 
@@ -362,6 +366,7 @@ impl Piece {
         self.len = 3;
         self.site = site - corners[0];
         self.corner = corners[0];
+        self.triangle = [self.u[0], self.u[1], self.u[2]];
     }
 
     /// Largest squared distance from the site to a vertex.
@@ -373,36 +378,45 @@ impl Piece {
 
     /// Keeps the part nearer the site (number `i`) than the site `j` at `other` (relative to
     /// the triangle's first corner, as [`Piece::site`] is), writing it to `out`; false (and
-    /// `out` untouched) if the bisector cuts nothing. A piece lying in the bisector to rounding
-    /// (two sites mirrored in its plane, equally near all of it) goes to the lower-numbered
-    /// site, so that the two do not both keep it, nor split it by rounding noise.
+    /// `out` untouched) if the bisector cuts nothing. A triangle lying in the bisector to
+    /// rounding (two sites mirrored in its plane, equally near all of it) goes wholly to the
+    /// lower-numbered site, so that the two do not both keep it, nor split it by rounding
+    /// noise.
     fn clip(&self, i: usize, other: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
         // `(u − m)·d` with `m` the sites' midpoint and `d` their offset: the signed distance
         // past the bisector times |d|. Site `j`'s piece of the same triangle computes it with
         // the same midpoint (a sum is symmetric) and `−d` (a difference is antisymmetric),
-        // so the two get opposite bits at every vertex and no point is given to both or to
-        // neither. `u·d − (x_i·d + |d|²/2)` instead rounded its two terms at the sites'
-        // magnitude: a bisector plane almost along the triangle's (sites 1 apart across the
-        // plane, 6.4e-11 along it) was placed 1e-7 apart by the two cells, which overlapped
-        // by that much (found by fuzzing).
+        // so the two get opposite bits at every vertex. `u·d − (x_i·d + |d|²/2)` instead
+        // rounded its two terms at the sites' magnitude: a bisector plane almost along the
+        // triangle's (sites 1 apart across the plane, 6.4e-11 along it) was placed 1e-7
+        // apart by the two cells, which overlapped by that much (found by fuzzing).
         let d = other - self.site;
         let m = (self.site + other) * 0.5;
         let d2 = d.length_squared();
         let mut s = [0.0f64; PIECE_VERTICES];
         let mut cuts = false;
-        let (mut largest, mut reach) = (0.0f64, 0.0f64);
         for k in 0..self.len {
             s[k] = (self.u[k] - m).dot(d);
             cuts |= s[k] > 0.0;
-            largest = largest.max(libm::fabs(s[k]));
-            reach = reach.max(self.u[k].length_squared());
         }
-        let scale = libm::sqrt(reach * d2) + libm::fabs(m.dot(d)) + d2;
+        // The tie is decided on the triangle's corners, which both sites share, not on the
+        // piece's vertices: the two sites' pieces have been cut by other bisectors, and
+        // deciding on them, one could drop its piece while the other kept or split its own
+        // (found in review: up to 15% of a mesh's area went to no cell). The side test
+        // rounds by a few ulps of `(|u| + |m| + |d|)·|d|`; the threshold is far above that.
+        let (mut largest, mut reach) = (0.0f64, 0.0f64);
+        for c in self.triangle {
+            largest = largest.max(libm::fabs((c - m).dot(d)));
+            reach = reach.max(c.length_squared());
+        }
+        let distance = libm::sqrt(d2);
+        let scale = (libm::sqrt(reach) + m.length() + distance) * distance;
         if largest <= ON_BISECTOR * scale {
             if (j as usize) < i {
                 out.len = 0;
                 out.site = self.site;
                 out.corner = self.corner;
+                out.triangle = self.triangle;
                 return Ok(true);
             }
             return Ok(false);
@@ -449,6 +463,7 @@ impl Piece {
         out.len = if len >= 3 { len } else { 0 };
         out.site = self.site;
         out.corner = self.corner;
+        out.triangle = self.triangle;
         Ok(true)
     }
 }
