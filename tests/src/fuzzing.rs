@@ -1735,6 +1735,26 @@ pub fn surface(data: &[u8]) {
         };
         s.extend([p.x, p.y, p.z]);
     }
+    // Then, while the input asks, mirrors of earlier sites in a triangle's plane, nudged
+    // along it by 1e-8 to 1e-14 of the extent or not at all: pairs whose bisector lies almost
+    // in the triangle, the ties of the core's clipping. (After the sites above, so that the
+    // inputs found before still decode as they did.)
+    let extent = (hi - lo).max_element();
+    while s.len() < 3 * 16 && u.arbitrary::<bool>().unwrap_or(false) {
+        let p = DVec3::from_slice(&s[3 * u.choose_index(s.len() / 3).unwrap_or(0)..]);
+        let [a, b, c] = mesh.corners(u.choose_index(t.len()).unwrap_or(0));
+        let normal = (b - a).cross(c - a).normalize_or_zero();
+        let mirrored = p - normal * (2.0 * (p - a).dot(normal));
+        let e = u.int_in_range(8i32..=15).unwrap_or(15);
+        let nudge = if e == 15 {
+            0.0
+        } else {
+            extent * 10f64.powi(-e)
+        };
+        let q = mirrored + (b - a).normalize_or_zero() * nudge;
+        s.extend([q.x, q.y, q.z]);
+    }
+    let n = s.len() / 3;
     let mut f = vec![0.0; SurfaceWorkspace::f64_len(n)];
     let mut w = vec![0u32; SurfaceWorkspace::u32_len(n)];
     let mut ws = SurfaceWorkspace::new(&mut f, &mut w);

@@ -231,6 +231,64 @@ fn nearly_mirrored_pairs_with_other_sites_tile_the_mesh() {
     assert!(worst < 1e-10, "the cells miss {worst} of the area");
 }
 
+/// Sites 5 and 8 (z ≈ −7e-11, found by fuzzing among others) have a bisector plane within
+/// 3e-12 of the scale of one triangle's corners, a triangle that site 6 cuts too. The two
+/// sites' side values at their pieces' own vertices disagreed by rounding, 1e-4 of the
+/// values, and the cells overlapped by 9e-8 there.
+#[test]
+fn a_bisector_almost_along_a_triangle_that_a_third_site_cuts_is_shared_once() {
+    let (v, t) = cube_sphere(3);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let sites = [
+        -0.6128869142803683,
+        -0.5473903780568382,
+        -0.5473903780568382,
+        0.13984182319306682,
+        -0.5350411768767542,
+        0.7739295740867984,
+        0.633442935910101,
+        -0.4043947713087299,
+        0.6304100136973005,
+        1.3401401321823352,
+        -1e-300,
+        1.4045340337332908,
+        -0.49730172017357427,
+        0.03272216919425035,
+        -0.795035834051737,
+        1.2431953260817425,
+        0.9488079073381632,
+        -7.865390588906429e-11,
+        0.9045340337332908,
+        -0.30151134457776363,
+        0.3015113445777635,
+        2.0239999257091803,
+        1.69114113215344,
+        0.5371636077183187,
+        0.1757310221504683,
+        0.3518152352187984,
+        -6.476486673991879e-11,
+        0.9587878758448758,
+        -0.5863479704358621,
+        0.63041001369701,
+        -2.269634951279367,
+        -0.9072931020584711,
+        -2.3106098167416986,
+        -0.6019211809196953,
+        -2.282524275733709,
+        -0.36195164248650147,
+    ];
+    let mut owned = Owned::new(12);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    assert!(
+        (s.area - mesh.area()).abs() <= 1e-13 * mesh.area(),
+        "cells cover {} of {}",
+        s.area,
+        mesh.area()
+    );
+}
+
 /// ρ = 1 + x + 2y, linear: exact on every triangle.
 struct Linear;
 

@@ -19,7 +19,7 @@
 //! triangles (`∫λ_aλ_bλ_c = 2A·a!b!c!/(a+b+c+2)!`): no quadrature error, only rounding.
 //! Everything is summed in a fixed order, so the same sites give the same bits.
 
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 
 use super::grid3::{Buckets, Grid3};
 use super::mesh::{SurfaceMesh, MAX_COORDINATE, NO_TRIANGLE};
@@ -334,6 +334,9 @@ impl UOffsets {
 #[derive(Clone)]
 struct Piece {
     u: [DVec3; PIECE_VERTICES],
+    /// Each vertex's barycentric coordinates on the triangle's second and third corners:
+    /// the side tests are interpolated from the corners' (see [`Piece::clip`]).
+    bary: [DVec2; PIECE_VERTICES],
     label: [u32; PIECE_VERTICES],
     len: usize,
     /// The site, relative to the triangle's first corner.
@@ -349,6 +352,7 @@ impl Piece {
     fn new() -> Self {
         Piece {
             u: [DVec3::ZERO; PIECE_VERTICES],
+            bary: [DVec2::ZERO; PIECE_VERTICES],
             label: [0; PIECE_VERTICES],
             len: 0,
             site: DVec3::ZERO,
@@ -363,10 +367,23 @@ impl Piece {
             self.u[k] = corners[k] - corners[0];
             self.label[k] = EDGE_LABEL + k as u32;
         }
+        self.bary[..3].copy_from_slice(&[DVec2::ZERO, DVec2::X, DVec2::Y]);
         self.len = 3;
         self.site = site - corners[0];
         self.corner = corners[0];
         self.triangle = [self.u[0], self.u[1], self.u[2]];
+    }
+
+    /// Makes this piece `from` (its live vertices only: a whole piece is some 3.6 kB).
+    fn copy_from(&mut self, from: &Piece) {
+        let n = from.len;
+        self.u[..n].copy_from_slice(&from.u[..n]);
+        self.bary[..n].copy_from_slice(&from.bary[..n]);
+        self.label[..n].copy_from_slice(&from.label[..n]);
+        self.len = n;
+        self.site = from.site;
+        self.corner = from.corner;
+        self.triangle = from.triangle;
     }
 
     /// Largest squared distance from the site to a vertex.
@@ -383,20 +400,31 @@ impl Piece {
     /// lower-numbered site, so that the two do not both keep it, nor split it by rounding
     /// noise.
     fn clip(&self, i: usize, other: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
-        // `(u − m)·d` with `m` the sites' midpoint and `d` their offset: the signed distance
-        // past the bisector times |d|. Site `j`'s piece of the same triangle computes it with
-        // the same midpoint (a sum is symmetric) and `−d` (a difference is antisymmetric),
-        // so the two get opposite bits at every vertex. `u·d − (x_i·d + |d|²/2)` instead
-        // rounded its two terms at the sites' magnitude: a bisector plane almost along the
-        // triangle's (sites 1 apart across the plane, 6.4e-11 along it) was placed 1e-7
-        // apart by the two cells, which overlapped by that much (found by fuzzing).
+        // `(x − m)·d` with `m` the sites' midpoint and `d` their offset, the signed distance
+        // past the bisector times |d|, is affine along the triangle: it is taken at the
+        // triangle's corners and interpolated to the piece's vertices by their barycentric
+        // coordinates. Site `j`'s pieces of the same triangle compute the same midpoint (a
+        // sum is symmetric) and `−d` (a difference is antisymmetric), so their corner values
+        // are exactly the negated ones, and any point gets exactly opposite values from the
+        // two: no point goes to both or to neither, whatever other bisectors cut the two
+        // pieces. Evaluated at each vertex directly, the two sites' values for a bisector
+        // almost along the triangle (its corners 1e-12 of the scale from it) came from
+        // different vertices and disagreed by their rounding, 1e-4 of the values: the cells
+        // overlapped by 9e-8 of a 0.13 triangle (found by fuzzing). `u·d − (x_i·d + |d|²/2)`
+        // before that rounded its two terms at the sites' magnitude: sites 1 apart across a
+        // flat mesh and 6.4e-11 along it overlapped by 1.1e-7 (found by fuzzing).
         let d = other - self.site;
         let m = (self.site + other) * 0.5;
         let d2 = d.length_squared();
+        let corner_sides = self.triangle.map(|c| (c - m).dot(d));
+        let along = DVec2::new(
+            corner_sides[1] - corner_sides[0],
+            corner_sides[2] - corner_sides[0],
+        );
         let mut s = [0.0f64; PIECE_VERTICES];
         let mut cuts = false;
         for k in 0..self.len {
-            s[k] = (self.u[k] - m).dot(d);
+            s[k] = corner_sides[0] + self.bary[k].dot(along);
             cuts |= s[k] > 0.0;
         }
         // The tie is decided on the triangle's corners, which both sites share, not on the
@@ -405,8 +433,8 @@ impl Piece {
         // (found in review: up to 15% of a mesh's area went to no cell). The side test
         // rounds by a few ulps of `(|u| + |m| + |d|)·|d|`; the threshold is far above that.
         let (mut largest, mut reach) = (0.0f64, 0.0f64);
-        for c in self.triangle {
-            largest = largest.max(libm::fabs((c - m).dot(d)));
+        for (c, side) in self.triangle.iter().zip(corner_sides) {
+            largest = largest.max(libm::fabs(side));
             reach = reach.max(c.length_squared());
         }
         let distance = libm::sqrt(d2);
@@ -425,11 +453,19 @@ impl Piece {
             return Ok(false);
         }
         let mut len = 0;
-        let mut push = |u: DVec3, label: u32, len: &mut usize| {
+        // Vertex `a`, or the point at `t` along the edge from vertex `a` to `b`.
+        let at = |a: usize, b: usize, t: f64| {
+            (
+                self.u[a] + (self.u[b] - self.u[a]) * t,
+                self.bary[a] + (self.bary[b] - self.bary[a]) * t,
+            )
+        };
+        let mut push = |(u, bary): (DVec3, DVec2), label: u32, len: &mut usize| {
             if *len == PIECE_VERTICES {
                 return Err(());
             }
             out.u[*len] = u;
+            out.bary[*len] = bary;
             out.label[*len] = label;
             *len += 1;
             Ok(())
@@ -437,27 +473,22 @@ impl Piece {
         for a in 0..self.len {
             let b = if a + 1 == self.len { 0 } else { a + 1 };
             let (sa, sb) = (s[a], s[b]);
+            let vertex = (self.u[a], self.bary[a]);
             if sa <= 0.0 {
                 if sb > 0.0 {
                     if sa < 0.0 {
-                        push(self.u[a], self.label[a], &mut len)?;
-                        let t = sa / (sa - sb);
-                        push(self.u[a] + (self.u[b] - self.u[a]) * t, j, &mut len)?;
+                        push(vertex, self.label[a], &mut len)?;
+                        push(at(a, b, sa / (sa - sb)), j, &mut len)?;
                     } else {
                         // The vertex is the exit point itself.
-                        push(self.u[a], j, &mut len)?;
+                        push(vertex, j, &mut len)?;
                     }
                 } else {
-                    push(self.u[a], self.label[a], &mut len)?;
+                    push(vertex, self.label[a], &mut len)?;
                 }
             } else if sb < 0.0 {
                 // Entry: the new vertex lies on edge a → b and starts what is left of it.
-                let t = sa / (sa - sb);
-                push(
-                    self.u[a] + (self.u[b] - self.u[a]) * t,
-                    self.label[a],
-                    &mut len,
-                )?;
+                push(at(a, b, sa / (sa - sb)), self.label[a], &mut len)?;
             }
         }
         out.len = if len >= 3 { len } else { 0 };
@@ -1330,7 +1361,7 @@ impl SiteIndex<'_, '_> {
             // Relative to the corner as site `j`'s own piece of this triangle has it.
             let other = self.sites.at(j as usize) - piece.corner;
             if piece.clip(i, other, j, scratch)? {
-                core::mem::swap(piece, scratch);
+                piece.copy_from(scratch);
                 *r2 = piece.radius2();
                 cutters.sites[cutters.count % CUTTERS] = j;
                 cutters.count += 1;
