@@ -1565,16 +1565,10 @@ fn surface_reference(v: &[DVec3], t: &[[u32; 3]], sites: &[f64]) -> (Vec<f64>, V
                 }
                 let (xj, mid) = (at(j), (xi + at(j)) * 0.5);
                 let side = |p: DVec3| (p - mid).dot(xj - xi);
-                // A triangle in the bisector (sites mirrored in its plane) goes to the
-                // lower-numbered site, as the core rules (with its threshold on the
-                // triangle's corners, in the frame of its first corner).
-                let (o, d) = (v[tri[0] as usize], xj - xi);
+                // A triangle in the bisector (sites mirrored in its plane, every corner's
+                // side exactly zero) goes to the lower-numbered site, as the core rules.
                 let corners = tri.map(|k| v[k as usize]);
-                let reach = corners
-                    .iter()
-                    .fold(0.0f64, |r, p| r.max((*p - o).length_squared()));
-                let scale = (reach.sqrt() + (mid - o).length() + d.length()) * d.length();
-                if corners.iter().all(|&p| side(p).abs() <= 1e-12 * scale) {
+                if corners.iter().all(|&p| side(p) == 0.0) {
                     if j < i {
                         poly.clear();
                     }

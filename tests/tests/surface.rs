@@ -289,6 +289,66 @@ fn a_bisector_almost_along_a_triangle_that_a_third_site_cuts_is_shared_once() {
     );
 }
 
+/// Two sites 5e-6 apart, 7e-6 from a corner of a triangle 0.4 wide whose other corners lie
+/// within 1e-6 of their bisector (found by fuzzing). The bisector's normal came from the
+/// sites' offsets to the triangle's corner, each rounded, and turned enough to move the
+/// cut by 7e-7: 6e-8 of area went to the wrong cell. The reference is the same clipping in
+/// 60-digit arithmetic (mpmath), 11.755308670207802.
+#[test]
+fn a_bisector_grazing_a_triangle_is_placed_by_the_sites_own_difference() {
+    let (v, t) = cube_sphere(3);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let sites = [
+        -0.6882472016116853,
+        -0.22940873255114863,
+        -0.6882472016116853,
+        -0.6882515236992668,
+        -0.22941101622968949,
+        -0.6882500445035764,
+    ];
+    let mut owned = Owned::new(2);
+    let mut ws = owned.ws();
+    evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    let a = ws.areas()[0];
+    assert!((a - 11.755_308_670_207_802).abs() < 1e-11, "{a}");
+}
+
+/// Sites b and c mirrored exactly in a flat mesh (a tie), a 1e-8 beside c and all three
+/// 1.3e5 from the mesh: a and b's bisector is within 1e-19 of the mesh's plane, a and c's
+/// is the line x = 0.5 + 4.8e-9. Ties within a tolerance were not transitive (a ~ b, b ~ c,
+/// but a–c cut), and the half nearer c went to no cell (found by fuzzing). Only an exact tie
+/// is one now: b owns that half, ahead of c.
+#[test]
+fn ties_are_exact_so_that_they_are_transitive() {
+    let (v, t) = flat_square(1);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let z = 128_180.770_750_062;
+    let sites = [
+        0.499_999_999_828,
+        -0.375,
+        z,
+        0.500_000_009_828,
+        -0.375,
+        -z,
+        0.500_000_009_828,
+        -0.375,
+        z,
+    ];
+    let mut owned = Owned::new(3);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    assert!((s.area - 1.0).abs() < 1e-12, "cells cover {}", s.area);
+    let split = 0.5 * (0.499_999_999_828 + 0.500_000_009_828);
+    let areas = ws.areas();
+    assert!((areas[0] - split).abs() < 1e-12, "{areas:?}");
+    assert!(
+        (areas[1] - (1.0 - split)).abs() < 1e-12 && areas[2] == 0.0,
+        "{areas:?}"
+    );
+}
+
 /// ρ = 1 + x + 2y, linear: exact on every triangle.
 struct Linear;
 

@@ -48,10 +48,6 @@ pub const SITE_REACH: f64 = 1e6;
 /// a triangle's plane) have no consistent owner.
 pub const MIN_SEPARATION: f64 = 1e-9;
 
-/// A triangle is in a bisector when every corner is within this fraction of the side test's
-/// magnitude of it: rounding, not geometry.
-const ON_BISECTOR: f64 = 1e-12;
-
 /// Flag bit: the cell touches the mesh boundary.
 const BOUNDARY: u32 = 1;
 
@@ -394,12 +390,12 @@ impl Piece {
     }
 
     /// Keeps the part nearer the site (number `i`) than the site `j` at `other` (relative to
-    /// the triangle's first corner, as [`Piece::site`] is), writing it to `out`; false (and
-    /// `out` untouched) if the bisector cuts nothing. A triangle lying in the bisector to
-    /// rounding (two sites mirrored in its plane, equally near all of it) goes wholly to the
-    /// lower-numbered site, so that the two do not both keep it, nor split it by rounding
-    /// noise.
-    fn clip(&self, i: usize, other: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
+    /// the triangle's first corner, as [`Piece::site`] is; `d` is `x_j − x_i`, from the
+    /// sites' own coordinates), writing it to `out`; false (and
+    /// `out` untouched) if the bisector cuts nothing. A triangle lying in the bisector (two
+    /// sites mirrored in its plane, equally near all of it) goes wholly to the lower-numbered
+    /// site, so that the two do not both keep it.
+    fn clip(&self, i: usize, other: DVec3, d: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
         // `(x − m)·d` with `m` the sites' midpoint and `d` their offset, the signed distance
         // past the bisector times |d|, is affine along the triangle: it is taken at the
         // triangle's corners and interpolated to the piece's vertices by their barycentric
@@ -413,9 +409,11 @@ impl Piece {
         // overlapped by 9e-8 of a 0.13 triangle (found by fuzzing). `u·d − (x_i·d + |d|²/2)`
         // before that rounded its two terms at the sites' magnitude: sites 1 apart across a
         // flat mesh and 6.4e-11 along it overlapped by 1.1e-7 (found by fuzzing).
-        let d = other - self.site;
+        // `d` is the difference of the sites themselves: from their offsets to the corner it
+        // took both offsets' rounding, and for sites 5e-6 apart, 1e-6 from a triangle 0.4
+        // wide, that turned the bisector enough to move its crossing by 7e-7 (6e-8 of area;
+        // found by fuzzing).
         let m = (self.site + other) * 0.5;
-        let d2 = d.length_squared();
         let corner_sides = self.triangle.map(|c| (c - m).dot(d));
         let along = DVec2::new(
             corner_sides[1] - corner_sides[0],
@@ -427,19 +425,15 @@ impl Piece {
             s[k] = corner_sides[0] + self.bary[k].dot(along);
             cuts |= s[k] > 0.0;
         }
-        // The tie is decided on the triangle's corners, which both sites share, not on the
-        // piece's vertices: the two sites' pieces have been cut by other bisectors, and
-        // deciding on them, one could drop its piece while the other kept or split its own
-        // (found in review: up to 15% of a mesh's area went to no cell). The side test
-        // rounds by a few ulps of `(|u| + |m| + |d|)·|d|`; the threshold is far above that.
-        let (mut largest, mut reach) = (0.0f64, 0.0f64);
-        for (c, side) in self.triangle.iter().zip(corner_sides) {
-            largest = largest.max(libm::fabs(side));
-            reach = reach.max(c.length_squared());
-        }
-        let distance = libm::sqrt(d2);
-        let scale = (libm::sqrt(reach) + m.length() + distance) * distance;
-        if largest <= ON_BISECTOR * scale {
+        // A tie is the triangle exactly in the bisector, all three corner values zero (then
+        // every vertex's is): decided on the corners, which both sites share. Near ties are
+        // split by the values above, exactly opposite for the two sites, whatever other
+        // bisectors cut their pieces. Ties within 1e-12 of the scale instead were not
+        // transitive: sites a, b within it of a triangle and b, c too, but a and c not, gave
+        // a triangle's part nearer c to no cell (half a flat mesh, found by fuzzing); and
+        // decided on the pieces' own vertices, one site could drop its piece while the
+        // other kept or split its own (found in review).
+        if corner_sides.iter().all(|&side| side == 0.0) {
             if (j as usize) < i {
                 out.len = 0;
                 out.site = self.site;
@@ -1360,7 +1354,7 @@ impl SiteIndex<'_, '_> {
             }
             // Relative to the corner as site `j`'s own piece of this triangle has it.
             let other = self.sites.at(j as usize) - piece.corner;
-            if piece.clip(i, other, j, scratch)? {
+            if piece.clip(i, other, d, j, scratch)? {
                 piece.copy_from(scratch);
                 *r2 = piece.radius2();
                 cutters.sites[cutters.count % CUTTERS] = j;
