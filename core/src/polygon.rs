@@ -445,7 +445,7 @@ fn bridge_holes(
         done[h] = true;
         let mp = v[m];
         // Nearest crossing of the ray from M to +x with the merged ring's edges.
-        let mut hit: Option<(f64, usize)> = None;
+        let mut hit: Option<(f64, usize, f64)> = None;
         for k in 0..*len {
             let a = v[ring[k] as usize];
             let b = v[ring[(k + 1) % *len] as usize];
@@ -460,16 +460,25 @@ fn bridge_holes(
                 continue;
             }
             let x = a.x + t * (b.x - a.x);
-            if x >= mp.x && hit.is_none_or(|(hx, _)| x < hx) {
-                hit = Some((x, k));
+            if x >= mp.x && hit.is_none_or(|(hx, _, _)| x < hx) {
+                hit = Some((x, k, t));
             }
         }
-        let Some((hx, k)) = hit else { continue };
+        let Some((hx, k, t)) = hit else { continue };
         let ip = DVec2::new(hx, mp.y);
         let (ka, kb) = (k, (k + 1) % *len);
-        // Candidate P: the edge endpoint with the larger x; then any ring vertex inside the
-        // triangle M, I, P with the smallest angle to the ray wins (it blocks the view of P).
-        let mut p = if v[ring[ka] as usize].x > v[ring[kb] as usize].x {
+        // Candidate P: the edge's endpoint where the ray crosses at it (to rounding: M sees a
+        // vertex the ray meets), else the endpoint with the larger x; then any ring vertex
+        // inside the triangle M, I, P with the smallest angle to the ray wins (it blocks the
+        // view of P). Where the ray meets a vertex, two edges cross it there and rounding
+        // picks the nearer; taking the far end of the edge it picked let the other edge run
+        // through the triangle from that vertex unseen, and the bridge left the polygon (a
+        // hole 1e-214 across beside a spike 1e-10 wide, found by fuzzing).
+        let mut p = if t <= AT_ENDPOINT {
+            ka
+        } else if t >= 1.0 - AT_ENDPOINT {
+            kb
+        } else if v[ring[ka] as usize].x > v[ring[kb] as usize].x {
             ka
         } else {
             kb
@@ -524,6 +533,10 @@ fn bridge_holes(
         *len += insert;
     }
 }
+
+/// A ray crossing an edge this close to an end (as a fraction of the edge) crosses at that
+/// end, for choosing a hole's bridge.
+const AT_ENDPOINT: f64 = 1e-12;
 
 /// Relative rounding bound of [`orient`]: its two products and their difference, each within
 /// half an ulp of operands that are themselves differences (with a margin).

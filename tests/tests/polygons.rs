@@ -103,6 +103,38 @@ fn sites_on_polygon_vertices_and_edges() {
     assert!(bad.is_empty(), "{bad:#?}");
 }
 
+/// A hole 1e-214 across just below a spike 1e-10 wide: the ray from the hole to +x meets
+/// the spike's tip vertex, where two edges cross it. Rounding made the second the nearer, and
+/// the hole was bridged to that edge's far end, across the outside: a needle triangle of area
+/// 1e-52 outside the polygon, along which cells got vertices 0.26 outside it (found by
+/// fuzzing). Every triangle must lie inside.
+#[test]
+fn a_hole_whose_ray_meets_a_vertex_is_bridged_to_it() {
+    let outer = pts(&[
+        (3.0, -3.9710688944838637),
+        (-8e-12, -2.430029755092699),
+        (-0.7793698023956663, 0.0),
+        (-3.991666754705754, 5.44e-10),
+        (0.3881284809643706, -3.4660725416063163e-219),
+        (0.611725605235371, 1.5),
+    ]);
+    let hole = pts(&[
+        (-0.0, -2.2715242823134045e-214),
+        (1.79698411049232e-52, -6.904844368143894e-258),
+        (-6.904844368143894e-258, -6.904844368143894e-258),
+    ]);
+    let mut vb = vec![DVec2::ZERO; PolygonDomain::vertex_len(9)];
+    let mut ub = vec![0; PolygonDomain::u32_len(9, 1)];
+    let poly = PolygonDomain::new(&[&outer, &hole], &mut vb, &mut ub).unwrap();
+    for t in 0..poly.triangle_count() {
+        let [a, b, c] = poly.triangle(t);
+        assert!(
+            poly.contains((a + b + c) / 3.0),
+            "triangle {t} ({a:?}, {b:?}, {c:?}) is outside"
+        );
+    }
+}
+
 #[test]
 fn polygon_errors_and_outside_sites() {
     let outer = pts(&[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]);
