@@ -349,6 +349,52 @@ fn ties_are_exact_so_that_they_are_transitive() {
     );
 }
 
+/// A corner of the 8-triangle cube, a copy nudged by 1.2e-8 and the copy's mirror in the top
+/// face's plane (found by fuzzing): the first and the mirror are tied on the top face to
+/// rounding, so their side test there was noise, and with the nudged copy the three sites'
+/// pairwise decisions were cyclic on part of the face, which went to no cell. Where the
+/// fast values cannot place the bisector, they are recomputed to the last bit; the cells
+/// now tile the cube and match the same clipping in 80-digit arithmetic (mpmath; the f64
+/// brute force in absolute coordinates is off by 1.8e-8 here, its own rounding).
+#[test]
+fn a_pair_tied_to_rounding_beside_a_third_site_leaves_no_gap() {
+    let (v, t) = cube_sphere(1);
+    let mut buf = mesh_buf(&t);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    let sites = [
+        -0.5773502691896258,
+        0.5773502691896258,
+        -0.5773502691896258,
+        -0.57735026102466,
+        0.5773502773545917,
+        1.7320508075688776,
+        -0.5773502602081635,
+        0.5773502781710882,
+        -0.5773502691896262,
+    ];
+    let mut owned = Owned::new(3);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    assert!(
+        (s.area - mesh.area()).abs() <= 1e-14 * mesh.area(),
+        "cells cover {} of {}",
+        s.area,
+        mesh.area()
+    );
+    let expected = [
+        4.000000108115745,
+        3.548_383_197_566_701e-7,
+        3.999_999_537_045_937_4,
+    ];
+    for (i, e) in expected.iter().enumerate() {
+        assert!(
+            (ws.areas()[i] - e).abs() < 1e-12,
+            "cell {i}: {} against {e}",
+            ws.areas()[i]
+        );
+    }
+}
+
 /// ρ = 1 + x + 2y, linear: exact on every triangle.
 struct Linear;
 

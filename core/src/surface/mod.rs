@@ -22,6 +22,7 @@ mod mesh;
 mod objective;
 mod rvd;
 mod sampling;
+mod side;
 
 pub use curvature::{curvature_density, gaussian_curvature};
 pub use density::VertexDensity;

@@ -23,6 +23,7 @@ use glam::{DVec2, DVec3};
 
 use super::grid3::{Buckets, Grid3};
 use super::mesh::{SurfaceMesh, MAX_COORDINATE, NO_TRIANGLE};
+use super::side;
 use super::VertexDensity;
 use crate::error::Error;
 use crate::executor::{job_count, runs, Executor, Sequential, MAX_JOBS};
@@ -337,8 +338,10 @@ struct Piece {
     len: usize,
     /// The site, relative to the triangle's first corner.
     site: DVec3,
-    /// The triangle's first corner.
-    corner: DVec3,
+    /// The site itself.
+    position: DVec3,
+    /// The triangle's corners themselves.
+    corners: [DVec3; 3],
     /// The triangle's corners, relative to its first: whether the triangle lies in a
     /// bisector is decided from them, which both sites of the bisector share.
     triangle: [DVec3; 3],
@@ -352,7 +355,8 @@ impl Piece {
             label: [0; PIECE_VERTICES],
             len: 0,
             site: DVec3::ZERO,
-            corner: DVec3::ZERO,
+            position: DVec3::ZERO,
+            corners: [DVec3::ZERO; 3],
             triangle: [DVec3::ZERO; 3],
         }
     }
@@ -366,7 +370,8 @@ impl Piece {
         self.bary[..3].copy_from_slice(&[DVec2::ZERO, DVec2::X, DVec2::Y]);
         self.len = 3;
         self.site = site - corners[0];
-        self.corner = corners[0];
+        self.position = site;
+        self.corners = corners;
         self.triangle = [self.u[0], self.u[1], self.u[2]];
     }
 
@@ -378,7 +383,8 @@ impl Piece {
         self.label[..n].copy_from_slice(&from.label[..n]);
         self.len = n;
         self.site = from.site;
-        self.corner = from.corner;
+        self.position = from.position;
+        self.corners = from.corners;
         self.triangle = from.triangle;
     }
 
@@ -389,32 +395,52 @@ impl Piece {
             .fold(0.0, |r, u| r.max((*u - self.site).length_squared()))
     }
 
-    /// Keeps the part nearer the site (number `i`) than the site `j` at `other` (relative to
-    /// the triangle's first corner, as [`Piece::site`] is; `d` is `x_j − x_i`, from the
-    /// sites' own coordinates), writing it to `out`; false (and
-    /// `out` untouched) if the bisector cuts nothing. A triangle lying in the bisector (two
-    /// sites mirrored in its plane, equally near all of it) goes wholly to the lower-numbered
-    /// site, so that the two do not both keep it.
-    fn clip(&self, i: usize, other: DVec3, d: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
-        // `(x − m)·d` with `m` the sites' midpoint and `d` their offset, the signed distance
+    /// Keeps the part nearer the site (number `i`) than the site `j` at `xj`, writing it to
+    /// `out`; false (and `out` untouched) if the bisector cuts nothing. A triangle lying in
+    /// the bisector (two sites mirrored in its plane, equally near all of it) goes wholly to
+    /// the lower-numbered site, so that the two do not both keep it.
+    fn clip(&self, i: usize, xj: DVec3, j: u32, out: &mut Piece) -> Result<bool, ()> {
+        // `(x − m)·d` with `m` the sites' midpoint and `d = x_j − x_i`, the signed distance
         // past the bisector times |d|, is affine along the triangle: it is taken at the
         // triangle's corners and interpolated to the piece's vertices by their barycentric
         // coordinates. Site `j`'s pieces of the same triangle compute the same midpoint (a
         // sum is symmetric) and `−d` (a difference is antisymmetric), so their corner values
         // are exactly the negated ones, and any point gets exactly opposite values from the
-        // two: no point goes to both or to neither, whatever other bisectors cut the two
-        // pieces. Evaluated at each vertex directly, the two sites' values for a bisector
-        // almost along the triangle (its corners 1e-12 of the scale from it) came from
-        // different vertices and disagreed by their rounding, 1e-4 of the values: the cells
-        // overlapped by 9e-8 of a 0.13 triangle (found by fuzzing). `u·d − (x_i·d + |d|²/2)`
-        // before that rounded its two terms at the sites' magnitude: sites 1 apart across a
-        // flat mesh and 6.4e-11 along it overlapped by 1.1e-7 (found by fuzzing).
-        // `d` is the difference of the sites themselves: from their offsets to the corner it
-        // took both offsets' rounding, and for sites 5e-6 apart, 1e-6 from a triangle 0.4
-        // wide, that turned the bisector enough to move its crossing by 7e-7 (6e-8 of area;
-        // found by fuzzing).
+        // two, whatever other bisectors cut their pieces. (Found by fuzzing, each: evaluated
+        // at each piece's own vertices, the two sites' values for a bisector almost along a
+        // triangle disagreed by their rounding and the cells overlapped by 9e-8;
+        // `u·d − (x_i·d + |d|²/2)` rounded its two terms at the sites' magnitude, and cells
+        // overlapped by 1.1e-7; `d` from the sites' rounded offsets to the corner turned a
+        // grazing bisector and moved its cut by 7e-7.)
+        let other = xj - self.corners[0];
+        let d = xj - self.position;
         let m = (self.site + other) * 0.5;
-        let corner_sides = self.triangle.map(|c| (c - m).dot(d));
+        let mut corner_sides = self.triangle.map(|c| (c - m).dot(d));
+        // Where the fast values cannot place the line across the triangle to 1e-10 of its
+        // spread, they are recomputed to the last bit from the sites and corners themselves
+        // ([`super::side`]): three pairs' decisions are consistent only where the values
+        // carry their sign, and a pair within rounding of a tie made three sites' decisions
+        // cyclic, leaving part of the triangle to no cell (found by fuzzing). The test and
+        // the bound are the same for both sites of the pair.
+        // The fast values' rounding: the offsets to the corner, their midpoint and the
+        // corners' own offsets are each rounded, then multiplied by d (max norms, each within
+        // √3 of the length, so no square roots).
+        let norm = |v: DVec3| v.abs().max_element();
+        let corners = self.triangle.iter().fold(0.0f64, |r, &c| r.max(norm(c)));
+        let magnitude = corners + norm(self.site) + norm(other) + norm(m);
+        let bound = 24.0 * f64::EPSILON * magnitude * norm(d);
+        let lo = corner_sides[0].min(corner_sides[1]).min(corner_sides[2]);
+        let hi = corner_sides[0].max(corner_sides[1]).max(corner_sides[2]);
+        if lo <= bound && hi >= -bound && hi - lo <= 1e10 * bound {
+            let (first, second) = if (j as usize) < i {
+                (xj, self.position)
+            } else {
+                (self.position, xj)
+            };
+            corner_sides = self
+                .corners
+                .map(|c| side::corner_side(c, self.position, xj, first, second));
+        }
         let along = DVec2::new(
             corner_sides[1] - corner_sides[0],
             corner_sides[2] - corner_sides[0],
@@ -427,8 +453,7 @@ impl Piece {
         }
         // A tie is the triangle exactly in the bisector, all three corner values zero (then
         // every vertex's is): decided on the corners, which both sites share. Near ties are
-        // split by the values above, exactly opposite for the two sites, whatever other
-        // bisectors cut their pieces. Ties within 1e-12 of the scale instead were not
+        // split by the values above. Ties within 1e-12 of the scale instead were not
         // transitive: sites a, b within it of a triangle and b, c too, but a and c not, gave
         // a triangle's part nearer c to no cell (half a flat mesh, found by fuzzing); and
         // decided on the pieces' own vertices, one site could drop its piece while the
@@ -437,7 +462,8 @@ impl Piece {
             if (j as usize) < i {
                 out.len = 0;
                 out.site = self.site;
-                out.corner = self.corner;
+                out.position = self.position;
+                out.corners = self.corners;
                 out.triangle = self.triangle;
                 return Ok(true);
             }
@@ -487,7 +513,8 @@ impl Piece {
         }
         out.len = if len >= 3 { len } else { 0 };
         out.site = self.site;
-        out.corner = self.corner;
+        out.position = self.position;
+        out.corners = self.corners;
         out.triangle = self.triangle;
         Ok(true)
     }
@@ -1352,9 +1379,7 @@ impl SiteIndex<'_, '_> {
             if d2 >= 4.0 * *r2 {
                 return Ok(false);
             }
-            // Relative to the corner as site `j`'s own piece of this triangle has it.
-            let other = self.sites.at(j as usize) - piece.corner;
-            if piece.clip(i, other, d, j, scratch)? {
+            if piece.clip(i, self.sites.at(j as usize), j, scratch)? {
                 piece.copy_from(scratch);
                 *r2 = piece.radius2();
                 cutters.sites[cutters.count % CUTTERS] = j;
