@@ -492,6 +492,37 @@ fn nearest_points_are_the_brute_forces() {
     }
 }
 
+/// Corners 3e95 apart were accepted (each below the old 1e100 limit) and the triangle's
+/// area came out infinite (its cross product's square overflowed; found by fuzzing). Up to
+/// `MAX_COORDINATE` everything is finite; beyond it the vertex is an error.
+#[test]
+fn huge_meshes_have_finite_areas_or_are_refused() {
+    let big = gersho_core::surface::MAX_COORDINATE;
+    let t = [[0u32, 1, 2]];
+    let at = |s: f64| {
+        vec![
+            DVec3::new(-s, -s, 0.0),
+            DVec3::new(s, -s, 0.0),
+            DVec3::new(-s, s, s),
+        ]
+    };
+    let mut buf = mesh_buf(&t);
+    let v = at(big);
+    let mesh = SurfaceMesh::new(&v, &t, &mut buf).unwrap();
+    assert!(mesh.area().is_finite() && mesh.area() > 0.0);
+    let sites = [0.0, 0.0, big];
+    let mut owned = Owned::new(1);
+    let mut ws = owned.ws();
+    let s = evaluate_surface(&mesh, &VertexDensity::UNIFORM, &sites, &mut ws).unwrap();
+    assert!(s.energy.is_finite() && (s.area - mesh.area()).abs() <= 1e-12 * mesh.area());
+    let v = at(3e95);
+    let mut buf = mesh_buf(&t);
+    assert_eq!(
+        SurfaceMesh::new(&v, &t, &mut buf).unwrap_err(),
+        MeshError::NonFiniteVertex { vertex: 0 }
+    );
+}
+
 #[test]
 fn bad_meshes_get_typed_errors() {
     let v = vec![

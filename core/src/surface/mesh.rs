@@ -10,8 +10,11 @@ use crate::error::MeshError;
 /// Marks an edge with no triangle across (the mesh's boundary).
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
-/// Largest accepted coordinate magnitude (squares must not overflow).
-pub const MAX_COORDINATE: f64 = 1e100;
+/// Largest accepted coordinate magnitude, of vertices and sites: fourth powers must not
+/// overflow (a triangle's area is the length of a cross product, found from its square, and
+/// the energy integrates squared distances over areas). At 1e100, a mesh of one triangle
+/// with corners 3e95 apart was accepted with an infinite area (found by fuzzing).
+pub const MAX_COORDINATE: f64 = 1e70;
 
 /// A triangle is degenerate when twice its area is below this fraction of its longest edge
 /// squared (its smallest angle is then below about 1e-12 rad): its plane, normal and
