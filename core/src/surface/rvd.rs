@@ -342,8 +342,8 @@ struct Piece {
     position: DVec3,
     /// The triangle's corners themselves.
     corners: [DVec3; 3],
-    /// The triangle's corners, relative to its first: whether the triangle lies in a
-    /// bisector is decided from them, which both sites of the bisector share.
+    /// The triangle's corners, relative to its first: the side values are taken at them,
+    /// which both sites of a bisector share (see [`Piece::clip`]).
     triangle: [DVec3; 3],
 }
 
@@ -382,6 +382,11 @@ impl Piece {
         self.bary[..n].copy_from_slice(&from.bary[..n]);
         self.label[..n].copy_from_slice(&from.label[..n]);
         self.len = n;
+        self.same_site_and_triangle(from);
+    }
+
+    /// Takes the site and triangle of `from` (not its vertices).
+    fn same_site_and_triangle(&mut self, from: &Piece) {
         self.site = from.site;
         self.position = from.position;
         self.corners = from.corners;
@@ -461,10 +466,7 @@ impl Piece {
         if corner_sides.iter().all(|&side| side == 0.0) {
             if (j as usize) < i {
                 out.len = 0;
-                out.site = self.site;
-                out.position = self.position;
-                out.corners = self.corners;
-                out.triangle = self.triangle;
+                out.same_site_and_triangle(self);
                 return Ok(true);
             }
             return Ok(false);
@@ -512,10 +514,7 @@ impl Piece {
             }
         }
         out.len = if len >= 3 { len } else { 0 };
-        out.site = self.site;
-        out.position = self.position;
-        out.corners = self.corners;
-        out.triangle = self.triangle;
+        out.same_site_and_triangle(self);
         Ok(true)
     }
 }
