@@ -281,13 +281,19 @@ fn up_scale(mut m: f64) -> f64 {
 /// nearly cancels it, as it does for an image near the site) and the error after.
 #[inline(always)]
 pub(crate) fn image_offset(q: DVec2, shift: DVec2, p: DVec2) -> DVec2 {
-    let d = q - p;
     if shift == DVec2::ZERO {
-        return d;
+        return q - p;
     }
-    let (minus_p, back) = (-p, d - q);
-    let error = (q - (d - back)) + (minus_p - back);
-    (d + shift) + error
+    let ((dx, ex), (dy, ey)) = (two_sum(q.x, -p.x), two_sum(q.y, -p.y));
+    (DVec2::new(dx, dy) + shift) + DVec2::new(ex, ey)
+}
+
+/// `a + b` and its rounding error, exactly: `s + e = a + b` (Knuth's two-sum).
+#[inline(always)]
+pub(crate) fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let s = a + b;
+    let back = s - a;
+    (s, (a - (s - back)) + (b - back))
 }
 
 fn on_segment(a: DVec2, b: DVec2, p: DVec2) -> bool {

@@ -13,13 +13,7 @@
 
 use glam::DVec3;
 
-/// `a + b` and its rounding error, exactly: `s + e = a + b` (Knuth).
-#[inline]
-fn two_sum(a: f64, b: f64) -> (f64, f64) {
-    let s = a + b;
-    let bb = s - a;
-    (s, (a - (s - bb)) + (b - bb))
-}
+use crate::geometry::two_sum;
 
 /// `a` split into halves of 26 bits, `hi + lo = a` (Dekker; for `|a| < 1e300`).
 #[inline]
